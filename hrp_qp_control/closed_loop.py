@@ -15,6 +15,7 @@ import numpy as np
 
 from .core.controller import WholeBodyController
 from .core.state import RobotState
+from .core.velocity import velocity_source
 
 
 @dataclass
@@ -54,8 +55,13 @@ class TickLog:
 
 
 class ClosedLoop:
-    def __init__(self, sim, controller: WholeBodyController):
+    """`velocity`: the controller's alpha, the simulator's `measured` one or `finite_difference`
+    of the measured configuration (core/velocity.py)."""
+
+    def __init__(self, sim, controller: WholeBodyController, velocity: str = "measured"):
         self.sim, self.ctrl = sim, controller
+        self.velocity_name = velocity
+        self.velocity = velocity_source(velocity, controller.dyn.model)
         ratio = controller.period / sim.physics_dt
         self.steps_per_tick = int(round(ratio))
         if self.steps_per_tick < 1 or abs(ratio - self.steps_per_tick) > 1e-9:
@@ -68,11 +74,12 @@ class ClosedLoop:
         s = self.sim.state()
         st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=self.tick)
         st.extras["sole_wrenches"] = s.sole_wrenches
-        return st
+        return self.velocity(st)
 
     def start(self) -> None:
         """Controller holds the simulator's current state (call after any simulator reset)."""
         self.tick = 0
+        self.velocity = velocity_source(self.velocity_name, self.ctrl.dyn.model)
         state = self.robot_state()
         self._t0 = state.t  # controller time counts from here, across successive runs
         self.ctrl.reset(state)

@@ -12,13 +12,20 @@ from hrp_qp_control.resources import config_path
 from .actuator import ActuatorParams, FrictionParams
 
 
+CONTACT_MODELS = ("mujoco_soft", "table2")
+
+
 @dataclass(frozen=True)
 class ContactParams:
-    """Foot-floor contact approximating the paper's Table II penalty contact; see `contact_solref`."""
+    """Foot-floor contact: `model` mujoco_soft (MuJoCo's soft contact, see `contact_solref`) or
+    table2 (Table II's per-vertex penalty contact, sim_bridge/penalty_contact.py)."""
 
+    model: str = "mujoco_soft"
     stiffness: float = 1.0e7  # N/m per sole vertex (Table II)
     damping: float = 1.0e3  # N s/m per sole vertex (Table II)
-    friction: float = 0.4  # static coefficient (Table II); MuJoCo has a single coefficient
+    friction: float = 0.4  # static coefficient (Table II); mujoco_soft has this one coefficient only
+    kinetic_friction: float = 0.3  # Table II; table2 only
+    stick_slip_velocity: float = 0.001  # m/s, Table II's stick-slip threshold; table2 only
     vertex_mass: float = 0.0  # kg carried per vertex; 0 -> robot mass / number of sole vertices
     impedance: float = 0.01  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
     min_timeconst_steps: float = 1.0  # cap k so the spring's time constant 1/sqrt(k) >= this many dt
@@ -110,6 +117,10 @@ def _contact(raw, where):
         raise ConfigError(f"{where}: stiffness and friction must be > 0, damping >= 0")
     if not 0 < p.impedance < 1:
         raise ConfigError(f"{where}.impedance must be in (0, 1)")
+    if not isinstance(p.model, str) or p.model not in CONTACT_MODELS:
+        raise ConfigError(f"{where}.model: '{p.model}' is not one of {', '.join(CONTACT_MODELS)}")
+    if not 0 < p.kinetic_friction <= p.friction or p.stick_slip_velocity <= 0:
+        raise ConfigError(f"{where}: needs 0 < kinetic_friction <= friction and stick_slip_velocity > 0")
     if raw.get("condim", 3) not in (1, 3, 4, 6):
         raise ConfigError(f"{where}.condim must be 1, 3, 4 or 6")
     return p

@@ -16,6 +16,7 @@ from hrp_qp_control.core.state import mujoco_to_pinocchio
 
 from .actuator import ActuatorModel
 from .params import ContactParams, SimParams, contact_solref
+from .penalty_contact import PenaltyContact
 
 
 # The joint friction is handed to MuJoCo as velocity-dependent joint damping (see ActuatorModel),
@@ -84,6 +85,9 @@ class Simulator:
         self._sole_of_geom = np.full(m.ngeom, -1)  # geom id -> index in _sole_geom, -1 not a sole
         self._sole_of_geom[list(self._sole_geom.values())] = np.arange(len(self._sole_geom))
         self.contact_solref, self.contact_solimp = self._apply_contact(params.contact)
+        # table2: the soles leave MuJoCo's collision; their forces are applied between mj_step1 and 2
+        self.penalty = (PenaltyContact(m, desc, params.contact, self._sole_geom)
+                        if params.contact.model == "table2" else None)
 
         self._tau_applied = np.zeros(desc.nj)  # actuator joint torque of the last physics step
         self._qdot, self._damping = np.zeros(desc.nj), np.zeros(desc.nj)
@@ -125,6 +129,8 @@ class Simulator:
         m.dof_damping[self._dadr] = self._base_damping
         self._tau_applied[:] = 0.0
         mujoco.mj_forward(m, d)
+        if self.penalty is not None:  # the read-out's sole forces before the first step
+            self.penalty.apply(m, d)
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, tau_cmd: np.ndarray, n_steps: int = 1) -> None:
@@ -133,17 +139,24 @@ class Simulator:
         tau_motor = act.motor_torque_command(np.asarray(tau_cmd, dtype=float))
         dadr, qdot, damping = self._dadr, self._qdot, self._damping
         d.qfrc_applied[dadr] = tau_motor
-        if not act.has_friction:
+        if not act.has_friction and self.penalty is None:
             self._tau_applied[:] = tau_motor
             mujoco.mj_step(m, d, n_steps)
             return
+        c = np.zeros(self.desc.nj)
         for _ in range(n_steps):
-            # friction as implicit joint damping (see ActuatorModel): -c(qdot_k) qdot_{k+1}
-            np.take(d.qvel, dadr, out=qdot)
-            c = act.friction_damping(qdot)
-            np.add(self._base_damping, c, out=damping)
-            m.dof_damping[dadr] = damping
-            mujoco.mj_step(m, d)
+            if act.has_friction:
+                # friction as implicit joint damping (see ActuatorModel): -c(qdot_k) qdot_{k+1}
+                np.take(d.qvel, dadr, out=qdot)
+                c = act.friction_damping(qdot)
+                np.add(self._base_damping, c, out=damping)
+                m.dof_damping[dadr] = damping
+            if self.penalty is None:
+                mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step1(m, d)
+                self.penalty.apply(m, d)
+                mujoco.mj_step2(m, d)
         np.take(d.qvel, dadr, out=qdot)
         np.multiply(c, qdot, out=self._tau_applied)
         np.subtract(tau_motor, self._tau_applied, out=self._tau_applied)
@@ -174,6 +187,8 @@ class Simulator:
         sole, about the sole centre site and in its frame (what an ideal sole F/T sensor reads).
         One vectorised pass over the contacts touching any sole."""
         m, d = self.mj_model, self.mj_data
+        if self.penalty is not None:
+            return self.penalty.sole_wrenches(d, self._sole_site)
         con = d.contact
         s1, s2 = self._sole_of_geom[con.geom1], self._sole_of_geom[con.geom2]
         on = np.flatnonzero((s1 >= 0) | (s2 >= 0))

@@ -22,6 +22,7 @@ COMMANDS = {
     "goal": ("hrp_qp_control.cli.goal", "send a CoM/pose/posture/scenario goal to the task manager"),
     "reproduce": ("hrp_qp_control.cli.reproduce", "the paper's section IV comparison: runs, report, figures, MCAP logs"),
     "sweep": ("hrp_qp_control.cli.sweep", "lifting_feet over many mass seeds and torque scales, per controller"),
+    "margin": ("hrp_qp_control.cli.margin", "each integral term's largest stable lambda, per simulation set-up"),
 }
 
 

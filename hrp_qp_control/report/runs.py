@@ -56,10 +56,16 @@ class RunSpec:
     torque_scale: float = TORQUE_SCALE
     mass_error: float = MASS_ERROR
     duration: float | None = None  # simulated seconds; None: the scenario's length
+    setup: str = "current"  # hrp_qp_control/setups.py SETUPS
+    integral_lambda: float | None = None  # the mode's lambda; None: controller.yaml's
 
     @property
     def name(self) -> str:
         parts = [self.scenario] + ([self.gains] if self.gains else []) + [self.mode]
+        if self.setup != "current":
+            parts.append(self.setup)
+        if self.integral_lambda is not None:
+            parts.append(f"lambda{self.integral_lambda:g}")
         if self.seed != SEED or self.torque_scale != TORQUE_SCALE:
             parts += [f"seed{self.seed}", f"ts{self.torque_scale:g}"]
         return "_".join(parts)
@@ -239,16 +245,20 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     from ..core.model import build_controller_model
     from ..core.robot import RobotDescription
     from ..scenario_runner import ScenarioHook
+    from ..setups import SETUPS
 
     wall0 = time.perf_counter()
+    setup = SETUPS[spec.setup]
     cfg = ControllerConfig.load("controller.yaml")
     cfg.integral.mode = spec.mode
+    if spec.integral_lambda is not None and spec.mode != "none":
+        setattr(cfg.integral, f"lambda_{spec.mode}", float(spec.integral_lambda))
     desc = RobotDescription.load(cfg.robot_description)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, spec.mass_error, spec.seed))
-    params = load_sim_params()  # the packaged sim_bridge.yaml, as the nodes read it
+    params = setup.sim_params(load_sim_params())  # the packaged sim_bridge.yaml, as the nodes read it
     sim = Simulator(desc, replace(params, robot=cfg.robot_description,
                                   actuator=replace(params.actuator, torque_scale=spec.torque_scale)))
-    loop = ClosedLoop(sim, ctrl)
+    loop = ClosedLoop(sim, ctrl, velocity=setup.velocity)
     scenario = ScenarioHook(loop, spec.scenario, spec.gains)
     duration = spec.duration if spec.duration is not None else scenario.duration
     ticks = int(round(duration / ctrl.period))
@@ -259,7 +269,8 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     if bar is not None:
         bar.end(summary)
     summary.update(scenario=spec.scenario, name=spec.name, seed=spec.seed, torque_scale=spec.torque_scale,
-                   mass_error=spec.mass_error)
+                   mass_error=spec.mass_error, setup=spec.setup,
+                   integral_lambda=None if spec.mode == "none" else getattr(cfg.integral, f"lambda_{spec.mode}"))
     result = RunResult(spec, _finite_or_none(summary), 0.0)
     if record:
         hook.trim(loop.log.n)
@@ -369,11 +380,12 @@ def _rounded(value):
     return float(f"{value:.{SWEEP_DIGITS}g}") if isinstance(value, float) else value
 
 
-def sweep_outcome(spec: RunSpec) -> dict:
-    """One sweep run (no figure series, no MCAP) and whether it is a `success`."""
+def sweep_outcome(spec: RunSpec, keys=SWEEP_KEYS) -> dict:
+    """One sweep run (no figure series, no MCAP), its summary's `keys` and whether it is a `success`."""
     s = execute(spec, record=False, progress="lines").summary
     out = {"mode": spec.mode, "seed": spec.seed, "torque_scale": spec.torque_scale}
-    out.update({k: _rounded(s.get(k)) for k in SWEEP_KEYS})
+    out.update({k: _finite_or_none({kk: _rounded(vv) for kk, vv in s[k].items()} if isinstance(s.get(k), dict)
+                                   else _rounded(s.get(k))) for k in keys})
     out["success"] = success(s)
     return out
 
