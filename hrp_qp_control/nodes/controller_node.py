@@ -52,6 +52,9 @@ NODE_PARAMS = {
     "mass_error": NodeParam(0.10, "link-mass error of the controller's model (fraction, seeded)"),
     "seed": NodeParam(0, "seed of the link-mass error"),
     "diagnostics_period": NodeParam(0.1, "sim s between /diagnostics messages"),
+    "velocity": NodeParam("measured", "the controller's alpha: measured (the state's velocity) | finite_difference "
+                                      "(backward difference of the measured configuration over the time since the "
+                                      "previous state, as the paper)"),
     "derate_lambda": NodeParam(True, "realtime: lower lambda to what the measured delay tolerates"),
     "thread_priority": NodeParam(50, PRIORITY_HELP),
     **SAFETY_PARAMS,
@@ -73,6 +76,7 @@ class ControllerNode:
         from hrp_qp_control.core.controller_config import ControllerConfig
         from hrp_qp_control.core.model import build_controller_model
         from hrp_qp_control.core.robot import RobotDescription
+        from hrp_qp_control.core.velocity import velocity_source
         from hrp_qp_control.ros import reference_topics as rt
         from hrp_qp_control.ros import state_topics as st
 
@@ -86,6 +90,8 @@ class ControllerNode:
         self.desc = RobotDescription.load(cfg.robot_description)
         model = build_controller_model(self.desc, float(own["mass_error"]), int(own["seed"]))
         self.ctrl = WholeBodyController(self.desc, cfg, model)
+        self.velocity_name = own["velocity"]
+        self.velocity = velocity_source(self.velocity_name, model)  # a stamp that goes back restarts it
         self.period_ns = int(round(cfg.period * 1e9))
         self.diag_ns = int(round(float(own["diagnostics_period"]) * 1e9))
         self.derate = bool(own["derate_lambda"])
@@ -222,6 +228,7 @@ class ControllerNode:
         if self.last_stamp is not None and stamp == self.last_stamp and self._cmd_msgs is not None:
             self._publish(*self._cmd_msgs)
             return
+        state = self.velocity(state)
         if not self.started or (self.last_stamp is not None and stamp < self.last_stamp):
             if self.started:
                 self.log.warn(f"state stamp went back to {stamp / 1e9:.3f} s: holding the new state")
@@ -364,6 +371,7 @@ class ControllerNode:
         level, message = self.safety.level(level, cmd.qp_status, Status)
         values = {
             "integral_mode": ctrl.mode,
+            "velocity": self.velocity_name,
             "qp_status": cmd.qp_status,
             "qp_iterations": cmd.qp_iterations,
             "solve_time_ms": f"{cmd.solve_time_s * 1e3:.3f}",
