@@ -6,7 +6,7 @@ import pytest
 
 from hrp_qp_control.cli import build_parser
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.report.margin import (comparison_table, largest_stable, margin_result, margin_runs,
+from hrp_qp_control.report.margin import (combine, comparison_table, largest_stable, margin_result, margin_runs,
                                           margin_table, margin_verdict, rate_table)
 
 
@@ -80,3 +80,26 @@ def test_bad_arguments_are_one_line(capsys):
     assert "every lambda > 0" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         hrpqp(["margin", "--setups", "simscape"])
+
+
+def test_margins_per_set_up_combine_into_the_whole(tmp_path, capsys):
+    specs = margin_runs(["current", "table2"], ["decoupled", "passivity"], [10.0, 200.0], 2)
+    outcomes = [_outcome(s.setup, s.mode, s.integral_lambda, s.seed, s.integral_lambda < 100 or s.setup == "current")
+                for s in specs]
+    whole = margin_result(specs, outcomes)
+    parts = []
+    for u in ("current", "table2"):
+        sel = [i for i, s in enumerate(specs) if s.setup == u]
+        parts.append(margin_result([specs[i] for i in sel], [outcomes[i] for i in sel]))
+    assert combine(parts) == whole
+    files = []
+    for i, part in enumerate(parts):
+        files.append(tmp_path / f"{i}.json")
+        files[-1].write_text(json.dumps(part))
+    out = tmp_path / "all.json"
+    assert hrpqp(["margin", "--from", *map(str, files), "--json", str(out)]) == 0
+    assert json.loads(out.read_text()) == json.loads(json.dumps(whole))
+    assert "| table2 | 10 | 10 | 2 | 8 |" in capsys.readouterr().out
+    parts[1]["torque_scale"] = 1.0
+    with pytest.raises(ValueError, match="different settings"):
+        combine(parts)

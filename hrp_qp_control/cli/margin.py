@@ -36,6 +36,8 @@ def add_arguments(parser):
     parser.add_argument("--plot", metavar="FILE", help="write the success-rate plot (PNG) there")
     parser.add_argument("--duration", type=float, default=None,
                         help="cap every run at this many simulated seconds (default: the scenario's length)")
+    parser.add_argument("--from", dest="sources", nargs="+", metavar="JSON",
+                        help="run nothing: combine these margin JSON files (e.g. one per set-up) into one result")
 
 
 def run(args) -> int:
@@ -43,6 +45,13 @@ def run(args) -> int:
     from ..report.runs import make_executor
     from .sweep import scheduler_problem
 
+    if args.sources:
+        try:
+            margin = mg.combine([json.loads(Path(p).read_text()) for p in args.sources])
+        except (OSError, ValueError, KeyError) as e:
+            print(f"hrpqp margin: --from: {type(e).__name__}: {e}", file=sys.stderr)
+            return 2
+        return _write(args, margin)
     if args.seeds < 1 or any(lam <= 0 for lam in args.lambdas):
         print("hrpqp margin: --seeds must be at least 1 and every lambda > 0", file=sys.stderr)
         return 2
@@ -68,6 +77,12 @@ def run(args) -> int:
     except RuntimeError as e:  # a run's process failed; its traceback is on stderr above
         print(f"hrpqp margin: {e}", file=sys.stderr)
         return 1
+    return _write(args, margin)
+
+
+def _write(args, margin) -> int:
+    from ..report import margin as mg
+
     wrote = []
     if args.json:
         Path(args.json).write_text(json.dumps(margin, indent=2) + "\n")

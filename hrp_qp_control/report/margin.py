@@ -56,9 +56,26 @@ def _mean(values):
 
 
 def margin_result(specs, outcomes) -> dict:
-    setups = list(dict.fromkeys(s.setup for s in specs))
-    modes = list(dict.fromkeys(s.mode for s in specs))
-    lambdas = sorted({s.integral_lambda for s in specs})
+    meta = {"torque_scale": specs[0].torque_scale, "mass_error": specs[0].mass_error, "duration": specs[0].duration}
+    return _assemble(list(dict.fromkeys(s.setup for s in specs)), list(dict.fromkeys(s.mode for s in specs)),
+                     sorted({s.integral_lambda for s in specs}), sorted({s.seed for s in specs}), meta, outcomes)
+
+
+def combine(margins: list[dict]) -> dict:
+    """One result from several (e.g. one margin run per set-up), recomputed from their runs."""
+    def union(key):
+        return list(dict.fromkeys(v for m in margins for v in m[key]))
+
+    meta = {k: margins[0][k] for k in ("torque_scale", "mass_error", "duration")}
+    for m in margins[1:]:
+        if any(m[k] != v for k, v in meta.items()):
+            raise ValueError(f"margins of different settings cannot be combined: {meta} vs "
+                             f"{ {k: m[k] for k in meta} }")
+    return _assemble(union("setups"), union("modes"), sorted(union("lambdas")), sorted(union("seeds")), meta,
+                     [r for m in margins for r in m["runs"]])
+
+
+def _assemble(setups, modes, lambdas, seeds, meta, outcomes) -> dict:
     runs = sorted(outcomes, key=lambda r: (setups.index(r["setup"]), modes.index(r["mode"]),
                                            r["integral_lambda"], r["seed"]))
     rate, largest, at_largest = {}, {}, {}
@@ -67,8 +84,8 @@ def margin_result(specs, outcomes) -> dict:
         for m in modes:
             sel = {_key(lam): [r for r in runs if r["setup"] == u and r["mode"] == m and r["integral_lambda"] == lam]
                    for lam in lambdas}
-            rate[u][m] = {k: float(np.mean([r["success"] for r in v])) for k, v in sel.items()}
-            lam = largest[u][m] = largest_stable(rate[u][m])
+            rate[u][m] = {k: float(np.mean([r["success"] for r in v])) if v else None for k, v in sel.items()}
+            lam = largest[u][m] = largest_stable({k: v for k, v in rate[u][m].items() if v is not None})
             if lam is None:
                 at_largest[u][m] = None
                 continue
@@ -79,9 +96,7 @@ def margin_result(specs, outcomes) -> dict:
                 "normal_force_gap_mean_left_N": _mean((r["normal_force_gap_mean_N"] or {}).get("left") for r in chosen),
                 "normal_force_discrepancy_max_N": _mean(r["normal_force_discrepancy_max_N"] for r in chosen),
             }
-    return {"scenario": SWEEP_SCENARIO, "setups": setups, "modes": modes, "lambdas": lambdas,
-            "seeds": sorted({s.seed for s in specs}), "torque_scale": specs[0].torque_scale,
-            "mass_error": specs[0].mass_error, "duration": specs[0].duration,
+    return {"scenario": SWEEP_SCENARIO, "setups": setups, "modes": modes, "lambdas": lambdas, "seeds": seeds, **meta,
             "largest_stable_lambda": largest, "success_rate": rate, "at_largest_stable_lambda": at_largest,
             "runs": runs}
 
@@ -130,7 +145,8 @@ def rate_table(margin: dict) -> str:
     for u in margin["setups"]:
         for m in margin["modes"]:
             r = margin["success_rate"][u][m]
-            rows.append(f"| {u} | {m} | " + " | ".join(f"{100 * r[_key(lam)]:.0f}%" for lam in lams) + " |")
+            rows.append(f"| {u} | {m} | " + " | ".join("-" if r[_key(lam)] is None else f"{100 * r[_key(lam)]:.0f}%"
+                                                    for lam in lams) + " |")
     return "\n".join(rows)
 
 
@@ -166,7 +182,7 @@ def figure(margin: dict, path):
     for i, u in enumerate(margin["setups"]):
         for m in margin["modes"]:
             r = margin["success_rate"][u][m]
-            ax.plot(lams, [100 * r[_key(lam)] for lam in lams], linestyle=styles[i % 4], marker=markers[i % 4],
+            ax.plot(lams, [np.nan if r[_key(lam)] is None else 100 * r[_key(lam)] for lam in lams], linestyle=styles[i % 4], marker=markers[i % 4],
                     color=COLORS.get(m), label=f"{LABELS.get(m, m)}, {u}")
     ax.set_xscale("log")
     ax.set_xticks(lams, [f"{lam:g}" for lam in lams])
