@@ -216,3 +216,28 @@ def test_waypoints_pose_segments_share_the_chain():
     np.testing.assert_allclose(s.pos, [0, 0, 0.1], atol=1e-12)
     np.testing.assert_allclose(s.rot, R[0], atol=1e-12)
     np.testing.assert_allclose(traj.sample(5.0).rot, R[1], atol=1e-12)
+
+
+@pytest.mark.parametrize("h, vmax, amax", [(0.3, 0.5, 2.0), (0.02, 0.5, 2.0)])  # trapezoid, triangle
+@pytest.mark.parametrize("rel", [-5e-10, 0.0, 5e-10])
+def test_waypoint_segment_within_rounding_of_its_minimum_time_keeps_its_duration(h, vmax, amax, rel):
+    """Review: a segment whose duration is within 1e-9 (relative) of t_min was replanned at exactly
+    t_min, ended early and the next segment failed the continuity check ("segment starting at
+    40.500000036 does not follow one ending at 40.5"). It now ends where asked, reaches its goal
+    there at rest, and keeps the limits to that tolerance."""
+    from hrp_qp_control.core.trajectory import through_waypoints
+
+    t_min = LSPBProfile.min_duration(h, vmax, amax)
+    t0 = 40.5 - t_min * (1 + rel)  # the first segment ends near 40.5, as in the review's case
+    times = [t_min * (1 + rel), t_min * (1 + rel) + 1.0]
+    traj = through_waypoints(lambda a, b, d, ts: LSPB(a, b, d, vmax=vmax, amax=amax, t0=ts),
+                             [0.0], times, [[h], [0.0]], t0=t0)
+    first = traj.segments[0]
+    assert first.t_end == pytest.approx(t0 + times[0], rel=0, abs=1e-12)
+    end = first.sample(first.t_end)
+    assert end.pos[0] == pytest.approx(h, abs=1e-12) and end.vel[0] == pytest.approx(0.0, abs=1e-9)
+    p = first.profile
+    assert p.cruise_velocity <= vmax * (1 + 1e-9) and p.blend_acceleration <= amax * (1 + 2e-9)
+    ts = np.linspace(first.t_start, first.t_end, 2001)
+    pos = np.array([first.sample(t).pos[0] for t in ts])
+    assert np.all(np.diff(pos) >= -1e-15)  # monotone, no overshoot

@@ -93,8 +93,12 @@ class LSPBProfile:
             raise ValueError(
                 f"LSPB infeasible: moving {h:.4g} in {tf:.4g} s with {bounds} needs {more} {t_min:.4g} s"
             )
-        if tf <= t_min * (1 + _REL_TOL):
-            return cls.plan(h, None, vmax, amax)
+        if tf <= t_min * (1 + _REL_TOL) and math.isfinite(amax):
+            # Within rounding of the minimum: the time-optimal shape, but over exactly tf (the
+            # caller's segment must end where it asked; a replan at t_min ended up to 1e-9 of
+            # tf early and broke the next waypoint segment's continuity). Limits met to _REL_TOL.
+            v = vmax if math.isfinite(vmax) and h > vmax * vmax / amax else 2 * h / tf
+            return cls(h, tf, v, v * v / (v * tf - h))
         # Feasible cruise velocities: V in (h/tf, 2h/tf], V <= vmax, and a(V) = V^2/(V tf - h) <= amax,
         # a decreasing in V: the lowest V is the one that uses the full amax (Spong eq. for given a).
         v_hi = min(vmax, 2 * h / tf)
