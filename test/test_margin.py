@@ -48,9 +48,9 @@ def test_margin_result_rates_largest_and_comparison():
     assert margin_verdict(m, "current")[1] == "not shown: both stable over the whole grid"
     assert margin_verdict(m, "table2")[1] == "not shown: passivity has no stable lambda on the grid"
     m["largest_stable_lambda"]["table2"] = {"decoupled": 30.0, "passivity": 200.0}
-    assert margin_verdict(m, "table2") == ("decoupled 30, passivity >= 200 (table2, 2 seeds)", "agrees")
+    assert margin_verdict(m, "table2") == ("decoupled 30, passivity >= 200 (table2, 2 seeds)", "holds")
     m["largest_stable_lambda"]["table2"] = {"decoupled": 200.0, "passivity": 30.0}
-    assert margin_verdict(m, "table2")[1] == "disagrees"
+    assert margin_verdict(m, "table2")[1] == "does not hold"
 
 
 def test_help_lists_the_set_ups():

@@ -128,6 +128,15 @@ def test_report_has_the_runs_and_the_claims(quick_run):
     assert "| paper's claim | our numbers | verdict |" in text
     assert "Why our results may differ" in text
     assert "![fig9_left_normal_force.png](fig9_left_normal_force.png)" in text
+    assert "Set-up **current**: MuJoCo soft contact, 1 ms physics step, exact velocity." in text
+    assert "| Stability margin: the decoupled term's largest stable lambda" in text
+    # Fig. 5 (lifting feet mid-motion) rendered offscreen, or the one line that says why not
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    if settings["renders"] == "rendered":
+        assert (out / "fig5_lifting_feet_snapshots.png").stat().st_size > 0
+        assert "![fig5_lifting_feet_snapshots.png](fig5_lifting_feet_snapshots.png)" in text
+    else:
+        assert settings["renders"].startswith("Figs. 4-5 skipped, no GL back end loads") and settings["renders"] in text
 
 
 def test_mcap_writing_starts_no_dds(tmp_path):
@@ -168,16 +177,30 @@ def test_claim_verdicts_follow_the_numbers():
                   bowing("none", "b", 1.5), bowing("decoupled", "b", 0.1), bowing("passivity", "b", 0.05),
                   lifting("none", com_rms=0.006), lifting("decoupled", fell=True, gap=500.0, violations=3),
                   lifting("passivity")]
-    assert verdicts(paper_like) == ["holds"] * 7
+    assert verdicts(paper_like)[:7] == ["holds"] * 7
+    assert verdicts(paper_like)[7].startswith("not run: `hrpqp margin --json FILE`")  # no margin given
     # ID as good as the integral controllers, gains b no better, an integral run short of zero error
     contrary = [bowing("none", "a", 0.2), bowing("decoupled", "a", 0.1), bowing("passivity", "a", 0.8),
                 bowing("none", "b", 0.3), bowing("decoupled", "b", 0.1), bowing("passivity", "b", 0.05),
                 lifting("none", fell=True), lifting("decoupled", gap=40.0), lifting("passivity", violations=2)]
-    assert verdicts(contrary) == ["does not hold", "does not hold", "partly holds", "does not hold",
-                                  "does not hold", "does not hold", "not observed"]
+    assert verdicts(contrary)[:7] == ["does not hold", "does not hold", "partly holds", "does not hold",
+                                      "does not hold", "does not hold", "not observed"]
     # a fall without the force discrepancy is half the claim
     assert verdicts([lifting("decoupled", fell=True, gap=40.0), lifting("passivity")])[3] == "partly holds"
     assert verdicts([lifting("passivity")])[:3] == ["not run"] * 3
+
+
+def test_margin_row_reads_the_margin_of_the_set_up_run():
+    from hrp_qp_control.report.report_md import margin_claim
+
+    margin = {"setups": ["current", "table2"], "modes": ["decoupled", "passivity"], "lambdas": [10.0, 30.0, 200.0],
+              "seeds": [0, 1, 2], "largest_stable_lambda": {"current": {"decoupled": 200.0, "passivity": 200.0},
+                                                           "table2": {"decoupled": 10.0, "passivity": 200.0}}}
+    _, ours, verdict = margin_claim(margin, "table2")
+    assert verdict == "holds"
+    assert ours.startswith("decoupled 10, passivity >= 200 (table2, 3 seeds); other set-ups: current: decoupled 200")
+    assert margin_claim(margin, "current")[2] == "not shown: both stable over the whole grid"
+    assert margin_claim(margin, "table2_fd")[2] == "not run for set-up table2_fd (the margin file has current, table2)"
 
 
 def test_sweep_failures_name_their_reason():

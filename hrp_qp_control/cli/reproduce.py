@@ -32,8 +32,19 @@ SCENARIO_KEYS = {
 }
 
 
+DEFAULT_SETUP = "current"
+
+
 def add_arguments(parser):
+    from ..setups import SETUPS
+
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
+    parser.add_argument("--setup", choices=list(SETUPS), default=DEFAULT_SETUP,
+                        help=f"simulation set-up (default {DEFAULT_SETUP}): "
+                             + "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values()))
+    parser.add_argument("--margin", metavar="JSON",
+                        help="an `hrpqp margin --json` file: its largest stable lambdas for this set-up make "
+                             "the claims table's margin row (without it the row says how to get one)")
     parser.add_argument("--quick", action="store_true", help="lifting_feet only (three runs)")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
     parser.add_argument("--duration", type=float, default=None,
@@ -61,16 +72,26 @@ def final_table(summaries) -> str:
 def run(args) -> int:
     from functools import partial
 
-    from ..report import figures, report_md
+    from ..report import figures, renders, report_md
     from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs
+    from ..setups import SETUPS
 
+    margin = None
+    if args.margin:
+        try:
+            margin = json.loads(Path(args.margin).read_text())
+            margin["largest_stable_lambda"]  # noqa: B018 - the key the claim reads
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"hrpqp reproduce: --margin {args.margin}: not a margin JSON ({type(e).__name__}: {e})",
+                  file=sys.stderr)
+            return 2
     out = Path(args.out) if args.out else default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
-    specs = paper_runs(quick=args.quick, duration=args.duration)
+    specs = paper_runs(quick=args.quick, duration=args.duration, setup=args.setup)
     executor = LocalExecutor(args.jobs)
     progress = "bar" if executor.jobs == 1 and sys.stderr.isatty() else "lines"
-    print(f"hrpqp reproduce: {len(specs)} runs on {min(executor.jobs, len(specs))} worker(s) into {out}",
-          file=sys.stderr)
+    print(f"hrpqp reproduce: {len(specs)} runs, set-up {args.setup} ({SETUPS[args.setup].summary}), on "
+          f"{min(executor.jobs, len(specs))} worker(s) into {out}", file=sys.stderr)
 
     def done(r):
         s = r.summary
@@ -86,10 +107,17 @@ def run(args) -> int:
     for r in results:
         r.summary["mcap"] = {"file": Path(r.mcap).name, "messages": r.mcap_counts}
     summaries = [r.summary for r in results]
-    settings = {"quick": bool(args.quick), "duration": args.duration, "torque_scale": TORQUE_SCALE,
-                "mass_error": MASS_ERROR, "seed": SEED}
-    (out / "summary.json").write_text(json.dumps({"settings": settings, "runs": summaries}, indent=2) + "\n")
     figures.paper_figures(results, out)
+    _, render_note = renders.robot_snapshots(results, out)
+    if render_note:
+        print(f"hrpqp reproduce: {render_note}", file=sys.stderr)
+    settings = {"quick": bool(args.quick), "duration": args.duration, "torque_scale": TORQUE_SCALE,
+                "mass_error": MASS_ERROR, "seed": SEED, "setup": args.setup, "setup_summary": SETUPS[args.setup].summary,
+                "renders": render_note or "rendered", "margin_file": args.margin}
+    body = {"settings": settings, "runs": summaries}
+    if margin is not None:
+        body["margin"] = {k: margin[k] for k in ("setups", "modes", "lambdas", "seeds", "largest_stable_lambda")}
+    (out / "summary.json").write_text(json.dumps(body, indent=2) + "\n")
     report = report_md.write_report(out, quick=args.quick)
     print(final_table(summaries))
     print(f"report: {report}")

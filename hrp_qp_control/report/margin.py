@@ -165,10 +165,10 @@ def margin_verdict(margin: dict, setup: str) -> tuple[str, str]:
     if pas is None:
         return ours, "not shown: passivity has no stable lambda on the grid"
     if dec is None or dec <= 0.5 * pas:
-        return ours, "agrees"
+        return ours, "holds"
     if dec == top and pas == top:
         return ours, "not shown: both stable over the whole grid"
-    return ours, "disagrees" if dec >= pas else "partly: below, but not by half"
+    return ours, "does not hold" if dec >= pas else "partly holds: below, but not by half"
 
 
 def figure(margin: dict, path):

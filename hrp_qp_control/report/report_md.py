@@ -64,8 +64,28 @@ def _verdict(n_ok: int, n: int) -> str:
     return "holds" if n_ok == n else ("partly holds" if n_ok else "does not hold")
 
 
-def claims(summaries: list[dict]) -> list[tuple[str, str, str]]:
-    """(paper's claim, our numbers, verdict) for each claim of section IV."""
+MARGIN_CLAIM = ("Stability margin: the decoupled term's largest stable lambda is well below the passivity "
+                "term's (paper: 30 vs 200, each the largest found stable; we require at most half), "
+                "lifting feet over mass seeds (`hrpqp margin`)")
+
+
+def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
+    from .margin import margin_verdict
+
+    if margin is None:
+        return MARGIN_CLAIM, "-", "not run: `hrpqp margin --json FILE`, then `hrpqp reproduce --margin FILE`"
+    if setup not in margin["largest_stable_lambda"]:
+        return MARGIN_CLAIM, "-", f"not run for set-up {setup} (the margin file has {', '.join(margin['setups'])})"
+    ours, verdict = margin_verdict(margin, setup)
+    others = [f"{u}: " + ", ".join(f"{m} {'< ' + format(min(margin['lambdas']), 'g') if v is None else format(v, 'g')}"
+                                   for m, v in margin["largest_stable_lambda"][u].items())
+              for u in margin["setups"] if u != setup]
+    return MARGIN_CLAIM, ours + ("; other set-ups: " + "; ".join(others) if others else ""), verdict
+
+
+def claims(summaries: list[dict], margin: dict | None = None, setup: str = "current") -> list[tuple[str, str, str]]:
+    """(paper's claim, our numbers, verdict) for each claim of section IV; the margin claim from an
+    `hrpqp margin` result (`margin`, for `setup`) when given."""
     out = []
 
     # IV-B: inverse dynamics keeps a steady-state chest error; higher gains reduce it.
@@ -146,12 +166,13 @@ def claims(summaries: list[dict]) -> list[tuple[str, str, str]]:
     out.append(("Decoupled: the torque it adds outside the QP can exceed the torque limits",
                 ", ".join(f"{s['name']}: {s['torque_limit_violations']} ticks" for s in decoupled) or "-",
                 "not run" if not decoupled else ("holds" if over else "not observed")))
+    out.append(margin_claim(margin, setup))
     return out
 
 
-def claims_table(summaries) -> str:
+def claims_table(summaries, margin: dict | None = None, setup: str = "current") -> str:
     rows = ["| paper's claim | our numbers | verdict |", "|---|---|---|"]
-    rows += [f"| {c} | {n} | **{v}** |" for c, n, v in claims(summaries)]
+    rows += [f"| {c} | {n} | **{v}** |" for c, n, v in claims(summaries, margin, setup)]
     return "\n".join(rows)
 
 
@@ -222,9 +243,13 @@ DIFFERENCES = """## Why our results may differ from the paper's
   the paper: hand, CoM and foot targets, move durations and phase lengths are our choices (see
   `config/scenarios/lifting_feet.yaml`). Both scenarios start in the half-sitting keyframe
   instead of from all joints at 0 deg.
-- **Contact.** MuJoCo's soft contact (one contact per sole corner, Table II's stiffness, damping
-  raised to critical at 1 ms steps, a single friction coefficient 0.4) stands in for the
-  Simscape Contact Forces Library's penalty spheres with stick-slip friction (0.4 / 0.3).
+- **Contact.** Set-up `current`: MuJoCo's soft contact (one contact per sole corner, Table II's
+  stiffness asked but 50-90x stiffer as measured, damping raised to critical, a single friction
+  coefficient 0.4). Set-ups `table2`, `table2_fd`: Table II's spring-damper and stick-slip friction
+  (0.4 / 0.3, 1 mm/s) per sole vertex, applied by us at a 0.5 ms physics step, in place of the
+  Simscape Contact Forces Library's penalty spheres (its exact friction curve is our guess).
+- **Velocity.** `current` and `table2` give the controller the simulator's exact velocity;
+  `table2_fd` differences the measured configuration, as the paper does.
 - **Actuators and solver.** Table I friction as implicit velocity-dependent damping in MuJoCo's
   discrete integrator at a fixed 1 ms step, versus Simscape with ode15s (variable step). The
   QP is proxsuite, not quadprog.
@@ -250,12 +275,14 @@ def write_report(out_dir, quick: bool = False) -> Path:
     runs = summary["runs"]
     settings = summary["settings"]
     figures = sorted(p.name for p in out_dir.glob("fig*.png"))
+    setup = settings.get("setup", "current")
     parts = [
         "# Reproduction of Cisneros et al., IROS 2018, section IV",
         "",
+        f"Set-up **{setup}**: {settings.get('setup_summary', 'MuJoCo soft contact, 1 ms physics step, exact velocity')}. "
         f"Disturbances (every run): simulated torque scale {settings['torque_scale']:g}, Table I joint "
         f"friction, controller model with +-{100 * settings['mass_error']:g} % link masses (seed "
-        f"{settings['seed']}); lockstep, physics 1 ms, controller 5 ms."
+        f"{settings['seed']}); lockstep, controller 5 ms."
         + (" Quick variant: lifting_feet only." if quick or settings.get("quick") else "")
         + (f" Runs capped at {settings['duration']:g} s simulated." if settings.get("duration") else ""),
         "",
@@ -271,11 +298,12 @@ def write_report(out_dir, quick: bool = False) -> Path:
         "",
         "## The paper's claims",
         "",
-        claims_table(runs),
+        claims_table(runs, summary.get("margin"), setup),
         "",
         "## Figures",
         "",
         *[f"![{name}]({name})" for name in figures],
+        *([f"{settings['renders']}."] if settings.get("renders", "rendered") != "rendered" else []),
         "",
         "Every run also has an MCAP file (`<run>.mcap`) with the topics the nodes would publish "
         "(open it in Foxglove or PlotJuggler, or `ros2 bag play <run>.mcap`).",

@@ -71,11 +71,11 @@ class RunSpec:
         return "_".join(parts)
 
 
-def paper_runs(quick: bool = False, duration: float | None = None) -> list[RunSpec]:
+def paper_runs(quick: bool = False, duration: float | None = None, setup: str = "current") -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration) for g in GAIN_SETS for m in MODES]
-    return bowing + [RunSpec("lifting_feet", m, duration=duration) for m in MODES]
+    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration, setup=setup) for g in GAIN_SETS for m in MODES]
+    return bowing + [RunSpec("lifting_feet", m, duration=duration, setup=setup) for m in MODES]
 
 
 @dataclass
@@ -206,6 +206,7 @@ def _trace(loop, recorder, desc) -> dict:
 
     out = {
         "t": log.t.copy(),
+        "q": log.q.copy(),  # the true configurations, for the renders of Figs. 4-5
         "chest_pitch_desired_deg": pitch(recorder.desired_rot("chest")),
         "chest_pitch_deg": pitch(actual["chest"][1]),
         "com_desired": recorder.desired_pos("com"),
