@@ -1,10 +1,11 @@
-# The README's commands: `make demo` (main job) and `make test` (whole test suite).
+# The README's commands: `make demo` (main job) and `make test` (whole test suite);
+# `make test-fast` (unit tier) and `make lint` (ruff, mypy) for quick checks while changing code.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench bench-peers clean
+.PHONY: venv demo test test-fast lint bench bench-peers clean
 
 venv: $(STAMP)
 
@@ -12,7 +13,7 @@ venv: $(STAMP)
 $(STAMP): setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,lint]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -20,6 +21,15 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest test
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest test -m unit -q
+
+# Checks only: the formatter's changes are applied by `ruff format` run by hand.
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	$(BIN)/hrpqp bench

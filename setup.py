@@ -1,8 +1,13 @@
+import re
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 PACKAGE = "hrp_qp_control"
+# The one version string is package.xml's (ROS reads it there); hrp_qp_control.__version__ reads
+# the installed metadata this sets.
+VERSION = re.search(r"<version>([^<]+)</version>", (Path(__file__).parent / "package.xml").read_text()).group(1)
 
 
 def tree(folder, pattern="*"):
@@ -11,7 +16,7 @@ def tree(folder, pattern="*"):
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=VERSION,
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -45,6 +50,7 @@ setup(
             "dask[distributed]>=2024.1",
         ],
         "cluster": ["dask[distributed]>=2024.1"],
+        "lint": ["ruff==0.17.*", "mypy==2.4.*"],
     },
     zip_safe=True,
     maintainer="hrp_qp_control maintainers",

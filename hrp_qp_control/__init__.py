@@ -1,3 +1,5 @@
 """Whole-body QP torque control with integral gains (Cisneros et al., IROS 2018)."""
 
-__version__ = "0.1.0"
+from importlib.metadata import version as _version
+
+__version__ = _version(__name__)  # package.xml's, through setup.py

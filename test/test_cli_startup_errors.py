@@ -16,6 +16,8 @@ from hrp_qp_control.ros.launch_support import child_env
 
 from helper_nodes import HRPQP
 
+pytestmark = pytest.mark.integration
+
 NO_RCLPY = "HRP_ROS_BACKEND=rclpy but rclpy cannot be imported (hidden by the test)"
 
 

@@ -14,6 +14,8 @@ from hrp_qp_control.ros.launch_support import child_env
 
 from helper_nodes import HRPQP, helper_process, serve
 
+pytestmark = pytest.mark.integration
+
 HERE = Path(__file__).resolve()
 
 

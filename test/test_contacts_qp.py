@@ -14,8 +14,6 @@ from hrp_qp_control.core.constraints import GENERATORS_PER_VERTEX, pyramid_wrenc
 from hrp_qp_control.core.controller import WholeBodyController
 from hrp_qp_control.core.controller_config import ControllerConfig
 from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 
@@ -50,11 +48,6 @@ def test_pyramid_edges_lie_on_the_cone():
     mu = 0.3
     f = vertex_forces(np.eye(GENERATORS_PER_VERTEX).ravel()[: GENERATORS_PER_VERTEX * GENERATORS_PER_VERTEX], mu)
     np.testing.assert_allclose(np.linalg.norm(f[:, :2], axis=1), mu * f[:, 2], rtol=1e-12)
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

@@ -2,16 +2,8 @@
 its first states are hours old by its ROS time, none is ever fresh; it says why, in the log, and
 commands nothing (in process, DDS backend)."""
 
-import pytest
 
-from reliability_harness import InProcess, Loop
-
-
-@pytest.fixture(scope="module")
-def harness():
-    h = InProcess()  # no use_sim_time: ROS time is the wall clock
-    yield h
-    h.close()
+from reliability_harness import Loop
 
 
 def test_a_clock_mismatch_is_named(harness, capfd):

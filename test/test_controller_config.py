@@ -98,3 +98,21 @@ def test_flat_dotted_ros_names_are_accepted(raw):
     flat = dict(leaves(params))
     assert "integral.passivity.lambda" in flat and "tasks.com.mask" in flat
     assert ControllerConfig.from_dict(flat) == ControllerConfig.from_dict(params)
+
+
+def test_each_controller_keeps_its_own_copy_of_the_config(desc):
+    cfg = ControllerConfig.load()
+    pristine = copy.deepcopy(cfg)
+    a = WholeBodyController(desc, cfg)
+    a.set_integral_lambda(50.0, "passivity")
+    a.set_mode("decoupled")
+    a.set_integral_lambda(7.0)
+    a.set_task_weight("com", 1.0)
+    a.set_task_gains("com", 1.0, 2.0)
+    b = WholeBodyController(desc, cfg)
+    assert cfg == pristine
+    assert a.integral.settings.lambda_passivity == 50.0 and a.integral.settings.lambda_decoupled == 7.0
+    assert b.integral.settings.lambda_passivity == pristine.integral.lambda_passivity == 200.0
+    assert b.integral.settings.lambda_decoupled == 30.0 and b.mode == "passivity"
+    com = b.tasks["com"]
+    assert com.weight == 1000.0 and (com.kp, com.kv) != (1.0, 2.0)

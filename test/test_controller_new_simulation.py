@@ -4,18 +4,13 @@ command): what was pending from the old timeline goes at the new one's first sta
 manager sends for the new timeline after that state (even before the timer steps it) is kept, and
 the controller resets onto the new state."""
 
-import pytest
 
 from hrp_qp_control.ros import state_topics as st
 
-from reliability_harness import InProcess, Loop
+from reliability_harness import Loop
 
 
-@pytest.fixture(scope="module")
-def harness():
-    h = InProcess("-p", "use_sim_time:=true")
-    yield h
-    h.close()
+HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (conftest.py)
 
 
 def test_a_new_simulation_drops_the_old_timelines_pending_items_only(harness):

@@ -6,13 +6,7 @@ import pinocchio as pin
 import pytest
 
 from hrp_qp_control.core.dynamics import RobotDynamics
-from hrp_qp_control.core.robot import RobotDescription
 from hrp_qp_control.core.state import mujoco_to_pinocchio
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,8 @@ from hrp_qp_control.ros import state_topics as st
 
 from reliability_harness import InProcess, Loop, callbacks
 
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
 CASES = 700  # per fuzzing test (7 of them, 1-2 messages per case)
 FUZZ = settings(max_examples=CASES, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])

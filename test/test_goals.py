@@ -21,14 +21,8 @@ from hrp_qp_control.core.goals import (
     polygon_depth,
     sole_vertex_offsets,
 )
-from hrp_qp_control.core.robot import RobotDescription
 
 UP = (0.0, 0.0, 0.0, 1.0)
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,7 @@ import pytest
 
 from hrp_qp_control.core.controller import WholeBodyController
 from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.robot import RobotDescription
 from hrp_qp_control.core.state import RobotState, mujoco_to_pinocchio
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

@@ -8,18 +8,12 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.core.robot import RobotDescription
 
 from launch_fixtures import Bringup
 
 pytestmark = pytest.mark.integration
 START_TIMEOUT = 90.0  # wall s for the processes to import, discover each other and run the first tick
 COM_TOLERANCE = 0.01
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

@@ -5,16 +5,8 @@ diagnostics and keeps answering every state without an exception."""
 
 import mujoco
 import numpy as np
-import pytest
 
-from reliability_harness import InProcess, Loop
-
-
-@pytest.fixture(scope="module")
-def harness():
-    h = InProcess()
-    yield h
-    h.close()
+from reliability_harness import Loop
 
 
 def test_fall_switches_to_the_safe_command_and_says_it_once(harness, capfd):

@@ -6,16 +6,10 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.robot import RobotDescription
 from hrp_qp_control.core.safety import FallLatch, SafeHold, StateWatch
 from hrp_qp_control.ros import validation as v
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 def test_safe_hold_starts_at_the_last_command_and_is_torque_limited():

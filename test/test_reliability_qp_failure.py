@@ -4,19 +4,11 @@ until the QP solves again; counted in the diagnostics, said once, never an excep
 stays up."""
 
 import numpy as np
-import pytest
 
-from reliability_harness import InProcess, Loop
+from reliability_harness import Loop
 
 HOLD = 5
 FAILING = 12  # ticks of solver failure: HOLD held, then the safe command
-
-
-@pytest.fixture(scope="module")
-def harness():
-    h = InProcess()
-    yield h
-    h.close()
 
 
 def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, capfd):
@@ -42,7 +34,7 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
         tau = loop.tick()
         held.append((tau, node.last_cmd, s))
     failing["on"] = False
-    after = loop.run(1.0)
+    loop.run(1.0)
 
     cmds = [c for _, c, _ in held]
     assert [c.safe for c in cmds] == [False] * HOLD + [True] * (FAILING - HOLD)

@@ -5,21 +5,16 @@ past stale_periods the node publishes the safe command and ERROR diagnostics, sa
 hands back to the QP without a torque jump when states flow again; the robot stays up."""
 
 import numpy as np
-import pytest
 
 from hrp_qp_control.ros import state_topics as st
 
-from reliability_harness import InProcess, Loop, callbacks
+from reliability_harness import Loop
 
 PERIOD_NS = 5_000_000
 OUTAGE = 30  # control periods without a state (150 ms)
 
 
-@pytest.fixture(scope="module")
-def harness():
-    h = InProcess("-p", "use_sim_time:=true")
-    yield h
-    h.close()
+HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (conftest.py)
 
 
 def test_stale_state_in_realtime_gets_the_safe_command_then_a_bumpless_resume(harness, capfd):

@@ -15,6 +15,8 @@ from hrp_qp_control.cli.reproduce import SCENARIO_KEYS, SUMMARY_KEYS
 from hrp_qp_control.ros import mcap_log
 from hrp_qp_control.ros.mcap_log import DIAGNOSTICS_PERIOD_S, McapLog, new
 
+pytestmark = pytest.mark.slow
+
 # Long enough for the left foot to lift (phase 4 starts at 6.5 s), so every metric has data.
 DURATION = 7.5
 MODES = ("none", "decoupled", "passivity")

@@ -18,6 +18,8 @@ import pytest
 
 from hrp_qp_control.ros.launch_support import child_env, stop_process
 
+pytestmark = pytest.mark.integration
+
 HERE = Path(__file__).resolve()
 N_MESSAGES = 200
 TICK_NS = 10_000_000

@@ -14,6 +14,8 @@ from hrp_qp_control.ros.launch_support import child_env, stop_process, wait_for
 
 from helper_nodes import HRPQP, helper_process, serve
 
+pytestmark = pytest.mark.integration
+
 HERE = Path(__file__).resolve()
 NAMES = ["waist_y", "knee_p", "ankle_r"]
 

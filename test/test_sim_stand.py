@@ -6,17 +6,11 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.core.model import build_controller_model, joint_map, link_masses
-from hrp_qp_control.core.robot import RobotDescription
 from sim_bridge.params import load_sim_params
 from sim_bridge.pd_hold import JointPDHold
 from sim_bridge.simulator import Simulator
 
 CONTROL_STEPS = 5  # 5 ms control period over 1 ms physics
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 def standing(desc, seed=0):

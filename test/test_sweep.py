@@ -9,6 +9,8 @@ import pytest
 from hrp_qp_control.cli import main as hrpqp
 from hrp_qp_control.report.runs import RUN_ENV, isolated, success
 
+pytestmark = pytest.mark.slow
+
 # Tiny: two modes x one torque scale x two seeds, 2 s each (into the hands-up move).
 ARGS = ["sweep", "--seeds", "2", "--torque-scales", "0.9", "--modes", "decoupled", "passivity", "--duration", "2.0"]
 

@@ -22,18 +22,13 @@ from hrp_qp_control.core.goals import (
     polygon_depth,
 )
 from hrp_qp_control.core.reference import Constant, Sample
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
+from hrp_qp_control.core.robot import ConfigError
 from hrp_qp_control.core.scenario import Scenario, keyframe_posture
 from hrp_qp_control.core.state import rotation_to_quaternion
 from hrp_qp_control.core.task_manager import TaskManager, TaskManagerParams, measure
 from hrp_qp_control.resources import config_path
 
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")

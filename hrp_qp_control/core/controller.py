@@ -20,6 +20,7 @@ QP is failing.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -78,7 +79,8 @@ class Command:
 
 class WholeBodyController:
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
-        cfg = config if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
+        # Its own copy: setters (gains, weights) must not reach the caller's config or other controllers.
+        cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
         self.desc, self.config = desc, cfg
         self.period = cfg.period
         model = model if model is not None else pin.buildModelFromMJCF(str(desc.model_path))
