@@ -10,9 +10,8 @@ import sys
 import pytest
 
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.cli.launch import MODULES
 from hrp_qp_control.cli.sweep import CONNECT_TIMEOUT
-from hrp_qp_control.ros.launch_support import child_env
+from hrp_qp_control.ros.launch_support import MODULES, child_env
 
 from helper_nodes import HRPQP
 

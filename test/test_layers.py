@@ -41,3 +41,26 @@ def test_core_simulator_and_mcap_writer_load_no_middleware():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def _package_imports(path: Path):
+    """Absolute names of the hrp_qp_control modules `path` imports (relative imports resolved)."""
+    package = path.relative_to(REPO).with_suffix("").parts[:-1]
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else ()
+            yield ".".join((*base, node.module or ""))
+
+
+def test_nothing_below_the_command_line_imports_it():
+    offenders = []
+    for package in ("hrp_qp_control", "sim_bridge"):
+        for path in (REPO / package).rglob("*.py"):
+            if (REPO / "hrp_qp_control" / "cli") in path.parents:
+                continue
+            bad = [m for m in _package_imports(path) if m.startswith("hrp_qp_control.cli")]
+            if bad:
+                offenders.append(f"{path.relative_to(REPO)}: {bad}")
+    assert not offenders, offenders

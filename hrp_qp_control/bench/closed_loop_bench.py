@@ -74,8 +74,7 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None) -> dict:
 
     {"rtf", "roundtrip_median_us", "roundtrip_p99_us", "fell", ...}, or {"rtf": None, "reason"}
     when the run or its account failed."""
-    from ..cli.launch import node_commands
-    from ..ros.launch_support import child_env, stop_process
+    from ..ros.launch_support import child_env, node_commands, stop_process
 
     commands = node_commands(scenario=SCENARIO, integral_mode="passivity",
                              extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]})

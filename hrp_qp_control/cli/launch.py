@@ -15,34 +15,7 @@ import subprocess
 import sys
 import threading
 
-MODULES = {
-    "sim_bridge": "sim_bridge.bridge_node",
-    "controller": "hrp_qp_control.nodes.controller_node",
-    "task_manager": "hrp_qp_control.nodes.task_manager_node",
-}
-
-
-def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
-                  gain_set: str = "", extra: dict[str, list[str]] | None = None,
-                  python: str = sys.executable) -> dict[str, list[str]]:
-    """Command line of each node (name -> argv), as bringup.launch.py configures them.
-
-    `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
-    """
-    from ..resources import config_path
-
-    mode = "realtime" if realtime else "lockstep"
-    params = {
-        "sim_bridge": ["-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"],
-        "controller": ["-p", f"mode:={mode}", "-p", f"integral.mode:={integral_mode}"],
-        "task_manager": ["-p", f"scenario:={scenario}", "-p", f"gain_set:={gain_set}"],
-    }
-    files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
-    out = {}
-    for name, module in MODULES.items():
-        out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
-                     "-p", "use_sim_time:=true", *params[name], *(extra or {}).get(name, [])]
-    return out
+from ..ros.launch_support import node_commands
 
 
 def stop_with_parent() -> None:

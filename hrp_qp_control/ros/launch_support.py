@@ -6,7 +6,10 @@ No rclpy or cyclonedds import here: launchers and tests use it before any middle
 from __future__ import annotations
 
 import os
+import sys
 import time
+
+from ..resources import config_path
 
 # What rmw_cyclonedds_cpp prepends to CYCLONEDDS_URI for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST:
 # no multicast, localhost as the only peer, participant indices probed up to 32.
@@ -116,3 +119,31 @@ def stop_process(proc, timeout: float = 10.0) -> int:
             proc.kill()
             proc.wait()
     return proc.returncode
+
+
+MODULES = {
+    "sim_bridge": "sim_bridge.bridge_node",
+    "controller": "hrp_qp_control.nodes.controller_node",
+    "task_manager": "hrp_qp_control.nodes.task_manager_node",
+}
+
+
+def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
+                  gain_set: str = "", extra: dict[str, list[str]] | None = None,
+                  python: str = sys.executable) -> dict[str, list[str]]:
+    """Command line of each node (name -> argv), as bringup.launch.py configures them.
+
+    `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
+    """
+    mode = "realtime" if realtime else "lockstep"
+    params = {
+        "sim_bridge": ["-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"],
+        "controller": ["-p", f"mode:={mode}", "-p", f"integral.mode:={integral_mode}"],
+        "task_manager": ["-p", f"scenario:={scenario}", "-p", f"gain_set:={gain_set}"],
+    }
+    files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
+    out = {}
+    for name, module in MODULES.items():
+        out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
+                     "-p", "use_sim_time:=true", *params[name], *(extra or {}).get(name, [])]
+    return out
