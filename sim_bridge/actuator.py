@@ -1,4 +1,4 @@
-"""Joint actuator model of the paper's simulation (section IV-A, DESIGN.md section 6).
+"""Joint actuator model of the paper's simulation (section IV-A, docs/architecture.md section 6).
 
 Per joint, with gear ratio N and commanded joint torque tau_c:
 

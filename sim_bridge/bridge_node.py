@@ -1,4 +1,4 @@
-"""`sim_bridge` node: the MuJoCo simulator core on the topics of the contract (DESIGN.md section 3).
+"""`sim_bridge` node: the MuJoCo simulator core on the topics of the contract (docs/architecture.md section 3).
 
 Every control period it publishes /joint_states, /floating_base/odom, /foot_wrenches/<sole> and
 /clock, all stamped with the sim time of the state, and it applies /joint_commands (efforts by

@@ -1,4 +1,4 @@
-"""Actuator model (DESIGN.md section 6): torque scale, saturation, Table I friction, off switches.
+"""Actuator model (docs/architecture.md section 6): torque scale, saturation, Table I friction, off switches.
 
 Formula tests check Simscape's curve point by point; the pinned-base simulations check that the
 simulator's implicit friction integration reaches the torques and velocities the formula predicts.

@@ -72,3 +72,10 @@ def test_the_tiny_runs_control_the_robot(report):
     assert not report["closed_loop"]["inprocess"]["fell"]
     nodes = report["closed_loop"]["nodes"]
     assert not nodes["fell"] and nodes["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}
+
+
+def test_the_goal_flood_loses_nothing_and_stops_cleanly(report):
+    flood = report["closed_loop"]["goal_flood"]
+    assert flood["goals"] == 500 and flood["alive"]
+    assert flood["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}
+    assert flood["during"]["diagnostics"] > 0 and flood["before"]["diagnostics"] > 0

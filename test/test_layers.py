@@ -1,4 +1,4 @@
-"""The layering of DESIGN.md section 2: only hrp_qp_control/ros imports a middleware, and the core,
+"""The layering of docs/architecture.md section 2: only hrp_qp_control/ros imports a middleware, and the core,
 the simulator and the MCAP writer load none."""
 
 import ast

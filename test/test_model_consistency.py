@@ -1,7 +1,7 @@
 """MuJoCo (the simulator) and pinocchio (the controller's model) describe the same robot.
 
-At random configurations and velocities, after the free-joint state conversion of DESIGN.md
-section 5: mass matrix, bias forces, centre of mass and sole-site Jacobians agree.
+At random configurations and velocities, after the free-joint state conversion of
+docs/architecture.md section 5: mass matrix, bias forces, centre of mass and sole-site Jacobians agree.
 """
 
 import mujoco

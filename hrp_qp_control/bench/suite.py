@@ -24,6 +24,7 @@ from ..core.integral import MODES
 from ..resources import model_path
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
+from .goal_flood import goal_flood
 from .ours import Bench
 from .peers.runner import PEERS, PeerSeries
 
@@ -38,6 +39,7 @@ class BenchSettings:
     closed_loop_s: float | None = None  # simulated seconds of lifting_feet (None: the whole scenario)
     nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes
     roundtrip_samples: int = 2000
+    flood_goals: int = 10_000  # CoM goals of the goal flood (realtime, over DDS)
     repo_root: str = "."
 
 
@@ -155,6 +157,8 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
         nodes = nodes_lockstep(settings.nodes_s)
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
+        progress(f"goal flood ({settings.flood_goals} CoM goals, realtime)")
+        flood = goal_flood(settings.flood_goals)
 
     ours = dict(modes[HEADLINE_MODE], mode=HEADLINE_MODE)
     tsid, placo = peers["tsid"], peers["placo"]
@@ -186,6 +190,7 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
             "inprocess": inprocess,
             "nodes": nodes,
             "middleware_roundtrip": roundtrip,
+            "goal_flood": flood,
         },
         "settings": {"steps": settings.steps, "repeats": settings.repeats},
     }
@@ -274,4 +279,12 @@ def format_table(r: dict) -> str:
     rt = cl["middleware_roundtrip"]
     lines.append(f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
                  f"[{rt['source']}, {rt['backend']}]")
+    fl = cl["goal_flood"]
+    if fl["goals_per_s"] is None:
+        lines.append(f"goal flood: not measured ({fl['reason']})")
+    else:
+        lines.append(f"goal flood (realtime, {fl['goals']} CoM goals, none lost): {fl['goals_per_s']:.0f} goals/s; "
+                     f"200 Hz loop skipped {fl['during']['skipped_ticks']} ticks, max cycle "
+                     f"{fl['during']['max_cycle_ms']:.2f} ms (before: {fl['before']['skipped_ticks']}, "
+                     f"{fl['before']['max_cycle_ms']:.2f} ms)")
     return "\n".join(lines)

@@ -14,7 +14,8 @@ import sys
 from .json_output import write_json
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50}
+TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50,
+        "flood_goals": 500}
 
 
 def add_arguments(parser):

@@ -1,4 +1,4 @@
-"""The robot-state messages of the topic contract (DESIGN.md section 3), to and from numpy.
+"""The robot-state messages of the topic contract (docs/architecture.md section 3), to and from numpy.
 
 sim_bridge -> controller, task_manager:
   /joint_states           sensor_msgs/JointState   name, position, velocity, effort (applied torque)
