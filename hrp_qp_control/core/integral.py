@@ -110,9 +110,9 @@ class IntegralTerm:
             return Ls
         np.subtract(self.alpha_r, dyn.v, out=self.s)
         self._apply_gain(dyn, self.s, Ls)
-        ratio = np.abs(Ls, out=self._work)
-        ratio *= self._inv_windup
-        ratio = float(ratio.max())
+        ratios = np.abs(Ls, out=self._work)
+        ratios *= self._inv_windup
+        ratio = float(ratios.max())
         self.saturated = ratio > 1.0
         if self.saturated:
             self.windup_ticks += 1

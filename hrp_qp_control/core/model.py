@@ -57,22 +57,22 @@ class JointMap:
 
 
 def joint_map(desc: RobotDescription, model: pin.Model) -> JointMap:
-    q_idx, v_idx = [], []
+    q_list, v_list = [], []
     for name in desc.joint_names:
         if not model.existJointName(name):
             raise ConfigError(f"joint '{name}' is not in the pinocchio model of {desc.model_path.name}")
         j = model.getJointId(name)
         if model.joints[j].nv != 1:
             raise ConfigError(f"joint '{name}' is not a 1-dof joint in pinocchio")
-        q_idx.append(model.joints[j].idx_q)
-        v_idx.append(model.joints[j].idx_v)
+        q_list.append(model.joints[j].idx_q)
+        v_list.append(model.joints[j].idx_v)
 
     def frame(name: str) -> int:
         if not model.existFrame(name):
             raise ConfigError(f"frame '{name}' is not in the pinocchio model of {desc.model_path.name}")
         return model.getFrameId(name)
 
-    q_idx, v_idx = np.array(q_idx), np.array(v_idx)
+    q_idx, v_idx = np.array(q_list), np.array(v_list)
     nj = len(desc.joint_names)
     return JointMap(
         q_idx=q_idx,

@@ -8,6 +8,7 @@ Trajectories (core/trajectory.py) produce Samples; `Constant` holds a set point.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -20,6 +21,12 @@ class Sample:
     rot: np.ndarray | None = None  # (3, 3) desired orientation in world
     omega: np.ndarray | None = None  # (3,) desired angular velocity, world frame
     domega: np.ndarray | None = None  # (3,) desired angular acceleration, world frame
+
+
+class Reference(Protocol):
+    """What a task tracks: any object with `sample(t)` (a trajectory, a Constant, your own)."""
+
+    def sample(self, t: float) -> Sample: ...
 
 
 class Constant:

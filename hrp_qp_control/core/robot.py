@@ -128,7 +128,7 @@ class RobotDescription:
             raise ConfigError(f"gear_ratios: joint(s) {sorted(unknown_j)} not actuated in {model_path.name}")
         if default_ratio is None and set(gr) != set(joint_names):
             raise ConfigError("gear_ratios: give 'default' or a ratio for every actuated joint")
-        ratios = np.array([float(gr.get(j, default_ratio)) for j in joint_names])
+        ratios = np.array([float(gr[j] if j in gr else default_ratio) for j in joint_names])
         if np.any(ratios <= 0):
             raise ConfigError("gear_ratios: every ratio must be > 0")
 

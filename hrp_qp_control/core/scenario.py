@@ -242,7 +242,7 @@ class ScenarioRun:
         self.phase_times: list[tuple[str, float, float | None]] = []  # (name, start, end)
         self.completed = False
         self.aborted: str | None = None
-        self._postures = {}
+        self._postures: dict[str, np.ndarray] = {}
 
     @property
     def phase(self) -> str:
@@ -301,9 +301,11 @@ class ScenarioRun:
     def _goal(self, tg: Target, phase: Phase, manager):
         duration = tg.duration or phase.move_duration or phase.duration
         if tg.task == "posture":
+            assert tg.keyframe is not None  # a posture target is a keyframe (checked at load)
             if tg.keyframe not in self._postures:
                 self._postures[tg.keyframe] = keyframe_posture(self.robot, tg.keyframe)
             return PostureGoal(self.robot.joint_names, (duration,), (tuple(self._postures[tg.keyframe]),))
+        assert self.initial is not None  # measured at the scenario's first update
         initial = self.initial.get(tg.task)
         if initial is None:
             raise GoalRejected(f"{tg.task}: no measured value at the scenario's start")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -42,7 +42,7 @@ from .goals import (
     sole_vertex_offsets,
 )
 from .model import build_controller_model, joint_map
-from .reference import Constant, Sample
+from .reference import Constant, Reference, Sample
 from .robot import RobotDescription
 from .scenario import Scenario, ScenarioRun
 from .trajectory import LSPB, PoseLSPB, through_waypoints
@@ -98,7 +98,7 @@ class TaskManagerStatus:
 
 @dataclass
 class _Queued:
-    goal: object
+    goal: Any  # a goal of core/goals.py
     data: dict
     on_reject: Callable[[str], None] | None
 
@@ -137,7 +137,7 @@ class TaskManager:
         self.pose_tasks = tuple(robot.frames)
         self.tasks = ("posture", "com", *self.pose_tasks)
         self.contacts = set(robot.soles)
-        self.references: dict[str, object] = {}
+        self.references: dict[str, Reference] = {}
         self.rejections = 0
         self.last_rejection: str | None = None
         self._on_reject = on_reject
@@ -146,7 +146,7 @@ class TaskManager:
         self._landing: dict[str, float] = {}  # foot task -> time its trajectory reaches the ground
         self._measured: Mapping[str, Sample] = {}
         self._support: tuple | None = None  # (vertices, {contacts: Support}) of the current measurement
-        self._scenario = None
+        self._scenario: ScenarioRun | None = None
         self.t = 0.0
 
     # ---- goals -------------------------------------------------------------------------------
@@ -176,8 +176,8 @@ class TaskManager:
         """
         if not isinstance(scenario, Scenario):
             scenario = Scenario.load(scenario, self.robot)
-        self._scenario = ScenarioRun(scenario, self.robot, gain_set)
-        return self._scenario
+        run = self._scenario = ScenarioRun(scenario, self.robot, gain_set)
+        return run
 
     @property
     def scenario(self):
@@ -268,6 +268,7 @@ class TaskManager:
             vertices = {}
             for sole, task in self.foot_of.items():
                 s = self._measured_value(task)
+                assert s.rot is not None  # a foot task's measurement is a pose
                 vertices[sole] = s.pos + self._offsets[sole] @ s.rot.T
             self._support = (vertices, {})
         vertices, by_contacts = self._support
@@ -353,7 +354,7 @@ class TaskManager:
 
     def _posture(self, d: dict):
         start = np.array(self._current("posture").pos, dtype=float)
-        rows = []
+        rows: list[np.ndarray] = []
         for row in d["positions"]:
             full = (rows[-1] if rows else start).copy()
             full[d["indices"]] = row
@@ -399,7 +400,7 @@ class TaskManager:
         else:
             self._start_foot(task, ref, lands)
 
-    def _foot_reference(self, q: _Queued, start: Sample, t0: float) -> tuple[object, bool]:
+    def _foot_reference(self, q: _Queued, start: Sample, t0: float) -> tuple[Reference, bool]:
         """The foot trajectory of a goal, and whether it ends on the ground."""
         d = q.data
         if isinstance(q.goal, PoseTrajectoryGoal):
@@ -431,6 +432,7 @@ class TaskManager:
                         )
                     continue
                 foot = self._measured_value(task)
+                ref: Reference
                 if pending.goal is None:
                     ref, lands = Constant(pos=foot.pos, rot=foot.rot), False
                 else:

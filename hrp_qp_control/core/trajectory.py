@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import bisect
 import math
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .reference import Sample
+from .reference import Reference, Sample
 
 _REL_TOL = 1e-9
 
@@ -248,7 +248,7 @@ def check_waypoint_times(times) -> np.ndarray:
 
 
 def through_waypoints(
-    segment: Callable[[object, object, float, float], object], start, times, targets, t0: float = 0.0
+    segment: Callable[[Any, Any, float, float], Reference], start, times, targets, t0: float = 0.0
 ) -> Piecewise:
     """Chain `segment(a, b, duration, t_start)` from `start` through `targets[i]` reached at t0 + times[i]."""
     ts = check_waypoint_times(times)
