@@ -63,6 +63,7 @@ class ClosedLoop:
         self.log: TickLog | None = None
         self.tick = 0
         self._t0 = 0.0
+        self._started = False
 
     def robot_state(self) -> RobotState:
         s = self.sim.state()
@@ -71,7 +72,9 @@ class ClosedLoop:
         return st
 
     def start(self) -> None:
-        """Controller holds the simulator's current state (call after any simulator reset)."""
+        """Controller holds the simulator's current state (call after any simulator reset). `run`
+        calls it if nothing did: references set between `start` and `run` are kept."""
+        self._started = True
         self.tick = 0
         state = self.robot_state()
         self._t0 = state.t  # controller time counts from here, across successive runs
@@ -79,7 +82,7 @@ class ClosedLoop:
 
     def run(self, duration: float, hook=None, progress=None, stop_on_fall: bool = True) -> dict:
         ctrl, sim = self.ctrl, self.sim
-        if self.tick == 0:
+        if not self._started:
             self.start()
         ticks = int(round(duration / ctrl.period))
         soles, tasks = tuple(ctrl.soles), tuple(ctrl.tasks)

@@ -124,26 +124,7 @@ class ControllerConfig:
         lr.no_unknown()
         if limits.torque_limit_fraction > 1.0:
             raise ConfigError(f"{_where(source)}constraints.torque_limit_fraction: must be <= 1")
-        tasks = {}
-        for name, traw in r.section("tasks").items():
-            tr = _Reader(traw, source, f"tasks.{name}.")
-            ttype = tr.choice("type", ("posture", *TASK_DIMS), None)
-            t = TaskConfig(
-                name=name, type=ttype,
-                weight=tr.number("weight", None, nonnegative=True),
-                kp=tr.number("kp", None, nonnegative=True),
-                kv=tr.number("kv", None, nonnegative=True),
-                frame=tr.string("frame", None) if ttype in ("position", "orientation", "pose") else None,
-                mask=tr.numbers("mask", TASK_DIMS[ttype], None) if ttype in TASK_DIMS else None,
-                active=tr.boolean("active", True),
-                sole=tr.string("sole", "") or None,
-            )
-            if ttype in ("position", "orientation", "pose") and not t.frame:
-                raise ConfigError(f"{_where(source)}tasks.{name}.frame: required for a {ttype} task")
-            if t.sole and ttype != "pose":
-                raise ConfigError(f"{_where(source)}tasks.{name}.sole: only a pose task can replace a contact")
-            tr.no_unknown()
-            tasks[name] = t
+        tasks = {name: _task_config(name, traw, source) for name, traw in r.section("tasks").items()}
         cfg = cls(
             robot_description=r.string("robot_description", "robots/hrp5p_like.yaml"),
             period=r.number("period", 0.005, positive=True),
@@ -152,6 +133,65 @@ class ControllerConfig:
         )
         r.no_unknown()
         return cfg
+
+    # -- building in code: the same checks as the params file's entries -----------------------------
+    @classmethod
+    def defaults(cls) -> "ControllerConfig":
+        """The default settings with no task and no contact (add them with add_task, add_contact)."""
+        return cls.from_dict({})
+
+    def add_task(self, name: str, type: str, *, weight: float, kp: float, kv: float, frame: str | None = None,
+                 mask: list[float] | None = None, active: bool = True, sole: str | None = None) -> TaskConfig:
+        """A new task, checked as the params file's `tasks.<name>` (ConfigError naming the key).
+
+        type: posture | com | position | orientation | pose; frame: for position, orientation and
+        pose tasks; mask: per-dof weights (3 numbers, 6 for pose; default all ones); sole: a pose
+        task that replaces that sole's contact while the sole is released."""
+        if name in self.tasks:
+            raise ConfigError(f"{_where(self.source)}tasks.{name}: exists (remove_task first)")
+        raw: dict = {"type": type, "weight": weight, "kp": kp, "kv": kv, "active": active}
+        for key, value in (("frame", frame), ("mask", mask), ("sole", sole)):
+            if value is not None:
+                raw[key] = list(value) if key == "mask" else value
+        self.tasks[name] = task = _task_config(name, raw, self.source)
+        return task
+
+    def remove_task(self, name: str) -> TaskConfig:
+        if name not in self.tasks:
+            raise KeyError(f"unknown task '{name}' (tasks: {sorted(self.tasks)})")
+        return self.tasks.pop(name)
+
+    def add_contact(self, sole: str) -> None:
+        """A sole (a name of the robot description's `soles:`) in contact from the start."""
+        if sole not in self.contacts.soles:
+            self.contacts.soles.append(sole)
+
+    def remove_contact(self, sole: str) -> None:
+        if sole not in self.contacts.soles:
+            raise KeyError(f"'{sole}' is not a contact (contacts: {self.contacts.soles})")
+        self.contacts.soles.remove(sole)
+
+
+def _task_config(name: str, raw, source: str) -> TaskConfig:
+    """One `tasks.<name>` entry."""
+    tr = _Reader(raw, source, f"tasks.{name}.")
+    ttype = tr.choice("type", ("posture", *TASK_DIMS), None)
+    t = TaskConfig(
+        name=name, type=ttype,
+        weight=tr.number("weight", None, nonnegative=True),
+        kp=tr.number("kp", None, nonnegative=True),
+        kv=tr.number("kv", None, nonnegative=True),
+        frame=tr.string("frame", None) if ttype in ("position", "orientation", "pose") else None,
+        mask=tr.numbers("mask", TASK_DIMS[ttype], None) if ttype in TASK_DIMS else None,
+        active=tr.boolean("active", True),
+        sole=tr.string("sole", "") or None,
+    )
+    if ttype in ("position", "orientation", "pose") and not t.frame:
+        raise ConfigError(f"{_where(source)}tasks.{name}.frame: required for a {ttype} task")
+    if t.sole and ttype != "pose":
+        raise ConfigError(f"{_where(source)}tasks.{name}.sole: only a pose task can replace a contact")
+    tr.no_unknown()
+    return t
 
 
 def _where(source: str) -> str:
