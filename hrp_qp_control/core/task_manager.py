@@ -22,7 +22,7 @@ A lift still waiting after `release_timeout` is rejected.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -45,35 +45,8 @@ from .model import build_controller_model, joint_map
 from .reference import Constant, Reference, Sample
 from .robot import RobotDescription
 from .scenario import Scenario, ScenarioRun
+from .task_manager_params import TaskManagerParams
 from .trajectory import LSPB, PoseLSPB, through_waypoints
-
-
-@dataclass(frozen=True)
-class MotionLimits:
-    duration: float  # default duration of a move, s (stretched if the limits need longer)
-    vmax: float  # bound on the rate's norm (m/s, rad/s)
-    amax: float  # bound on the acceleration's norm (m/s^2, rad/s^2)
-
-
-def default_limits() -> dict[str, MotionLimits]:
-    return {
-        "com": MotionLimits(2.0, 0.2, 0.5),
-        "position": MotionLimits(2.0, 0.5, 1.0),
-        "orientation": MotionLimits(2.0, 1.0, 2.0),
-        "posture": MotionLimits(2.0, 1.0, 2.0),
-    }
-
-
-@dataclass
-class TaskManagerParams:
-    limits: dict[str, MotionLimits] = field(default_factory=default_limits)  # per task kind
-    com_margin: float = 0.02  # m, CoM distance inside the support polygon's edges
-    quaternion_tolerance: float = 1e-3  # | |q| - 1 | accepted (then normalised)
-    ground_height: float = 0.0  # m, world z of the floor
-    lift_threshold: float = 0.005  # m above the ground: a foot goal higher than this lifts the sole
-    touchdown_tolerance: float = 0.003  # m above the ground: the sole's lowest vertex has touched down
-    release_timeout: float = 10.0  # s a lift may wait for the CoM
-    release_delay: float = 0.2  # s from releasing a sole to starting its foot trajectory (controller's force ramp)
 
 
 @dataclass(frozen=True)

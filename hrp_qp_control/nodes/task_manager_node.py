@@ -36,41 +36,24 @@ import re
 import sys
 import time
 
+from hrp_qp_control.core.task_manager_params import TASK_MANAGER_PARAMS
 from hrp_qp_control.ros.node_params import NodeParam
 
 SUMMARY = "Task manager: goal and trajectory topics, LSPB references, contact switches, scenarios."
 PARAMS_FILE, SECTION = "task_manager.yaml", "task_manager"
-NODE_PARAMS: dict[str, NodeParam] = {
-    "min_reference_interval": NodeParam(0.1, "sim s between two references of one task: a faster goal stream is "
-                                             "coalesced to its latest goal (at most reference_lead - update_period)"),
-}
+# The parameters not in the params file (all are defined in TASK_MANAGER_PARAMS).
+NODE_PARAMS: dict[str, NodeParam] = {p.name: NodeParam(p.default, p.help())
+                                     for p in TASK_MANAGER_PARAMS.params if not p.in_file}
 GOAL_DEPTH = 1000  # a second of a 1 kHz goal flood waits in the reader rather than being overwritten
 SCENARIO_NAME = re.compile(r"[A-Za-z0-9_-]+")
 GOAL_STATUS_INTERVAL = 0.02  # wall s: a goal's status waits for the next update if one went out this recently
-KINDS = ("com", "position", "orientation", "posture")
 
 
 def manager_params(values: dict):
-    """TaskManagerParams from the flat node parameters (ValueError naming a bad key)."""
-    from hrp_qp_control.core.task_manager import MotionLimits, TaskManagerParams
+    """TaskManagerParams from the flat node parameters (ConfigError naming a bad key)."""
+    from hrp_qp_control.core.task_manager_params import TaskManagerParams
 
-    known = {"robot_description", "reference_period", "update_period", "reference_lead", "wait_for_controller",
-             "scenario", "gain_set", "quaternion_tolerance"}
-    known |= {f"limits.{k}.{f}" for k in KINDS for f in ("duration", "max_velocity", "max_acceleration")}
-    support = ("com_margin", "ground_height", "lift_threshold", "touchdown_tolerance", "release_timeout", "release_delay")
-    known |= {f"support.{k}" for k in support}
-    known |= set(NODE_PARAMS)
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ValueError(f"unknown parameter(s) {unknown}")
-    num = lambda k: float(values[k])
-    limits = {k: MotionLimits(num(f"limits.{k}.duration"), num(f"limits.{k}.max_velocity"),
-                              num(f"limits.{k}.max_acceleration")) for k in KINDS}
-    for k, lim in limits.items():
-        if min(lim.duration, lim.vmax, lim.amax) <= 0:
-            raise ValueError(f"limits.{k}: duration, max_velocity and max_acceleration must be > 0")
-    return TaskManagerParams(limits=limits, quaternion_tolerance=num("quaternion_tolerance"),
-                             **{k: num(f"support.{k}") for k in support})
+    return TaskManagerParams.from_values(values)
 
 
 class ControllerRelay:
@@ -406,7 +389,7 @@ def main(argv: list[str] | None = None) -> int:
                                f"accepted goals {s['accepted_goals']}")
 
     return run_node("task_manager", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, TaskManagerNode, run,
-                    argv)
+                    argv, descriptions={p.name: p.help() for p in TASK_MANAGER_PARAMS.params})
 
 
 if __name__ == "__main__":

@@ -50,7 +50,9 @@ def wants_help(argv: list[str]) -> bool:
     return any(a in ("-h", "--help") for a in split_ros_args(argv)[1][1:])
 
 
-def help_text(exe: str, summary: str, file_name: str, section: str, node_params: dict[str, NodeParam]) -> str:
+def help_text(exe: str, summary: str, file_name: str, section: str, node_params: dict[str, NodeParam],
+              descriptions: dict[str, str] | None = None) -> str:
+    """`descriptions`: dotted name -> one line, for the params file's parameters that have one."""
     lines = [f"usage: {exe} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NS] ...]",
              "", summary, "", "node parameters:"]
     width = max([len(k) for k in node_params] + [12])
@@ -59,5 +61,6 @@ def help_text(exe: str, summary: str, file_name: str, section: str, node_params:
     lines.append(f"  {'use_sim_time':<{width}}  follow /clock (default False)")
     lines += ["", f"parameters of config/{file_name} ({section}: ros__parameters), dotted names:"]
     for name, value in packaged_defaults(file_name, section).items():
-        lines.append(f"  {name:<{width}}  default {value!r}")
+        text = (descriptions or {}).get(name)
+        lines.append(f"  {name:<{width}}  " + (f"{text} (default {value!r})" if text else f"default {value!r}"))
     return "\n".join(lines)

@@ -28,7 +28,7 @@ def create_node(ros, name: str):
 
 def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
              node_params: dict[str, NodeParam], build: Callable, run: Callable,
-             argv: list[str] | None = None) -> int:
+             argv: list[str] | None = None, descriptions: dict[str, str] | None = None) -> int:
     """A node executable's whole life; its exit code.
 
     `--help` prints `summary`, the module `doc` after its first paragraph and every parameter,
@@ -39,7 +39,8 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
     """
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
-        print(help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params))
+        print(help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params,
+                        descriptions))
         return 0
     from hrp_qp_control import ros
     from hrp_qp_control.core.robot import ConfigError

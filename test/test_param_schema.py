@@ -1,0 +1,70 @@
+"""One definition per parameter (core/param_schema.py): the packaged params files are generated
+from the definitions (a drift fails here), the core's parameter dataclass takes its defaults from
+them, values are checked against their types and bounds, and --help shows every description."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hrp_qp_control.core.param_schema import Param, Schema, _scalar, schemas
+from hrp_qp_control.core.robot import ConfigError
+from hrp_qp_control.core.task_manager_params import TASK_MANAGER_PARAMS, TaskManagerParams
+from hrp_qp_control.ros.arguments import flatten
+from hrp_qp_control.ros.node_params import help_text
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("file_name", sorted(schemas()))
+def test_the_params_file_is_the_one_generated_from_the_definitions(file_name):
+    schema = schemas()[file_name]
+    text = (REPO / "config" / file_name).read_text()
+    assert text == schema.params_file(), (
+        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.core.param_schema")
+    values = flatten(yaml.safe_load(text)[schema.node]["ros__parameters"])
+    defaults = schema.defaults(in_file=True)
+    assert values == defaults and all(type(values[k]) is type(v) for k, v in defaults.items())
+
+
+def test_the_core_dataclass_takes_its_defaults_from_the_definitions():
+    assert TaskManagerParams() == TaskManagerParams.from_values({})
+    p = TaskManagerParams.from_values({"support.com_margin": 0.05, "limits.com.max_velocity": 0.1})
+    assert p.com_margin == 0.05 and p.limits["com"].vmax == 0.1 and p.limits["com"].amax == 0.5
+
+
+@pytest.mark.parametrize("values,named", [
+    ({"support.com_margn": 0.05}, "support.com_margn: unknown parameter"),
+    ({"limits.com.duration": 0.0}, "limits.com.duration: must be > 0, got 0.0"),
+    ({"support.release_delay": -0.1}, "support.release_delay: must be >= 0, got -0.1"),
+    ({"quaternion_tolerance": "small"}, "quaternion_tolerance: must be a number, got 'small'"),
+    ({"wait_for_controller": 1}, "wait_for_controller: must be true or false, got 1"),
+    ({"scenario": 3}, "scenario: must be a string, got 3"),
+    ({"reference_lead": float("nan")}, "reference_lead: must be finite"),
+])
+def test_bad_values_name_their_parameter(values, named):
+    with pytest.raises(ConfigError, match="^" + named.replace(".", r"\.").replace("(", r"\(")):
+        TaskManagerParams.from_values(values)
+
+
+def test_choices_and_integers():
+    s = Schema("n", "", (Param("mode", "a", "a mode", choices=("a", "b")), Param("count", 3, "a count", low=1)))
+    assert s.read({"mode": "b", "count": 2.0}) == {"mode": "b", "count": 2}
+    for values, named in (({"mode": "c"}, "mode: must be one of"), ({"count": 2.5}, "count: must be an integer"),
+                          ({"count": 0}, "count: must be >= 1")):
+        with pytest.raises(ConfigError, match=named):
+            s.read(values)
+
+
+@pytest.mark.parametrize("value", [1e-07, 1e22, 0.1, -2.5, 0.0, 7, True, False, "", "a: b", "robots/x.yaml", "1.0"])
+def test_written_values_read_back_as_the_same_value_and_type(value):
+    back = yaml.safe_load(f"k: {_scalar(value)}")["k"]
+    assert back == value and type(back) is type(value)
+
+
+def test_help_shows_every_description_with_unit_and_bounds():
+    text = help_text("task_manager", "", "task_manager.yaml", "task_manager", {},
+                     {p.name: p.help() for p in TASK_MANAGER_PARAMS.params})
+    for p in TASK_MANAGER_PARAMS.params:
+        assert not p.in_file or p.help() in text, p.name
+    assert "[m/s^2, > 0]" in text and "[s, >= 0]" in text
