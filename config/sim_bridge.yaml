@@ -1,28 +1,30 @@
 # Simulator parameters (ROS 2 params-file shape; the sim_bridge node passes ros__parameters on).
 # Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).
+# Generated from SIM_BRIDGE_PARAMS (sim_bridge/param_defs.py): edit there, then run
+# python -m hrp_qp_control.params_files
 sim_bridge:
   ros__parameters:
-    robot: robots/hrp5p_like.yaml   # robot description (MJCF + bodies, soles, gear ratios)
-    physics_dt: 0.001               # s
-    integrator: discrete            # MuJoCo integrator (discrete | implicitfast | implicit); see README
+    robot: robots/hrp5p_like.yaml        # robot description (MJCF + bodies, soles, gear ratios)
+    physics_dt: 0.001                    # physics time step [s, > 0]
+    integrator: discrete                 # MuJoCo integrator (see README) [discrete | implicitfast | implicit]
     actuator:
-      torque_scale: 0.9             # unknown torque scale between command and motor (paper IV-A)
-      enable_torque_scale: true
-      enable_saturation: true       # clip the command at the MJCF's torque limits
-      friction:                     # motor side, Table I; reflected through each joint's gear ratio
-        breakaway_torque: 0.05      # N m
-        breakaway_velocity: 0.2     # rad/s
-        coulomb_torque: 0.04        # N m
-        viscous_coefficient: 0.0005 # N m / (rad/s)
-        enable_stribeck: true
-        enable_coulomb: true
-        enable_viscous: true
-    contact:                        # Table II, per sole vertex; see sim_bridge/params.py contact_solref
-      stiffness: 1.0e+7             # N/m
-      damping: 1.0e+3               # N s/m (raised to min_damping_ratio: Table II's rings)
-      friction: 0.4
-      vertex_mass: 0.0              # kg per sole vertex; 0 = robot mass / number of sole vertices
-      impedance: 0.01               # MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles chatter)
-      min_timeconst_steps: 1.0      # stiffness cap: time constant >= this many physics steps
-      min_damping_ratio: 1.0        # 1 = critical
-      condim: 3
+      torque_scale: 0.9                  # unknown torque scale between command and motor (paper IV-A) [> 0]
+      enable_torque_scale: true          # apply the torque scale
+      enable_saturation: true            # clip the command at the MJCF's torque limits
+      friction:                          # motor side, Table I; reflected through each joint's gear ratio
+        breakaway_torque: 0.05           # Stribeck breakaway friction torque [N m, >= 0]
+        breakaway_velocity: 0.2          # Stribeck breakaway velocity [rad/s, > 0]
+        coulomb_torque: 0.04             # Coulomb friction torque [N m, >= 0]
+        viscous_coefficient: 0.0005      # viscous friction coefficient [N m / (rad/s), >= 0]
+        enable_stribeck: true            # apply the Stribeck term
+        enable_coulomb: true             # apply the Coulomb term
+        enable_viscous: true             # apply the viscous term
+    contact:                             # Table II, per sole vertex; see sim_bridge/params.py contact_solref
+      stiffness: 1.0e+7                  # Table II stiffness per sole vertex [N/m, > 0]
+      damping: 1000.0                    # Table II damping per sole vertex (raised to min_damping_ratio: Table II's rings) [N s/m, >= 0]
+      friction: 0.4                      # static friction coefficient (MuJoCo has a single one) [> 0]
+      vertex_mass: 0.0                   # mass per sole vertex; 0 = robot mass / number of sole vertices [kg, >= 0]
+      impedance: 0.01                    # MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles chatter) [> 0, < 1]
+      min_timeconst_steps: 1.0           # stiffness cap: time constant >= this many physics steps [> 0]
+      min_damping_ratio: 1.0             # damping at least this ratio of critical (1 = critical) [>= 0]
+      condim: 3                          # MuJoCo contact dimensionality [1 | 3 | 4 | 6]

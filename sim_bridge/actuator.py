@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .param_defs import default
+
 SQRT_2E = math.sqrt(2.0 * math.e)
 
 
@@ -30,20 +32,20 @@ SQRT_2E = math.sqrt(2.0 * math.e)
 class FrictionParams:
     """Motor-side friction (Table I), applied equally to every joint."""
 
-    breakaway_torque: float = 0.05  # N m
-    breakaway_velocity: float = 0.2  # rad/s
-    coulomb_torque: float = 0.04  # N m
-    viscous_coefficient: float = 0.0005  # N m / (rad/s)
-    enable_stribeck: bool = True
-    enable_coulomb: bool = True
-    enable_viscous: bool = True
+    breakaway_torque: float = default("actuator.friction.breakaway_torque")  # N m
+    breakaway_velocity: float = default("actuator.friction.breakaway_velocity")  # rad/s
+    coulomb_torque: float = default("actuator.friction.coulomb_torque")  # N m
+    viscous_coefficient: float = default("actuator.friction.viscous_coefficient")  # N m / (rad/s)
+    enable_stribeck: bool = default("actuator.friction.enable_stribeck")
+    enable_coulomb: bool = default("actuator.friction.enable_coulomb")
+    enable_viscous: bool = default("actuator.friction.enable_viscous")
 
 
 @dataclass(frozen=True)
 class ActuatorParams:
-    torque_scale: float = 0.9
-    enable_torque_scale: bool = True
-    enable_saturation: bool = True
+    torque_scale: float = default("actuator.torque_scale")
+    enable_torque_scale: bool = default("actuator.enable_torque_scale")
+    enable_saturation: bool = default("actuator.enable_saturation")
     friction: FrictionParams = FrictionParams()
 
     @classmethod

@@ -42,25 +42,14 @@ import time
 import numpy as np
 
 from hrp_qp_control.ros.node_params import NodeParam
-from hrp_qp_control.scheduling import PRIORITY_HELP, checked_priority, node_loop
+from hrp_qp_control.scheduling import checked_priority, node_loop
+
+from .param_defs import SIM_BRIDGE_PARAMS
 
 SUMMARY = "MuJoCo simulation of the torque-controlled humanoid (lockstep or realtime)."
 PARAMS_FILE, SECTION = "sim_bridge.yaml", "sim_bridge"
-NODE_PARAMS = {
-    "mode": NodeParam("lockstep", "lockstep | realtime"),
-    "control_period": NodeParam(0.005, "s between published states (the controller period)"),
-    "command_timeout": NodeParam(1.0, "lockstep: wall s to wait for a tick's command before logging a timeout "
-                                      "(the tick is held and its state published again)"),
-    "wait_for_subscribers": NodeParam(1, "/joint_states readers to wait for before the first tick"),
-    "rate_factor": NodeParam(1.0, "realtime: sim seconds per wall second"),
-    "stale_periods": NodeParam(4, "realtime: a command answering a state older than this many periods is stale"),
-    "stale_full_torque_error": NodeParam(0.1, "realtime safe hold: posture error (rad) that gives a joint its full torque"),
-    "stale_damping_time": NodeParam(0.01, "realtime safe hold: damping gain / stiffness (s)"),
-    "effort_limit_factor": NodeParam(2.0, "reject commands with an effort beyond this times the joint's torque limit"),
-    "thread_priority": NodeParam(40, PRIORITY_HELP + " (below the controller's; not with the viewer)"),
-    "max_sim_time": NodeParam(0.0, "stop (exit 0) at this sim time; 0: run until SIGINT"),
-    "viewer": NodeParam(False, "open the MuJoCo viewer (needs a display)"),
-}
+# The parameters not in the params file (all are defined in SIM_BRIDGE_PARAMS).
+NODE_PARAMS = {p.name: NodeParam(p.default, p.help()) for p in SIM_BRIDGE_PARAMS.params if not p.in_file}
 
 
 class SimBridge:
@@ -73,7 +62,7 @@ class SimBridge:
 
         self.ros, self.node, self.st = ros, node, st
         self.log = node.get_logger()
-        params = sim_params_from_dict(values, allow=frozenset(NODE_PARAMS))
+        params = sim_params_from_dict(values)
         self.cfg = params.extra
         self.mode = self.cfg["mode"]
         self.thread_priority = checked_priority(self.cfg["thread_priority"])
@@ -288,7 +277,8 @@ def main(argv: list[str] | None = None) -> int:
             if bridge.viewer is not None:
                 bridge.viewer.close()
 
-    return run_node("sim_bridge", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, SimBridge, run, argv)
+    return run_node("sim_bridge", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, SimBridge, run, argv,
+                    descriptions={p.name: p.help() for p in SIM_BRIDGE_PARAMS.params})
 
 
 if __name__ == "__main__":

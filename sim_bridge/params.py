@@ -1,8 +1,9 @@
-"""Simulator parameters: dataclasses and validation of the `sim_bridge` ros__parameters dict."""
+"""Simulator parameters: the dataclasses the simulator reads, built from the `sim_bridge`
+ros__parameters (checked against their definitions, sim_bridge/param_defs.py)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 
 import yaml
 
@@ -10,20 +11,21 @@ from hrp_qp_control.core.robot import ConfigError
 from hrp_qp_control.resources import config_path
 
 from .actuator import ActuatorParams, FrictionParams
+from .param_defs import SIM_BRIDGE_PARAMS, default
 
 
 @dataclass(frozen=True)
 class ContactParams:
     """Foot-floor contact approximating the paper's Table II penalty contact; see `contact_solref`."""
 
-    stiffness: float = 1.0e7  # N/m per sole vertex (Table II)
-    damping: float = 1.0e3  # N s/m per sole vertex (Table II)
-    friction: float = 0.4  # static coefficient (Table II); MuJoCo has a single coefficient
-    vertex_mass: float = 0.0  # kg carried per vertex; 0 -> robot mass / number of sole vertices
-    impedance: float = 0.01  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
-    min_timeconst_steps: float = 1.0  # cap k so the spring's time constant 1/sqrt(k) >= this many dt
-    min_damping_ratio: float = 1.0
-    condim: int = 3
+    stiffness: float = default("contact.stiffness")  # N/m per sole vertex (Table II)
+    damping: float = default("contact.damping")  # N s/m per sole vertex (Table II)
+    friction: float = default("contact.friction")  # static coefficient (Table II); MuJoCo has a single coefficient
+    vertex_mass: float = default("contact.vertex_mass")  # kg carried per vertex; 0 -> robot mass / vertices
+    impedance: float = default("contact.impedance")  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
+    min_timeconst_steps: float = default("contact.min_timeconst_steps")  # spring time constant >= this many dt
+    min_damping_ratio: float = default("contact.min_damping_ratio")
+    condim: int = default("contact.condim")
 
 
 def contact_solref(c: ContactParams, vertex_mass: float, dt: float) -> tuple[float, float, float]:
@@ -61,91 +63,30 @@ def contact_solref(c: ContactParams, vertex_mass: float, dt: float) -> tuple[flo
 
 @dataclass(frozen=True)
 class SimParams:
-    robot: str = "robots/hrp5p_like.yaml"
-    physics_dt: float = 0.001
-    integrator: str = "discrete"  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
+    robot: str = default("robot")
+    physics_dt: float = default("physics_dt")
+    integrator: str = default("integrator")  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
     actuator: ActuatorParams = ActuatorParams()
     contact: ContactParams = ContactParams()
-    extra: dict = field(default_factory=dict, compare=False)  # keys of other layers (the node's)
+    extra: dict = field(default_factory=dict, compare=False)  # the node's own parameters
 
 
-def _build(cls, raw: dict, where: str, nested: dict | None = None):
-    nested = nested or {}
-    names = {f.name for f in fields(cls)} - {"extra"}
-    kwargs = {}
-    for key, value in raw.items():
-        if key not in names:
-            raise ConfigError(f"{where}: unknown key '{key}'")
-        if key in nested:
-            if not isinstance(value, dict):
-                raise ConfigError(f"{where}.{key}: expected a mapping")
-            value = nested[key](value, f"{where}.{key}")
-        else:
-            default = getattr(cls(), key)
-            if isinstance(default, bool):
-                if not isinstance(value, bool):
-                    raise ConfigError(f"{where}.{key}: expected true/false, got {value!r}")
-            elif isinstance(default, (int, float)):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ConfigError(f"{where}.{key}: expected a number, got {value!r}")
-                value = type(default)(value)
-        kwargs[key] = value
-    return cls(**kwargs)
+def _fields(cls, values: dict, prefix: str, skip: tuple = ()) -> dict:
+    return {f.name: values[prefix + f.name] for f in fields(cls) if f.name not in skip}
 
 
-def _friction(raw, where):
-    p = _build(FrictionParams, raw, where)
-    if p.breakaway_velocity <= 0:
-        raise ConfigError(f"{where}.breakaway_velocity must be > 0")
-    return p
+def sim_params_from_dict(raw: dict) -> SimParams:
+    """Checked `ros__parameters` (nested, or flat with dotted names) over the defined defaults;
+    the node's own parameters (not in the params file) in `extra`."""
+    v = SIM_BRIDGE_PARAMS.read(raw or {}, "sim_bridge: ")
+    friction = FrictionParams(**_fields(FrictionParams, v, "actuator.friction."))
+    actuator = ActuatorParams(friction=friction, **_fields(ActuatorParams, v, "actuator.", skip=("friction",)))
+    return SimParams(robot=v["robot"], physics_dt=v["physics_dt"], integrator=v["integrator"], actuator=actuator,
+                     contact=ContactParams(**_fields(ContactParams, v, "contact.")),
+                     extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file})
 
 
-def _actuator(raw, where):
-    return _build(ActuatorParams, raw, where, {"friction": _friction})
-
-
-def _contact(raw, where):
-    p = _build(ContactParams, raw, where)
-    if p.stiffness <= 0 or p.damping < 0 or p.friction <= 0:
-        raise ConfigError(f"{where}: stiffness and friction must be > 0, damping >= 0")
-    if not 0 < p.impedance < 1:
-        raise ConfigError(f"{where}.impedance must be in (0, 1)")
-    if raw.get("condim", 3) not in (1, 3, 4, 6):
-        raise ConfigError(f"{where}.condim must be 1, 3, 4 or 6")
-    return p
-
-
-def _nest(raw: dict) -> dict:
-    """ROS 2 flattens nested parameters to dotted names ("actuator.friction.coulomb_torque")."""
-    out: dict = {}
-    for key, value in raw.items():
-        *parents, leaf = str(key).split(".")
-        node = out
-        for p in parents:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"sim_bridge: '{key}' clashes with a non-mapping value")
-        if isinstance(value, dict) and isinstance(node.get(leaf), dict):
-            node[leaf].update(_nest(value))
-        else:
-            node[leaf] = _nest(value) if isinstance(value, dict) else value
-    return out
-
-
-def sim_params_from_dict(raw: dict, allow: frozenset[str] = frozenset()) -> SimParams:
-    """Validate a `ros__parameters` dict (nested, or flat with dotted names).
-    Top-level keys in `allow` (the node's own parameters) are passed through in `extra`."""
-    raw = _nest(dict(raw or {}))
-    extra = {k: raw.pop(k) for k in list(raw) if k in allow}
-    p = _build(SimParams, raw, "sim_bridge", {"actuator": _actuator, "contact": _contact})
-    if p.physics_dt <= 0:
-        raise ConfigError("sim_bridge.physics_dt must be > 0")
-    if p.integrator not in ("discrete", "implicitfast", "implicit"):
-        raise ConfigError(f"sim_bridge.integrator: '{p.integrator}' is not one of discrete, implicitfast, implicit")
-    return replace(p, extra=extra)
-
-
-def load_sim_params(path: str = "sim_bridge.yaml", allow: frozenset[str] = frozenset()) -> SimParams:
+def load_sim_params(path: str = "sim_bridge.yaml") -> SimParams:
     """Read a ROS 2 params file (`sim_bridge: ros__parameters: {...}`)."""
     with open(config_path(str(path))) as f:
         raw = yaml.safe_load(f) or {}
@@ -153,4 +94,4 @@ def load_sim_params(path: str = "sim_bridge.yaml", allow: frozenset[str] = froze
         params = raw["sim_bridge"]["ros__parameters"]
     except (KeyError, TypeError):
         raise ConfigError(f"{path}: expected 'sim_bridge: ros__parameters: {{...}}'") from None
-    return sim_params_from_dict(params, allow)
+    return sim_params_from_dict(params)

@@ -82,6 +82,8 @@ def test_flat_and_nested_sim_params_agree():
     assert nested.actuator.friction.coulomb_torque == 0.03
 
 
-def test_node_keys_pass_through():
-    p = sim_params_from_dict({"mode": "lockstep"}, allow=frozenset({"mode"}))
-    assert p.extra == {"mode": "lockstep"}
+def test_node_keys_pass_through_checked():
+    p = sim_params_from_dict({"mode": "realtime"})
+    assert p.extra["mode"] == "realtime" and p.extra["rate_factor"] == 1.0
+    with pytest.raises(ConfigError, match="mode: must be one of"):
+        sim_params_from_dict({"mode": "fast"})

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hrp_qp_control.core.param_schema import Param, Schema, _scalar, schemas
+from hrp_qp_control.core.param_schema import Param, Schema, _scalar
+from hrp_qp_control.params_files import schemas
 from hrp_qp_control.core.robot import ConfigError
 from hrp_qp_control.core.task_manager_params import TASK_MANAGER_PARAMS, TaskManagerParams
 from hrp_qp_control.ros.arguments import flatten
@@ -21,7 +22,7 @@ def test_the_params_file_is_the_one_generated_from_the_definitions(file_name):
     schema = schemas()[file_name]
     text = (REPO / "config" / file_name).read_text()
     assert text == schema.params_file(), (
-        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.core.param_schema")
+        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params_files")
     values = flatten(yaml.safe_load(text)[schema.node]["ros__parameters"])
     defaults = schema.defaults(in_file=True)
     assert values == defaults and all(type(values[k]) is type(v) for k, v in defaults.items())
@@ -56,7 +57,7 @@ def test_choices_and_integers():
             s.read(values)
 
 
-@pytest.mark.parametrize("value", [1e-07, 1e22, 0.1, -2.5, 0.0, 7, True, False, "", "a: b", "robots/x.yaml", "1.0"])
+@pytest.mark.parametrize("value", [1e-07, 1e22, 1.0e7, 5e-5, 0.1, -2.5, 0.0, 7, True, False, "", "a: b", "robots/x.yaml", "1.0"])
 def test_written_values_read_back_as_the_same_value_and_type(value):
     back = yaml.safe_load(f"k: {_scalar(value)}")["k"]
     assert back == value and type(back) is type(value)

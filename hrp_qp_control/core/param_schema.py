@@ -3,7 +3,7 @@
 A node's `Schema` gives its defaults, the check of given values (ConfigError naming the dotted key,
 as ROS names the parameter), the lines of `--help`, and its commented params file
 (`params_file()`): config/<node>.yaml is that text, a test fails when they differ, and
-`python -m hrp_qp_control.core.param_schema` rewrites the files from the definitions.
+`python -m hrp_qp_control.params_files` rewrites the files from the definitions.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import yaml
 
 Value = bool | int | float | str
@@ -24,15 +25,16 @@ class Param:
     unit: str = ""
     positive: bool = False  # > 0
     low: float | None = None  # >= low
+    below: float | None = None  # < below
     choices: tuple = ()
     in_file: bool = True  # False: a node parameter given on the command line only
 
     def bounds(self) -> str:
         if self.choices:
             return " | ".join(str(c) for c in self.choices)
-        if self.positive:
-            return "> 0"
-        return "" if self.low is None else f">= {self.low:g}"
+        parts = ["> 0"] if self.positive else [] if self.low is None else [f">= {self.low:g}"]
+        parts += [] if self.below is None else [f"< {self.below:g}"]
+        return ", ".join(parts)
 
     def check(self, value, where: str = "") -> Value:
         """`value` as this parameter's type; ConfigError naming the key if it is not one."""
@@ -51,6 +53,8 @@ class Param:
                 raise fail(f"must be > 0, got {value}")
             if self.low is not None and value < self.low:
                 raise fail(f"must be >= {self.low:g}, got {value}")
+            if self.below is not None and not value < self.below:
+                raise fail(f"must be < {self.below:g}, got {value}")
         elif not isinstance(value, str):
             raise fail(f"must be a string, got {value!r}")
         if self.choices and value not in self.choices:
@@ -67,6 +71,7 @@ class Schema:
     node: str  # the params file's top-level key
     header: str  # comment lines at the top of the params file (without "# ")
     params: tuple[Param, ...]
+    notes: dict = field(default_factory=dict)  # dotted group name -> comment on its line in the file
     _by_name: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -79,7 +84,9 @@ class Schema:
         return {p.name: p.default for p in self.params if in_file is None or p.in_file == in_file}
 
     def read(self, values: dict, where: str = "") -> dict[str, Value]:
-        """Every parameter's value, checked: `values` (flat dotted names) over the defaults."""
+        """Every parameter's value, checked: `values` (nested, or flat with dotted names as ROS
+        gives them) over the defaults."""
+        values = flatten(values)
         unknown = sorted(set(values) - set(self._by_name))
         if unknown:
             raise _error(f"{where}{unknown[0]}: unknown parameter (known: {sorted(self._by_name)})")
@@ -99,11 +106,25 @@ class Schema:
                 common += 1
             opened = opened[:common]
             for part in parents[common:]:
-                lines.append("    " + "  " * len(opened) + f"{part}:")
+                group = "    " + "  " * len(opened) + f"{part}:"
                 opened.append(part)
+                note = self.notes.get(".".join(opened))
+                lines.append(f"{group:<40} # {note}" if note else group)
             entry = "    " + "  " * len(opened) + f"{leaf}: {_scalar(p.default)}"
             lines.append(f"{entry:<40} # {p.help()}")
         return "\n".join(lines) + "\n"
+
+
+def flatten(values: dict, prefix: str = "") -> dict:
+    """Nested mappings to dotted names; an empty mapping stays a name (so an unknown one is named)."""
+    out: dict = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            out.update(flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
 
 
 def _error(message: str) -> Exception:
@@ -114,31 +135,7 @@ def _error(message: str) -> Exception:
 
 def _scalar(value: Value) -> str:
     if isinstance(value, float):
-        text = repr(value)
-        mantissa, _, exponent = text.partition("e")
-        if exponent and "." not in mantissa:  # YAML 1.1 (PyYAML) reads 1e-07 as a string
-            text = f"{mantissa}.0e{exponent}"
-        return text
+        if value and not 1e-4 <= abs(value) < 1e5:  # 1.0e+7, not 10000000.0; with the dot YAML 1.1 needs
+            return np.format_float_scientific(value, unique=True, trim="0", exp_digits=1)
+        return repr(value)
     return yaml.safe_dump(value, default_flow_style=True).removesuffix("\n...\n").strip()
-
-
-def schemas() -> dict[str, Schema]:
-    """params file name -> the schema it is generated from."""
-    from .task_manager_params import TASK_MANAGER_PARAMS
-
-    return {"task_manager.yaml": TASK_MANAGER_PARAMS}
-
-
-def main() -> int:
-    """Rewrite the source tree's config/*.yaml from the definitions."""
-    from pathlib import Path
-
-    for file_name, schema in schemas().items():
-        path = Path(__file__).resolve().parents[2] / "config" / file_name
-        path.write_text(schema.params_file())
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

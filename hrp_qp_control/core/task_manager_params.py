@@ -32,7 +32,7 @@ TASK_MANAGER_PARAMS = Schema(
     header="Task manager node (goal topics -> LSPB references and contact switches), ROS 2 params-file shape.\n"
            "Nested keys become dotted parameter names (limits.com.duration, support.com_margin, ...).\n"
            "Generated from TASK_MANAGER_PARAMS (hrp_qp_control/core/task_manager_params.py): edit there, then run\n"
-           "python -m hrp_qp_control.core.param_schema",
+           "python -m hrp_qp_control.params_files",
     params=(
         Param("robot_description", "robots/hrp5p_like.yaml", "robot description (MJCF + bodies, soles, gear ratios)"),
         Param("reference_period", 0.005, "the controller's tick: references are sampled on this grid", "s",
