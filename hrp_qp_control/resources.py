@@ -72,3 +72,27 @@ def config_file(path: str | os.PathLike) -> Path:
 
 def model_path(name: str = "hrp5p_like.xml") -> Path:
     return _packaged("models", name)
+
+
+def packaged_robots() -> list[str]:
+    return sorted(p.stem for p in (share_dir() / "config" / "robots").glob("*.yaml"))
+
+
+def robot_file(robot: str | os.PathLike) -> Path:
+    """A robot's file: a packaged robot by name (`talos`), else a path (absolute, from the working
+    directory, or under the packaged config folder as in `robots/talos.yaml`)."""
+    from .core.errors import ConfigError
+
+    text = str(robot).strip()
+    if not text:
+        raise ConfigError(f"no robot given (a packaged robot: {', '.join(packaged_robots())}; or a robot file)")
+    if "/" not in text and not text.endswith((".yaml", ".yml")):
+        p = share_dir() / "config" / "robots" / f"{text}.yaml"
+        if p.exists():
+            return p
+        raise ConfigError(f"robot '{text}' is not a packaged robot ({', '.join(packaged_robots())}) "
+                          "and not a robot file path")
+    p = config_file(Path(text).expanduser())
+    if not p.exists():
+        raise ConfigError(f"robot file not found: {text}")
+    return p.resolve()

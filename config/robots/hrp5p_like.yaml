@@ -2,9 +2,10 @@
 # Joint names and order, limits and armature come from the MJCF itself (its <motor> list);
 # this file names the bodies/sites the controller and the simulator use, plus actuator data
 # the MJCF cannot express. Another humanoid needs only a new MJCF and a new file like this one.
-model: models/hrp5p_like.xml
+name: hrp5p_like
+model: ../../models/hrp5p_like.xml   # paths are relative to this file's folder
 floating_base_body: Body
-initial_keyframe: halfsit
+initial_posture: halfsit   # a keyframe of the MJCF, or a map joint -> angle (rad)
 
 # Contact surfaces: a sole frame (site at the sole centre, z up) and its polygon vertices.
 soles:
