@@ -4,7 +4,7 @@
 # scenario's (kp 50, kv 15); scenarios override gains and references at run time.
 controller:
   ros__parameters:
-    robot_description: robots/hrp5p_like.yaml
+    robot: hrp5p_like              # a packaged robot (hrp5p_like, talos) or a robot file
     period: 0.005                  # s, controller tick T
 
     qp:

@@ -2,7 +2,7 @@
 # Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).
 sim_bridge:
   ros__parameters:
-    robot: robots/hrp5p_like.yaml   # robot description (MJCF + bodies, soles, gear ratios)
+    robot: hrp5p_like              # a packaged robot (hrp5p_like, talos) or a robot file
     physics_dt: 0.001               # s
     integrator: discrete            # MuJoCo integrator (discrete | implicitfast | implicit); see README
     actuator:

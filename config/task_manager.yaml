@@ -2,7 +2,7 @@
 # Nested keys become dotted parameter names (limits.com.duration, support.com_margin, ...).
 task_manager:
   ros__parameters:
-    robot_description: robots/hrp5p_like.yaml
+    robot: hrp5p_like              # a packaged robot (hrp5p_like, talos) or a robot file
     reference_period: 0.005        # s, the controller's tick: references are sampled on this grid
     update_period: 0.02            # s of sim time between task-manager updates (a multiple of reference_period)
     reference_lead: 0.2            # s: references/contact switches computed from the state at t take effect at t + lead

@@ -180,7 +180,7 @@ class SimBridge:
     def run(self) -> None:
         if not self.wait_for_peers():
             return
-        self.log.info(f"running ({self.mode}): {self.nj} joints, control period {self.period_ns / 1e6:g} ms, "
+        self.log.info(f"running ({self.mode}): {self.desc.summary()}, control period {self.period_ns / 1e6:g} ms, "
                       f"{self.steps} physics steps per period")
         self.wall0 = time.perf_counter()
         self.sim0 = self.sim.mj_data.time

@@ -61,7 +61,7 @@ def contact_solref(c: ContactParams, vertex_mass: float, dt: float) -> tuple[flo
 
 @dataclass(frozen=True)
 class SimParams:
-    robot: str = "robots/hrp5p_like.yaml"
+    robot: str = "hrp5p_like"
     physics_dt: float = 0.001
     integrator: str = "discrete"  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
     actuator: ActuatorParams = ActuatorParams()

@@ -15,7 +15,7 @@ from hrp_qp_control.ros.launch_support import child_env
 pytestmark = pytest.mark.integration
 MODULES = {"sim_bridge": "sim_bridge.bridge_node", "controller": "hrp_qp_control.nodes.controller_node",
            "task_manager": "hrp_qp_control.nodes.task_manager_node"}
-ROBOT_PARAM = {"sim_bridge": "robot", "controller": "robot_description", "task_manager": "robot_description"}
+ROBOT_PARAM = {"sim_bridge": "robot", "controller": "robot", "task_manager": "robot"}
 ILL_TYPED = {"sim_bridge": "control_period", "controller": "period", "task_manager": "update_period"}
 
 

@@ -19,9 +19,9 @@ from sim_bridge.simulator import Simulator
 def closed_loop(mode):
     cfg = ControllerConfig.load("controller.yaml")
     cfg.integral.mode = mode
-    desc = RobotDescription.load(cfg.robot_description)
+    desc = RobotDescription.load(cfg.robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.10, 0))
-    return ClosedLoop(Simulator(desc, SimParams(robot=cfg.robot_description)), ctrl)
+    return ClosedLoop(Simulator(desc, SimParams(robot=cfg.robot)), ctrl)
 
 
 @pytest.mark.slow

@@ -35,7 +35,7 @@ def test_weight_transfer_measured_normal_force_is_smooth():
     left sole's measured normal force changes smoothly tick to tick, like the QP's."""
     cfg = ControllerConfig.load("controller.yaml")
     cfg.integral.mode = "passivity"
-    desc = RobotDescription.load(cfg.robot_description)
+    desc = RobotDescription.load(cfg.robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.10, 0))
     loop = ClosedLoop(Simulator(desc, load_sim_params()), ctrl)
     hook = ScenarioHook(loop, "lifting_feet")

@@ -2,7 +2,7 @@
 # with a step command, (3) return.
 #
 # The paper starts from all joints at 0 deg and phase (1) goes to half-sitting. Our simulation
-# starts in the model's half-sitting keyframe, so phase (1) holds it while the contacts settle;
+# starts in the robot's initial posture (half-sitting), so phase (1) holds it while the contacts settle;
 # the low-weight posture task keeps that half-sitting posture for the whole motion (as in the paper).
 # The chest pitch is a step (a constant set point, not an LSPB): the chest's PD gains alone shape
 # the motion. Phase start times below are nominal: a phase starts when the previous one has run
@@ -25,7 +25,7 @@ phases:
   - name: half_sitting            # t = 0 s
     duration: 1.0
     targets:
-      posture: {keyframe: halfsit}
+      posture: {keyframe: initial}   # the robot's initial posture
   - name: bow                     # t = 1 s: step to 60 deg pitch (forward), held 5 s
     duration: 5.0
     targets:

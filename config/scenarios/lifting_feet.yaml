@@ -11,7 +11,7 @@
 # - foot lift: the sole 0.07 m straight up, orientation kept; down: back to its initial pose;
 # - phases of 2.5-3.5 s (moves of 2-3 s), 23 s in all.
 # The paper starts from all joints at 0 deg and phase (1) goes to half-sitting; our simulation
-# starts in the model's half-sitting keyframe, so phase (1) holds it while the contacts settle.
+# starts in the robot's initial posture (half-sitting), so phase (1) holds it while the contacts settle.
 #
 # Contact switches: a lift phase releases the sole (`contacts: {sole: release}`, and its foot goal
 # is above the ground) only once the measured CoM is over the other sole; the foot-down trajectory
@@ -27,7 +27,7 @@ phases:
   - name: half_sitting            # t = 0 s
     duration: 1.0
     targets:
-      posture: {keyframe: halfsit}
+      posture: {keyframe: initial}   # the robot's initial posture
   - name: hands_up                # t = 1 s
     duration: 2.5
     move_duration: 2.0
@@ -73,4 +73,4 @@ phases:
       com: {offset: [0, 0, 0]}
       left_hand: {offset: [0, 0, 0]}
       right_hand: {offset: [0, 0, 0]}
-      posture: {keyframe: halfsit}
+      posture: {keyframe: initial}   # the robot's initial posture

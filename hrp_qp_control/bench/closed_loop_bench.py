@@ -38,9 +38,9 @@ def inprocess_rtf(duration: float | None = None, config: str = "controller.yaml"
 
     cfg = ControllerConfig.load(config)
     cfg.integral.mode = "passivity"
-    desc = RobotDescription.load(cfg.robot_description)
+    desc = RobotDescription.load(cfg.robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, mass_error, seed))
-    loop = ClosedLoop(Simulator(desc, replace(load_sim_params(), robot=cfg.robot_description)), ctrl)
+    loop = ClosedLoop(Simulator(desc, replace(load_sim_params(), robot=cfg.robot)), ctrl)
     hook = ScenarioHook(loop, SCENARIO)
     run_for = hook.duration if duration is None else duration
     t0 = time.perf_counter()

@@ -92,11 +92,11 @@ class Bench:
 
         cfg = ControllerConfig.load(setup.config)
         cfg.integral.mode = mode
-        self.desc = RobotDescription.load(cfg.robot_description)
+        self.desc = RobotDescription.load(cfg.robot)
         self.ctrl = WholeBodyController(self.desc, cfg, build_controller_model(self.desc, setup.mass_error, setup.seed))
         for task, (kp, kv) in SCENARIO_GAINS.items():
             self.ctrl.set_task_gains(task, kp, kv)
-        self.sim = Simulator(self.desc, replace(load_sim_params(), robot=cfg.robot_description))
+        self.sim = Simulator(self.desc, replace(load_sim_params(), robot=cfg.robot))
         self.loop = ClosedLoop(self.sim, self.ctrl)
         self.exact = ConfigurationMeasure(self.desc)  # tracking is scored on the exact model
         self.mode = mode

@@ -42,7 +42,8 @@ def add_arguments(parser):
         pose.add_argument(axis, type=float, help=f"{axis} (m, world frame)")
     pose.add_argument("--rpy", type=float, nargs=3, metavar=("R", "P", "Y"), help="orientation, degrees (world axes)")
     pose.add_argument("--duration", type=float, help="seconds to reach it (default: the task manager's)")
-    pose.add_argument("--robot", default="robots/hrp5p_like.yaml", help="robot description (for the current orientation)")
+    pose.add_argument("--robot", default=None,
+                      help="robot (for the current orientation; default: the running task manager's, from its status)")
     posture = sub.add_parser("posture", help="joint positions (rad) for the named joints")
     posture.add_argument("joints", nargs="+", metavar="JOINT=RAD")
     posture.add_argument("--duration", type=float, default=2.0, help="seconds to reach them (default 2)")
@@ -96,7 +97,7 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
     return rotation_to_quaternion(ConfigurationMeasure(robot)(state.q)[task].rot)
 
 
-def _message(ros, node, args):
+def _message(ros, node, args, status: dict):
     """(type, topic, message) of the goal."""
     from ..core.scenario import rpy_matrix
     from ..core.state import rotation_to_quaternion
@@ -114,7 +115,7 @@ def _message(ros, node, args):
         return type(msg), "/task_manager/com_goal", msg
     if kind == "pose":
         quat = (rotation_to_quaternion(rpy_matrix(args.rpy)) if args.rpy is not None
-                else _current_orientation(ros, node, args.robot, args.task, args.timeout))
+                else _current_orientation(ros, node, args.robot or status.get("robot", ""), args.task, args.timeout))
         if args.duration is not None:
             return get("trajectory_msgs/msg/MultiDOFJointTrajectory"), f"/task_manager/{args.task}/trajectory", \
                 _single_waypoint(ros, args.task, (args.x, args.y, args.z), quat, args.duration)
@@ -168,9 +169,9 @@ def run(args) -> int:
                                  lambda m: statuses.append({v.key: v.value for v in m.values}),
                                  ros.qos_of(ros.QosSpec(reliable=True, depth=10, transient_local=True)))
         try:
-            msg_type, topic, msg = _message(ros, node, args)
             if not ros.spin_until(node, lambda: bool(statuses), args.timeout):
                 raise TimeoutError(f"no {STATUS} within {args.timeout:g} s: is the task manager running?")
+            msg_type, topic, msg = _message(ros, node, args, statuses[-1])
             before = statuses[-1]
             publish_once(ros, node, msg_type, topic, msg, ros.qos_of(ros.QosSpec(reliable=True, depth=10)),
                          args.timeout)
@@ -178,7 +179,7 @@ def run(args) -> int:
             if not ros.spin_until(node, answer, args.timeout):
                 raise TimeoutError(f"published on {topic}, but no {STATUS} counted it (accepted or rejected) "
                                    f"within {args.timeout:g} s")
-        except (ValueError, TimeoutError) as e:
+        except (ValueError, TimeoutError) as e:  # ConfigError (a bad --robot) is a ValueError
             print(f"hrpqp goal: {e}", file=sys.stderr)
             return 1
         verdict = answer()

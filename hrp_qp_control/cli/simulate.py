@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 
 from .json_output import write_json
+from .robot_option import add_robot_argument
 
 
 def _task_manager_scenario(name):
@@ -38,6 +39,7 @@ def add_arguments(parser):
     parser.add_argument("--gains", choices=["a", "b"], default=None,
                         help="bowing: the paper's chest gain set, a (kp 50, kv 15) or b (kp 100, kv 20)")
     parser.add_argument("--json", metavar="FILE", help="write the summary there ('-' for stdout)")
+    add_robot_argument(parser)
     parser.add_argument("--config", default="controller.yaml", help="controller params file")
     parser.add_argument("--mass-error", type=float, default=0.10, help="controller link-mass error (default 0.10)")
     parser.add_argument("--seed", type=int, default=0, help="mass-error seed (default 0)")
@@ -76,9 +78,10 @@ def run(args) -> int:
     try:
         cfg = ControllerConfig.load(args.config)
         cfg.integral.mode = args.mode
-        desc = RobotDescription.load(cfg.robot_description)
+        robot = args.robot or cfg.robot
+        desc = RobotDescription.load(robot)
         ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, args.mass_error, args.seed))
-        sim = Simulator(desc, replace(load_sim_params(), robot=cfg.robot_description))
+        sim = Simulator(desc, replace(load_sim_params(), robot=robot))
     except ConfigError as e:
         print(f"hrpqp simulate: {e}", file=sys.stderr)
         return 2
@@ -96,8 +99,9 @@ def run(args) -> int:
     if bar is not None and not summary["completed"]:
         sys.stderr.write("\n")
     summary["scenario"] = args.scenario
+    summary["robot"] = desc.identity()
     write_json(summary, args.json)
-    print(f"{args.scenario} [{args.mode}]: {'FELL' if summary['fell'] else 'stood'} "
+    print(f"{args.scenario} [{args.mode}, {desc.name}]: {'FELL' if summary['fell'] else 'stood'} "
           f"{summary['duration_s']:.2f} s, torque-limit violations {summary['torque_limit_violations']}, "
           f"QP failures {summary['qp_failures']}, step median {summary['cycle_ms_median']:.3f} ms "
           f"p99 {summary['cycle_ms_p99']:.3f} ms", file=sys.stderr)

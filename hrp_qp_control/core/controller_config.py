@@ -52,7 +52,7 @@ class LimitConfig:
 
 @dataclass
 class ControllerConfig:
-    robot_description: str
+    robot: str
     period: float
     regularization: float
     qp: QPSettings
@@ -145,7 +145,7 @@ class ControllerConfig:
             tr.no_unknown()
             tasks[name] = t
         cfg = cls(
-            robot_description=r.string("robot_description", "robots/hrp5p_like.yaml"),
+            robot=r.string("robot", "hrp5p_like"),
             period=r.number("period", 0.005, positive=True),
             regularization=regularization, qp=qp, integral=integral, contacts=contacts,
             limits=limits, tasks=tasks, source=source,

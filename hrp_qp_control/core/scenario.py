@@ -4,7 +4,8 @@ A phase starts when the previous one has run its `duration` and no contact switc
 pending (a lift waiting for the CoM, a foot not yet touched down), so a slow switch delays the
 following phases instead of overlapping them. Targets are relative to the values measured when
 the scenario starts (`offset`, `rpy_deg`), absolute (`position`), over a sole centre (`over_sole`,
-CoM only) or a keyframe of the model (`keyframe`, posture only). `ScenarioRun` turns each phase
+CoM only) or a keyframe of the model (`keyframe`, posture only; `initial` is the robot's initial
+posture). `ScenarioRun` turns each phase
 into goals submitted to a TaskManager; a rejected goal aborts the run.
 """
 
@@ -206,8 +207,13 @@ class Scenario:
         )
 
 
+INITIAL_POSTURE = "initial"  # `keyframe: initial`: the robot file's initial posture, whatever its keyframe's name
+
+
 def keyframe_posture(robot: RobotDescription, name: str, where: str = "keyframe") -> np.ndarray:
     """The actuated joints' positions (description order) in one of the model's keyframes."""
+    if name == INITIAL_POSTURE:
+        name = robot.initial_keyframe
     m = mujoco.MjModel.from_xml_path(str(robot.model_path))
     k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, str(name))
     if k < 0:

@@ -83,7 +83,7 @@ class ControllerNode:
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         cfg = ControllerConfig.from_dict({k: v for k, v in values.items() if k not in NODE_PARAMS}, "controller")
-        self.desc = RobotDescription.load(cfg.robot_description)
+        self.desc = RobotDescription.load(cfg.robot)
         model = build_controller_model(self.desc, float(own["mass_error"]), int(own["seed"]))
         self.ctrl = WholeBodyController(self.desc, cfg, model)
         self.period_ns = int(round(cfg.period * 1e9))
@@ -410,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def run(ros, node, controller):
         with node_loop(node.get_logger().warn, controller.mode == "realtime", controller.thread_priority):
-            node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode})")
+            node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode}): "
+                                   f"{controller.desc.summary()}")
             controller.safety.spin(ros)
         node.get_logger().info(controller.summary() + "; " + controller.safety.summary())
 

@@ -14,7 +14,7 @@ Status (latched, on change):
   /task_manager/status                diagnostic_msgs/DiagnosticStatus    message = phase; values: phase, scenario,
                                       active_contacts, pending_releases, rejections, last_rejection, accepted_goals,
                                       state_rejects (states failing ros/validation.py, skipped), restarts (new
-                                      simulations followed)
+                                      simulations followed), robot (the robot file)
 To the controller (ros/reference_topics.py): /controller/reference/{cartesian,posture}, /controller/task_settings.
 
 Timing: the node reads /joint_states + /floating_base/odom (sim time) and runs the TaskManager core
@@ -54,7 +54,7 @@ def manager_params(values: dict):
     """TaskManagerParams from the flat node parameters (ValueError naming a bad key)."""
     from hrp_qp_control.core.task_manager import MotionLimits, TaskManagerParams
 
-    known = {"robot_description", "reference_period", "update_period", "reference_lead", "wait_for_controller",
+    known = {"robot", "reference_period", "update_period", "reference_lead", "wait_for_controller",
              "scenario", "gain_set", "quaternion_tolerance"}
     known |= {f"limits.{k}.{f}" for k in KINDS for f in ("duration", "max_velocity", "max_acceleration")}
     support = ("com_margin", "ground_height", "lift_threshold", "touchdown_tolerance", "release_timeout", "release_delay")
@@ -121,7 +121,7 @@ class TaskManagerNode:
             raise ValueError("min_reference_interval must be in [0, reference_lead - update_period]")
         self._unsent: dict[str, tuple] = {}  # task -> (t0, reference): the newest one not published yet
         self._sent_at: dict[str, int] = {}  # task -> update stamp of its last published reference
-        self.robot = RobotDescription.load(values["robot_description"])
+        self.robot = RobotDescription.load(values["robot"])
         self.relay = ControllerRelay()
         self.rejections = 0  # malformed messages, on top of the core's rejections
         self.last_rejection: str | None = None  # the latest of either
@@ -191,7 +191,7 @@ class TaskManagerNode:
                                       self._guard("state", lambda m: self._state(st.JOINT_STATES, m)), stream)
         self.node.create_subscription(msg("nav_msgs/msg/Odometry"), st.ODOM,
                                       self._guard("state", lambda m: self._state(st.ODOM, m)), stream)
-        self.log.info(f"ready: goal topics for com, posture and {', '.join(self.tm.pose_tasks)}")
+        self.log.info(f"ready: {self.robot.summary()}; goal topics for com, posture and {', '.join(self.tm.pose_tasks)}")
 
     # -- callbacks ----------------------------------------------------------------------------------
     def _guard(self, what, fn):
@@ -373,6 +373,7 @@ class TaskManagerNode:
             "accepted_goals": str(self.accepted),
             "state_rejects": str(self.state_rejects.total),
             "restarts": str(self.restarts),
+            "robot": str(self.robot.source),
         }
 
     def publish_status(self, force: bool = False, goal: bool = False):

@@ -243,10 +243,10 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     wall0 = time.perf_counter()
     cfg = ControllerConfig.load("controller.yaml")
     cfg.integral.mode = spec.mode
-    desc = RobotDescription.load(cfg.robot_description)
+    desc = RobotDescription.load(cfg.robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, spec.mass_error, spec.seed))
     params = load_sim_params()  # the packaged sim_bridge.yaml, as the nodes read it
-    sim = Simulator(desc, replace(params, robot=cfg.robot_description,
+    sim = Simulator(desc, replace(params, robot=cfg.robot,
                                   actuator=replace(params.actuator, torque_scale=spec.torque_scale)))
     loop = ClosedLoop(sim, ctrl)
     scenario = ScenarioHook(loop, spec.scenario, spec.gains)
