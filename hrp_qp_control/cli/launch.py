@@ -15,6 +15,8 @@ import subprocess
 import sys
 import threading
 
+from .robot_option import add_robot_argument
+
 MODULES = {
     "sim_bridge": "sim_bridge.bridge_node",
     "controller": "hrp_qp_control.nodes.controller_node",
@@ -24,10 +26,11 @@ MODULES = {
 
 def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
                   gain_set: str = "", extra: dict[str, list[str]] | None = None,
-                  python: str = sys.executable) -> dict[str, list[str]]:
+                  python: str = sys.executable, robot: str | None = None) -> dict[str, list[str]]:
     """Command line of each node (name -> argv), as bringup.launch.py configures them.
 
     `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
+    `robot`: the three nodes' `robot` parameter (default: the params files', hrp5p_like).
     """
     from ..resources import config_path
 
@@ -40,8 +43,9 @@ def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime
     files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
     out = {}
     for name, module in MODULES.items():
+        same_robot = ["-p", f"robot:={robot}"] if robot else []
         out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
-                     "-p", "use_sim_time:=true", *params[name], *(extra or {}).get(name, [])]
+                     "-p", "use_sim_time:=true", *params[name], *same_robot, *(extra or {}).get(name, [])]
     return out
 
 
@@ -65,6 +69,7 @@ def add_arguments(parser):
     parser.add_argument("--duration", type=float, default=0.0,
                         help="stop after this many simulated seconds (default: run until Ctrl-C)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    add_robot_argument(parser)
 
 
 def run(args) -> int:
@@ -79,7 +84,8 @@ def run(args) -> int:
     pumps = []
     try:
         extra = {"sim_bridge": ["-p", f"max_sim_time:={float(args.duration)}"]} if args.duration else None
-        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra).items():
+        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra,
+                                       robot=args.robot).items():
             # own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order
             proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                     start_new_session=True, preexec_fn=stop_with_parent)
