@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
 
-import yaml
-
-from hrp_qp_control.core.robot import ConfigError
+from hrp_qp_control.core.errors import ConfigError, load_yaml
 from hrp_qp_control.resources import config_path
 
 from .actuator import ActuatorParams, FrictionParams
@@ -147,8 +145,7 @@ def sim_params_from_dict(raw: dict, allow: frozenset[str] = frozenset()) -> SimP
 
 def load_sim_params(path: str = "sim_bridge.yaml", allow: frozenset[str] = frozenset()) -> SimParams:
     """Read a ROS 2 params file (`sim_bridge: ros__parameters: {...}`)."""
-    with open(config_path(str(path))) as f:
-        raw = yaml.safe_load(f) or {}
+    raw = load_yaml(config_path(str(path)), "simulator params file")
     try:
         params = raw["sim_bridge"]["ros__parameters"]
     except (KeyError, TypeError):

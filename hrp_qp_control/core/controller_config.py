@@ -9,12 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from ..resources import config_file
 from .integral import GAINS, MODES, IntegralSettings
 from .qp import QPSettings
-from .robot import ConfigError
+from .errors import ConfigError, load_yaml
 
 TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
 
@@ -67,11 +65,7 @@ class ControllerConfig:
         p = config_file(path)
         if not p.exists():
             raise ConfigError(f"controller config file not found: {path}")
-        try:
-            with open(p) as f:
-                raw = yaml.safe_load(f) or {}
-        except yaml.YAMLError as e:
-            raise ConfigError(f"controller config {p}: not valid YAML: {e}") from None
+        raw = load_yaml(p, "controller config")
         return cls.from_dict(raw, source=str(p))
 
     @classmethod

@@ -17,9 +17,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from .goals import ComGoal, GoalRejected, PoseGoal, PostureGoal, ReleaseContact
+from .errors import load_yaml
 from .robot import ConfigError, RobotDescription
 from .state import rotation_to_quaternion
 from ..resources import config_path
@@ -76,8 +76,7 @@ class Scenario:
             p = config_path(f"scenarios/{name_or_path}.yaml")
         if not p.exists():
             raise ConfigError(f"scenario file not found: {name_or_path}")
-        with open(p) as f:
-            raw = yaml.safe_load(f) or {}
+        raw = load_yaml(p, "scenario file")
         return cls.from_dict(raw, robot, source=p)
 
     @classmethod

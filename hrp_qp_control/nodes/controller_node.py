@@ -413,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
             node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode}): "
                                    f"{controller.desc.summary()}")
             controller.safety.spin(ros)
+        if controller.safety.robot_mismatch is not None:
+            return 2
         node.get_logger().info(controller.summary() + "; " + controller.safety.summary())
 
     return run_node("controller", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, ControllerNode, run, argv)

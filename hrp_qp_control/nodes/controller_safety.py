@@ -54,6 +54,8 @@ WATCH_PERIOD = 0.05  # wall s between two looks at the stream when nothing arriv
 CLOCK_MISMATCH_NS = 60 * 1_000_000_000  # a first state this far from ROS time: another clock
 
 
+MISMATCH_STATES = 3  # joint states in a row naming the same other joint set, none ever right: another robot
+
 class ControllerSafety:
     def __init__(self, owner, own: dict):
         """`owner`: the ControllerNode (its ctrl, desc, node, publishers); `own`: its node parameters."""
@@ -73,6 +75,10 @@ class ControllerSafety:
         if self.ctrl.failure_hold_ticks < 0 or self.stream_timeout <= 0:
             raise ValueError("qp_hold_ticks must be >= 0 and stream_timeout > 0")
         self.last_valid = None  # the latest valid paired state
+        self.ever_valid = False  # a joint state with the robot's joint set has arrived
+        self.robot_mismatch: str | None = None  # the simulator runs another robot: the node stops (exit 2)
+        self._mismatch_run = 0  # consecutive joint states naming the same other joint set
+        self._mismatch_names: tuple | None = None
         self.last_tau: np.ndarray | None = None  # the latest published torques
         self.qp_safe = False
         self.qp_safe_episodes = 0
@@ -94,10 +100,12 @@ class ControllerSafety:
                 val.odometry(msg, self.limits)
             else:
                 val.joint_state(msg, self.names, self.limits)
+                self.ever_valid = True
             self.last_valid_wall = time.monotonic()
             return True
         except val.Invalid as e:
             reason = self.rejects.add(topic, e)
+            self._check_robot(topic, msg, e)
         self.log.error(f"state rejected ({self.rejects.total} so far): {reason}", throttle_duration_sec=1.0)
         self._distrust(f"rejected state: {reason}")
         if self.owner.mode == "lockstep":
@@ -230,10 +238,23 @@ class ControllerSafety:
         self.last_valid = None
         self.last_tau = None
 
+    def _check_robot(self, topic: str, msg, e: val.Invalid) -> None:
+        """The same other joint set in every joint state from the first one on: the simulator runs another
+        robot. Said once; the node stops (exit 2) instead of answering it with safe commands forever."""
+        if topic == "/floating_base/odom":
+            return
+        names = tuple(msg.name) if isinstance(e, val.JointSetMismatch) else None
+        same = names is not None and names == self._mismatch_names
+        self._mismatch_run, self._mismatch_names = (self._mismatch_run + 1 if same else 1 if names else 0), names
+        if not self.ever_valid and self._mismatch_run >= MISMATCH_STATES and self.robot_mismatch is None:
+            self.robot_mismatch = (f"the simulator's joints are not those of {self.owner.desc.summary()}: {e}; "
+                                   "run sim_bridge and controller with the same robot parameter")
+            self.log.fatal(self.robot_mismatch)
+
     # -- wall clock -----------------------------------------------------------------------------------
     def spin(self, ros) -> None:
         """ros.spin with a look at the stream's wall-clock age between callbacks."""
-        while ros.ok():
+        while ros.ok() and self.robot_mismatch is None:
             ros.spin_once(self.owner.node, timeout_sec=WATCH_PERIOD)
             self.poll(time.monotonic())
 

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import yaml
 
+from ..core.errors import load_yaml
+
 
 @dataclass
 class RosArgs:
@@ -98,7 +100,7 @@ def _node_pattern(key: str) -> re.Pattern:
 
 def params_from_file(path: str | Path, fq_node_name: str) -> dict:
     """The parameters a params file gives the node `fq_node_name` (e.g. `/ns/controller`)."""
-    doc = yaml.safe_load(Path(path).read_text()) or {}
+    doc = load_yaml(path, "params file")
     params = {}
     for key, body in doc.items():
         if _node_pattern(str(key)).match(fq_node_name) and isinstance(body, dict):

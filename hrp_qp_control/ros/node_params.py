@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import yaml
-
+from ..core.errors import load_yaml
 from ..resources import config_path
 from .arguments import flatten, parameter_overrides, parse_ros_args, split_ros_args
 
@@ -25,8 +24,7 @@ class NodeParam:
 
 def packaged_defaults(file_name: str, section: str) -> dict:
     """Flat dotted defaults of `section: ros__parameters:` in the packaged params file."""
-    with open(config_path(file_name)) as f:
-        raw = yaml.safe_load(f) or {}
+    raw = load_yaml(config_path(file_name), "params file")
     return flatten((raw.get(section) or {}).get("ros__parameters") or {})
 
 

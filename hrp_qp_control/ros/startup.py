@@ -59,7 +59,7 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
         except (ConfigError, ValueError, TypeError) as e:
             node.get_logger().fatal(f"configuration: {e}")
             return 2
-        run(ros, node, obj)
+        code = run(ros, node, obj)  # None: a normal stop; a node may end with 2 (a fatal mismatch)
     finally:
         ros.shutdown()
-    return 0
+    return int(code or 0)

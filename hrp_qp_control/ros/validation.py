@@ -51,18 +51,22 @@ def stamp_ns(header) -> int:
     return time_to_ns(header.stamp)
 
 
+class JointSetMismatch(Invalid):
+    """The message names other joints than the robot's (unknown or missing ones)."""
+
+
 class JointNames(JointOrder):
     """Maps a message's name list to the robot's joint order, accepting only exact name sets."""
 
     def _map(self, key: tuple) -> np.ndarray:
         unknown = [n for n in key if n not in self._known]
         if unknown:
-            raise Invalid(f"unknown joint(s) {_short(unknown)}")
+            raise JointSetMismatch(f"unknown joint(s) {_short(unknown)}")
         if len(set(key)) != len(key):
             raise Invalid(f"repeated joint name(s) {_short(sorted({n for n in key if key.count(n) > 1}))}")
         missing = [n for n in self.joint_names if n not in set(key)]
         if missing:
-            raise Invalid(f"joint(s) missing: {_short(missing)}")
+            raise JointSetMismatch(f"joint(s) missing: {_short(missing)}")
         return super()._map(key)
 
 
