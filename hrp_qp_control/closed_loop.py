@@ -129,7 +129,9 @@ class ClosedLoop:
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
         return {
             "fell": bool(fell),
-            "completed": bool(log.n == ticks and not fell),
+            # a run whose every QP failed held safe commands only: never a completed run
+            "completed": bool(log.n == ticks and not fell and not (log.n and not log.ok.any())),
+            "every_qp_failed": bool(log.n and not log.ok.any()),
             "duration_s": float(log.n * ctrl.period),
             "ticks": int(log.n),
             "mode": ctrl.mode,
@@ -144,4 +146,5 @@ class ClosedLoop:
             "com_final": log.com[-1].tolist() if log.n else None,
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),
+            "qp_status_last": ctrl.qp.status,
         }

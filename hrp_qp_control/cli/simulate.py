@@ -105,4 +105,11 @@ def run(args) -> int:
           f"{summary['duration_s']:.2f} s, torque-limit violations {summary['torque_limit_violations']}, "
           f"QP failures {summary['qp_failures']}, step median {summary['cycle_ms_median']:.3f} ms "
           f"p99 {summary['cycle_ms_p99']:.3f} ms", file=sys.stderr)
+    if summary.get("every_qp_failed"):
+        status = summary["qp_status_last"]
+        keys = "qp.max_iter" if "max_iter" in status else "its constraints.* and contacts.* keys"
+        print(f"hrpqp simulate: every QP failed ({summary['qp_failures']} of {summary['ticks']} ticks, last status "
+              f"'{status}'): controller config {cfg.source}, check {keys} (robot {desc.name}, {desc.source})",
+              file=sys.stderr)
+        return 2
     return 0 if summary["completed"] else 1
