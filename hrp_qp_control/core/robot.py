@@ -19,6 +19,7 @@ from .model_defaults import GENERATED_KEYFRAME, Defaults, SoleSites, box_sole_si
 
 __all__ = ["ConfigError", "RobotDescription", "Sole"]
 
+DEFAULT_GEAR_RATIO = 100.0  # without gear_ratios: a harmonic drive's usual order (reflects the motor friction)
 KNOWN_KEYS = {"name", "model", "floating_base_body", "initial_posture", "initial_keyframe", "soles", "frames",
               "gear_ratios", "fall", "scenario_overrides"}
 
@@ -124,6 +125,10 @@ class RobotDescription:
                     fail(f"{mname} has a second free joint '{name}': one floating base only")
             elif int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 fail(f"joint '{name}' of {mname} is a ball joint: only hinge and slide joints are controlled")
+            elif m.body_jntnum[m.jnt_bodyid[j]] > 1:
+                fail(f"body '{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.jnt_bodyid[j])}' of {mname} has "
+                     f"{m.body_jntnum[m.jnt_bodyid[j]]} joints: give each joint its own body (pinocchio would merge "
+                     "them into one composite joint)")
             elif name not in joint_names:
                 fail(f"joint '{name}' of {mname} is passive (no <motor>): weld it (delete the <joint>) or give "
                      "it a motor")
@@ -199,7 +204,7 @@ class RobotDescription:
             vertices = [v for s in soles.values() for v in s.vertex_sites]
             derived = derive(model_path, base, defaults, vertices)
 
-        gr = dict(raw.get("gear_ratios") or {})
+        gr = dict(raw.get("gear_ratios") or {"default": DEFAULT_GEAR_RATIO})
         default_ratio = gr.pop("default", None)
         unknown_j = set(gr) - set(joint_names)
         if unknown_j:
