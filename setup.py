@@ -21,6 +21,7 @@ setup(
         (f"share/{PACKAGE}/config/robots", tree("config/robots", "*.yaml")),
         (f"share/{PACKAGE}/launch", tree("launch", "*.py")),
         (f"share/{PACKAGE}/models", tree("models", "*.xml")),
+        (f"share/{PACKAGE}/models/talos", tree("models/talos")),
     ],
     python_requires=">=3.10",
     install_requires=[

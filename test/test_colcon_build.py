@@ -42,7 +42,7 @@ def test_colcon_installs_ament_index_marker(workspace):
     assert marker.exists()
     share = workspace / "install/hrp_qp_control/share/hrp_qp_control"
     assert (share / "package.xml").exists()
-    assert (share / "models/hrp5p_like.xml").exists()
+    assert (share / "models/hrp5p_like.xml").exists() and (share / "models/talos/talos.xml").exists()
     assert (share / "config/robots/hrp5p_like.yaml").exists()
 
 
