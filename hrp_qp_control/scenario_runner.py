@@ -13,7 +13,7 @@ from .closed_loop import ClosedLoop
 from .core.metrics import bowing_metrics, lifting_feet_metrics, pitch_deg, replay
 from .core.task_manager import ConfigurationMeasure, TaskManager, TaskManagerParams, measure
 
-TRACKED = ("com", "chest", "right_hand", "left_foot")
+TRACKED = ("com", "chest", "right_hand", "left_foot")  # those the robot has are recorded; metrics skip the others
 SLACK_S = 1.0  # simulated beyond the nominal end, room for contact switches that delay phases
 
 
@@ -25,7 +25,8 @@ class ScenarioHook:
         self.manager = TaskManager(loop.ctrl, self.robot, params)
         self.run = self.manager.run_scenario(scenario, gain_set)
         self._t: list[float] = []
-        self._desired = {task: [] for task in TRACKED}
+        self.tracked = tuple(task for task in TRACKED if task in loop.ctrl.tasks)
+        self._desired = {task: [] for task in self.tracked}
         self._contacts: list[frozenset] = []
 
     @property
@@ -36,7 +37,7 @@ class ScenarioHook:
     def __call__(self, t, state, ctrl) -> None:
         self.manager.update(t, measure(ctrl, self.manager.tasks))
         self._t.append(t)
-        for task in TRACKED:
+        for task in self.tracked:
             s = ctrl.tasks[task].reference.sample(t)
             self._desired[task].append(s.rot if task == "chest" else s.pos)
         self._contacts.append(frozenset(self.manager.contacts))
@@ -57,9 +58,10 @@ class ScenarioHook:
         if n == 0:
             return summary
         desired = {task: np.array(v[:n]) for task, v in self._desired.items()}
-        actual = replay(ConfigurationMeasure(self.robot), log.q, TRACKED)
+        actual = replay(ConfigurationMeasure(self.robot), log.q, self.tracked)
         t = log.t
-        if run.name == "bowing":
+        have = lambda task, i: (desired[task], actual[task][i]) if task in self.tracked else (None, None)
+        if run.name == "bowing" and "chest" in self.tracked:
             summary.update(bowing_metrics(
                 t,
                 [pitch_deg(R) for R in desired["chest"]],
@@ -70,11 +72,13 @@ class ScenarioHook:
             summary.update(lifting_feet_metrics(
                 t,
                 desired["com"], actual["com"][0],
-                desired["right_hand"], actual["right_hand"][0],
-                desired["left_foot"], actual["left_foot"][0],
+                *have("right_hand", 0),
+                *have("left_foot", 0),
                 np.array(["left" not in c for c in self._contacts[:n]]),
                 log.wrench_expected[:, :, 2], log.wrench_measured[:, :, 2],  # sole-frame normal forces
                 settle_time=settle,
             ))
-            summary["left_foot_rise_m"] = float(actual["left_foot"][0][:, 2].max() - actual["left_foot"][0][0, 2])
+            if "left_foot" in self.tracked:
+                summary["left_foot_rise_m"] = float(actual["left_foot"][0][:, 2].max() - actual["left_foot"][0][0, 2])
+        summary["skipped_tasks"] = dict(self.loop.ctrl.skipped_tasks)
         return summary

@@ -134,3 +134,32 @@ def test_a_robot_brought_from_scratch_stands_and_lifts_its_feet(little, tmp_path
         assert s["robot"]["name"] == "little" and s["robot"]["joints"] == 20
         assert s["torque_limit_violations"] == 0 and s["qp_failures"] == 0
     assert s["scenario_phase"] == "completed" and s["left_foot_rise_m"] > 0.04
+
+
+def test_a_scenario_needing_a_frame_the_robot_lacks_is_one_line_and_metrics_skip_it(little, tmp_path):
+    no_chest = _variant(little, frames={k: v for k, v in yaml.safe_load(little.read_text())["frames"].items()
+                                        if k != "chest"})
+    code, _, err = _hrpqp("simulate", "bowing", "--robot", str(no_chest), "--no-progress", cwd=tmp_path)
+    assert code == 2 and len(err) == 1, err
+    assert "bowing.yaml: 'gain_sets.a.chest' needs a 'chest' frame, and robot bad" in err[0] and "bad.yaml" in err[0]
+    code, out, err = _hrpqp("simulate", "lifting_feet", "--robot", str(no_chest), "--duration", "1", "--no-progress",
+                            "--json", "-", cwd=tmp_path)
+    s = yaml.safe_load(out)
+    assert code == 1 and s["loop_completed"] and not s["fell"]  # 1 s of 24: the scenario is not over
+    assert s["skipped_tasks"] == {"chest": "robot bad maps no 'chest' frame"} and "chest" not in s["final_task_errors"]
+    assert "note: task chest left out (robot bad maps no 'chest' frame)" in err[0]
+
+
+def test_scenario_amounts_set_per_robot(little):
+    from hrp_qp_control.core.scenario import Scenario
+
+    raw = yaml.safe_load(little.read_text())
+    raw["scenario_overrides"] = {"bowing": {"bow": {"chest": {"rpy_deg": [0, 25, 0], "interpolation": "step"}}}}
+    desc = RobotDescription.from_dict(raw, source=little)
+    bow = [p for p in Scenario.load("bowing", desc).phases if p.name == "bow"][0]
+    assert bow.targets[0].rpy_deg == (0.0, 25.0, 0.0)
+    assert [p for p in Scenario.load("bowing", RobotDescription.load()).phases if p.name == "bow"][0] \
+        .targets[0].rpy_deg == (0.0, 60.0, 0.0)
+    raw["scenario_overrides"] = {"bowing": {"kneel": {"chest": {"rpy_deg": [0, 25, 0]}}}}
+    with pytest.raises(ConfigError, match="scenario_overrides.bowing.kneel: the scenario has no phase 'kneel'"):
+        Scenario.load("bowing", RobotDescription.from_dict(raw, source=little))

@@ -91,6 +91,8 @@ def run(args) -> int:
     except ConfigError as e:
         print(f"hrpqp simulate: {e}", file=sys.stderr)
         return 2
+    for task, why in ctrl.skipped_tasks.items():
+        print(f"hrpqp simulate: note: task {task} left out ({why})", file=sys.stderr)
     duration = args.duration if args.duration is not None else getattr(hook, "duration", 10.0)
     bar = None if args.no_progress else progress_bar()
     summary = loop.run(duration, hook=hook, progress=bar)

@@ -34,7 +34,7 @@ from .integral import IntegralTerm
 from .model import joint_map
 from .qp import DenseQP
 from .reference import Sample
-from .robot import ConfigError, RobotDescription
+from .robot import FRAME_ROLES, ConfigError, RobotDescription
 from .state import RobotState
 from .tasks import FRAME_TASK_TYPES, PostureTask, PositionTask, Task, TaskRows
 
@@ -117,7 +117,11 @@ class WholeBodyController:
         # Tasks.
         self.tasks: dict[str, Task] = {}
         self._sole_task: dict[str, Task] = {}
+        self.skipped_tasks: dict[str, str] = {}  # task -> why: its frame is a role this robot does not map
         for name, tc in cfg.tasks.items():
+            if tc.frame in FRAME_ROLES and tc.frame not in desc.frames:
+                self.skipped_tasks[name] = f"robot {desc.name} maps no '{tc.frame}' frame"
+                continue
             self.tasks[name] = self._make_task(tc, jm)
             if tc.sole:
                 if tc.sole not in self.soles:

@@ -70,17 +70,19 @@ def lifting_feet_metrics(
     """com_xy_rms_m (whole run), right_hand_final_error_m (last tick), left_foot_rms_m (while the
     left sole is released), normal_force_discrepancy_max_N (max over soles of |QP - measured| sole
     normal force from `settle_time` on, and its 99th percentile over ticks and soles). Arrays are
-    per tick; forces (n, n_soles)."""
+    per tick; forces (n, n_soles). A task the robot lacks (its arrays None) has no metric."""
     t = np.asarray(t, dtype=float)
     lifted = np.asarray(left_lifted, dtype=bool)
     com_err = np.asarray(com_desired)[:, :2] - np.asarray(com_actual)[:, :2]
-    hand_err = np.asarray(right_hand_desired)[-1] - np.asarray(right_hand_actual)[-1]
-    foot_err = (np.asarray(left_foot_desired) - np.asarray(left_foot_actual))[lifted]
     gap = np.abs(np.asarray(normal_expected) - np.asarray(normal_measured))[t >= settle_time]
+    out = {"com_xy_rms_m": _rms(com_err)}
+    if right_hand_desired is not None:
+        hand_err = np.asarray(right_hand_desired)[-1] - np.asarray(right_hand_actual)[-1]
+        out["right_hand_final_error_m"] = float(np.linalg.norm(hand_err))
+    if left_foot_desired is not None:
+        out["left_foot_rms_m"] = _rms((np.asarray(left_foot_desired) - np.asarray(left_foot_actual))[lifted])
     return {
-        "com_xy_rms_m": _rms(com_err),
-        "right_hand_final_error_m": float(np.linalg.norm(hand_err)),
-        "left_foot_rms_m": _rms(foot_err),
+        **out,
         "left_foot_lifted_s": float(np.count_nonzero(lifted) * (t[1] - t[0])) if t.size > 1 else 0.0,
         "normal_force_discrepancy_max_N": float(gap.max()) if gap.size else float("nan"),
         # the max is one tick's spike; the percentile shows the discrepancy the robot lives with

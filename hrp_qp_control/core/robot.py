@@ -17,8 +17,10 @@ from ..resources import robot_file
 from .errors import ConfigError, load_yaml
 from .model_defaults import GENERATED_KEYFRAME, Defaults, SoleSites, box_sole_sites, check_polygon, derive, has_floor
 
-__all__ = ["ConfigError", "RobotDescription", "Sole"]
+__all__ = ["ConfigError", "FRAME_ROLES", "RobotDescription", "Sole"]
 
+# Task-frame roles the packaged controller config and scenarios use; a robot file maps those its robot has.
+FRAME_ROLES = ("base", "chest", "left_hand", "right_hand", "left_foot", "right_foot")
 DEFAULT_GEAR_RATIO = 100.0  # without gear_ratios: a harmonic drive's usual order (reflects the motor friction)
 KNOWN_KEYS = {"name", "model", "floating_base_body", "initial_posture", "initial_keyframe", "soles", "frames",
               "gear_ratios", "fall", "scenario_overrides"}

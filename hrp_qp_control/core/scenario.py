@@ -20,7 +20,7 @@ import pinocchio as pin
 
 from .goals import ComGoal, GoalRejected, PoseGoal, PostureGoal, ReleaseContact
 from .errors import load_yaml
-from .robot import ConfigError, RobotDescription
+from .robot import FRAME_ROLES, ConfigError, RobotDescription
 from .state import rotation_to_quaternion
 from ..resources import config_path
 
@@ -76,12 +76,12 @@ class Scenario:
             p = config_path(f"scenarios/{name_or_path}.yaml")
         if not p.exists():
             raise ConfigError(f"scenario file not found: {name_or_path}")
-        raw = load_yaml(p, "scenario file")
+        raw = with_robot_overrides(load_yaml(p, "scenario file"), robot)
         return cls.from_dict(raw, robot, source=p)
 
     @classmethod
     def from_dict(cls, raw: dict, robot: RobotDescription, source: Path | None = None) -> "Scenario":
-        where = f"scenario {source.name if source else raw.get('name', '?')}"
+        where = f"scenario file {source}" if source else f"scenario {raw.get('name', '?')}"
 
         def fail(msg):
             raise ConfigError(f"{where}: {msg}")
@@ -112,7 +112,14 @@ class Scenario:
 
         tasks = ("posture", "com", *robot.frames)
 
+        def known_task(task, key):
+            if task in FRAME_ROLES and task not in robot.frames:
+                fail(f"'{key}' needs a '{task}' frame, and robot {robot.name} ({robot.source}) maps none (its frames: "
+                     f"{', '.join(robot.frames)})")
+
         def gain_table(d, key):
+            for task in d:
+                known_task(task, f"{key}.{task}")
             keys(d, set(tasks) | {"default"}, key)
             out = {}
             for task, g in d.items():
@@ -132,6 +139,8 @@ class Scenario:
         if default_set is not None and default_set not in gain_sets:
             fail(f"'default_gain_set' {default_set!r} is not one of gain_sets {sorted(gain_sets)}")
         weights = raw.get("weights") or {}
+        for task in weights if isinstance(weights, dict) else ():
+            known_task(task, f"weights.{task}")
         keys(weights, set(tasks), "weights")
         weights = {t: number(w, f"weights.{t}") for t, w in weights.items()}
 
@@ -148,6 +157,7 @@ class Scenario:
             targets = []
             for task, spec in (ph.get("targets") or {}).items():
                 tpre = f"{pre}.targets.{task}"
+                known_task(task, tpre)
                 if task not in tasks:
                     fail(f"unknown task '{tpre}' (tasks: {', '.join(tasks)})")
                 keys(spec, TARGET_KEYS, tpre)
@@ -204,6 +214,21 @@ class Scenario:
             interpolation=interp,
             duration=duration,
         )
+
+
+def with_robot_overrides(raw: dict, robot: RobotDescription) -> dict:
+    """The scenario with the robot file's `scenario_overrides.<scenario>.<phase>.<task>` targets in place
+    of the scenario's own (amounts that depend on the robot: a pitch its waist allows, a lift height)."""
+    overrides = robot.scenario_overrides.get(raw.get("name"), {})
+    if not overrides:
+        return raw
+    phases = {ph.get("name"): ph for ph in raw.get("phases") or [] if isinstance(ph, dict)}
+    for phase, targets in overrides.items():
+        if phase not in phases or not isinstance(targets, dict):
+            raise ConfigError(f"robot file {robot.source}: scenario_overrides.{raw.get('name')}.{phase}: the scenario "
+                              f"has no phase '{phase}' (phases: {', '.join(map(str, phases))})")
+        phases[phase]["targets"] = {**(phases[phase].get("targets") or {}), **targets}
+    return raw
 
 
 INITIAL_POSTURE = "initial"  # `keyframe: initial`: the robot file's initial posture, whatever its keyframe's name

@@ -86,6 +86,8 @@ class ControllerNode:
         self.desc = RobotDescription.load(cfg.robot)
         model = build_controller_model(self.desc, float(own["mass_error"]), int(own["seed"]))
         self.ctrl = WholeBodyController(self.desc, cfg, model)
+        for task, why in self.ctrl.skipped_tasks.items():
+            self.log.info(f"task {task} left out ({why})")
         self.period_ns = int(round(cfg.period * 1e9))
         self.diag_ns = int(round(float(own["diagnostics_period"]) * 1e9))
         self.derate = bool(own["derate_lambda"])
