@@ -73,3 +73,16 @@ def test_simulator_and_controller_on_different_robots_stop_with_one_line():
     assert ctrl.returncode == 2, ctrl.stdout + ctrl.stderr
     assert len(fatal) == 1 and "the simulator's joints are not those of robot talos" in fatal[0], fatal
     assert "unknown joint(s) 'RCY'" in fatal[0]
+
+
+@pytest.mark.slow
+def test_reproduce_on_talos_names_talos_in_every_output(tmp_path):
+    p = subprocess.run(MAIN + ["reproduce", "--quick", "--duration", "0.5", "--robot", "talos", "--jobs", "1",
+                               "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    summary = yaml.safe_load((tmp_path / "summary.json").read_text())
+    assert summary["settings"]["robot"]["name"] == "talos"
+    assert {r["robot"]["name"] for r in summary["runs"]} == {"talos"}
+    report = (tmp_path / "report.md").read_text()
+    assert "Robot: talos (" in report and "30 joints, 94.003 kg" in report
+    assert "104.835" not in report and "HRP-5P-like MJCF" not in report

@@ -6,11 +6,13 @@ worker processes; then the report's path (report.md, figures, one MCAP per run).
 """
 
 from . import reproduce
+from .robot_option import add_robot_argument
 
 
 def add_arguments(parser):
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
+    add_robot_argument(parser)
 
 
 def run(args) -> int:

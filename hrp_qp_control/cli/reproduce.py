@@ -20,11 +20,13 @@ import sys
 import time
 from pathlib import Path
 
+from .robot_option import add_robot_argument
+
 
 SUMMARY_KEYS = ("name", "scenario", "mode", "seed", "torque_scale", "mass_error", "completed", "fell",
                 "duration_s", "ticks", "torque_limit_violations", "qp_failures", "cycle_ms_median",
                 "cycle_ms_p99", "normal_force_gap_mean_N", "com_final", "base_height_final", "windup_ticks",
-                "scenario_phase", "phases", "mcap")
+                "scenario_phase", "phases", "mcap", "robot")
 SCENARIO_KEYS = {
     "bowing": ("gain_set", "chest_pitch_final_error_deg", "chest_pitch_max_deg", "chest_pitch_hold_s"),
     "lifting_feet": ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m", "left_foot_lifted_s",
@@ -38,6 +40,7 @@ def add_arguments(parser):
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
     parser.add_argument("--duration", type=float, default=None,
                         help="cap every run at this many simulated seconds (default: each scenario's length)")
+    add_robot_argument(parser)
 
 
 def default_out_dir() -> Path:
@@ -62,11 +65,18 @@ def run(args) -> int:
     from functools import partial
 
     from ..report import figures, report_md
-    from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs
+    from ..core.errors import ConfigError
+    from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs, robot_identity
 
+    robot = getattr(args, "robot", None)
+    try:
+        identity = robot_identity(robot)
+    except ConfigError as e:
+        print(f"hrpqp {args.command}: {e}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
-    specs = paper_runs(quick=args.quick, duration=args.duration)
+    specs = paper_runs(quick=args.quick, duration=args.duration, robot=robot)
     executor = LocalExecutor(args.jobs)
     progress = "bar" if executor.jobs == 1 and sys.stderr.isatty() else "lines"
     print(f"hrpqp reproduce: {len(specs)} runs on {min(executor.jobs, len(specs))} worker(s) into {out}",
@@ -87,7 +97,7 @@ def run(args) -> int:
         r.summary["mcap"] = {"file": Path(r.mcap).name, "messages": r.mcap_counts}
     summaries = [r.summary for r in results]
     settings = {"quick": bool(args.quick), "duration": args.duration, "torque_scale": TORQUE_SCALE,
-                "mass_error": MASS_ERROR, "seed": SEED}
+                "mass_error": MASS_ERROR, "seed": SEED, "robot": identity}
     (out / "summary.json").write_text(json.dumps({"settings": settings, "runs": summaries}, indent=2) + "\n")
     figures.paper_figures(results, out)
     report = report_md.write_report(out, quick=args.quick)

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from .reproduce import default_out_dir
+from .robot_option import add_robot_argument
 
 # Seconds to reach --scheduler: dask's default (30 s, then a long traceback) looks like a hang.
 CONNECT_TIMEOUT = 10
@@ -30,15 +31,16 @@ def add_arguments(parser):
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on this Dask scheduler (e.g. tcp://host:8786); an error if it does not answer "
                              f"within {CONNECT_TIMEOUT} s")
+    add_robot_argument(parser)
     parser.add_argument("--duration", type=float, default=None,
                         help="cap every run at this many simulated seconds (default: the scenario's length)")
 
 
-def run_sweep(modes, seeds, torque_scales, executor, duration=None) -> dict:
+def run_sweep(modes, seeds, torque_scales, executor, duration=None, robot=None) -> dict:
     """sweep.json's content for these runs on this executor."""
     from ..report.runs import sweep_outcome, sweep_result, sweep_runs
 
-    specs = sweep_runs(modes, seeds, torque_scales, duration)
+    specs = sweep_runs(modes, seeds, torque_scales, duration, robot)
 
     def done(r):
         print(f"sweep {r['mode']:<10} seed {r['seed']:3d} torque scale {r['torque_scale']:g}: "
@@ -91,7 +93,7 @@ def run(args) -> int:
     n = len(args.modes) * len(args.torque_scales) * args.seeds
     print(f"hrpqp sweep: {n} runs on {where} into {out}", file=sys.stderr)
     try:
-        sweep = run_sweep(args.modes, args.seeds, args.torque_scales, executor, args.duration)
+        sweep = run_sweep(args.modes, args.seeds, args.torque_scales, executor, args.duration, args.robot)
     except RuntimeError as e:  # a run's process failed; its traceback is on stderr above
         print(f"hrpqp sweep: {e}", file=sys.stderr)
         return 1

@@ -197,6 +197,8 @@ def sweep_section(sweep: dict) -> str:
     return "\n".join([
         "## Robustness sweep (beyond the paper)",
         "",
+        robot_line(sweep.get("robot")),
+        "",
         f"`{sweep['scenario']}` over {len(seeds)} mass-perturbation seeds ({seeds[0]}..{seeds[-1]}, "
         f"+-{100 * sweep['mass_error']:g} % link masses) x simulated torque scales "
         f"{', '.join(f'{s:g}' for s in sweep['torque_scales'])}"
@@ -213,11 +215,29 @@ def sweep_section(sweep: dict) -> str:
     ])
 
 
+HRP5P_LIKE_MODEL = """- **Robot model.** The real HRP-5P model is not public. Ours is an HRP-5P-like MJCF with the
+  public joint naming, total mass (104.835 kg) and height, public torque limits and armatures,
+  but approximate link geometry, masses and inertias, and plausible (not the real) gear ratios."""
+
+
+def robot_line(robot: dict | None) -> str:
+    """Which robot ran (name, file, joints, mass), as every report says it."""
+    if not robot:
+        return "Robot: not recorded (a summary written before runs named their robot)."
+    return (f"Robot: {robot['name']} ({robot['file']}; model {Path(robot['model']).name}, {robot['joints']} "
+            f"joints, {robot['mass_kg']:g} kg).")
+
+
+def robot_difference(robot: dict | None) -> str:
+    if robot and robot.get("name") != "hrp5p_like":
+        return (f"- **Robot.** The paper's robot is HRP-5P; these runs used {robot['name']} ({robot['joints']} "
+                f"joints, {robot['mass_kg']:g} kg), with the paper's gains and scenario amounts unchanged.")
+    return HRP5P_LIKE_MODEL
+
+
 DIFFERENCES = """## Why our results may differ from the paper's
 
-- **Robot model.** The real HRP-5P model is not public. Ours is an HRP-5P-like MJCF with the
-  public joint naming, total mass (104.835 kg) and height, public torque limits and armatures,
-  but approximate link geometry, masses and inertias, and plausible (not the real) gear ratios.
+{robot}
 - **Scenario targets.** The paper's Table V (the lifting-feet final values) is not in our copy of
   the paper: hand, CoM and foot targets, move durations and phase lengths are our choices (see
   `config/scenarios/lifting_feet.yaml`). Both scenarios start in the half-sitting keyframe
@@ -253,6 +273,8 @@ def write_report(out_dir, quick: bool = False) -> Path:
     parts = [
         "# Reproduction of Cisneros et al., IROS 2018, section IV",
         "",
+        robot_line(settings.get("robot")),
+        "",
         f"Disturbances (every run): simulated torque scale {settings['torque_scale']:g}, Table I joint "
         f"friction, controller model with +-{100 * settings['mass_error']:g} % link masses (seed "
         f"{settings['seed']}); lockstep, physics 1 ms, controller 5 ms."
@@ -284,7 +306,7 @@ def write_report(out_dir, quick: bool = False) -> Path:
     sweep_path = out_dir / "sweep.json"
     if sweep_path.exists():
         parts.append(sweep_section(json.loads(sweep_path.read_text())))
-    parts.append(DIFFERENCES)
+    parts.append(DIFFERENCES.format(robot=robot_difference(settings.get("robot"))))
     path = out_dir / "report.md"
     path.write_text("\n".join(parts))
     return path

@@ -56,6 +56,7 @@ class RunSpec:
     torque_scale: float = TORQUE_SCALE
     mass_error: float = MASS_ERROR
     duration: float | None = None  # simulated seconds; None: the scenario's length
+    robot: str | None = None  # a packaged robot or a robot file; None: controller.yaml's
 
     @property
     def name(self) -> str:
@@ -65,11 +66,12 @@ class RunSpec:
         return "_".join(parts)
 
 
-def paper_runs(quick: bool = False, duration: float | None = None) -> list[RunSpec]:
+def paper_runs(quick: bool = False, duration: float | None = None, robot: str | None = None) -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration) for g in GAIN_SETS for m in MODES]
-    return bowing + [RunSpec("lifting_feet", m, duration=duration) for m in MODES]
+    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration, robot=robot) for g in GAIN_SETS
+                               for m in MODES]
+    return bowing + [RunSpec("lifting_feet", m, duration=duration, robot=robot) for m in MODES]
 
 
 @dataclass
@@ -192,7 +194,10 @@ def _trace(loop, recorder, desc) -> dict:
     from ..core.task_manager import ConfigurationMeasure
 
     log = loop.log
-    actual = replay(ConfigurationMeasure(desc), log.q, FIGURE_TASKS)
+    have = [t for t in FIGURE_TASKS if t == "com" or t in desc.frames]
+    actual = replay(ConfigurationMeasure(desc), log.q, have)
+    missing = (np.full((log.n, 3), np.nan), np.full((log.n, 3, 3), np.nan))  # a frame the robot lacks
+    actual.update({t: missing for t in FIGURE_TASKS if t not in have})
     left = list(log.sole_names).index("left") if "left" in log.sole_names else 0
 
     def pitch(R):
@@ -243,10 +248,11 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     wall0 = time.perf_counter()
     cfg = ControllerConfig.load("controller.yaml")
     cfg.integral.mode = spec.mode
-    desc = RobotDescription.load(cfg.robot)
+    robot = spec.robot or cfg.robot
+    desc = RobotDescription.load(robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, spec.mass_error, spec.seed))
     params = load_sim_params()  # the packaged sim_bridge.yaml, as the nodes read it
-    sim = Simulator(desc, replace(params, robot=cfg.robot,
+    sim = Simulator(desc, replace(params, robot=robot,
                                   actuator=replace(params.actuator, torque_scale=spec.torque_scale)))
     loop = ClosedLoop(sim, ctrl)
     scenario = ScenarioHook(loop, spec.scenario, spec.gains)
@@ -259,7 +265,7 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     if bar is not None:
         bar.end(summary)
     summary.update(scenario=spec.scenario, name=spec.name, seed=spec.seed, torque_scale=spec.torque_scale,
-                   mass_error=spec.mass_error)
+                   mass_error=spec.mass_error, robot=desc.identity())
     result = RunResult(spec, _finite_or_none(summary), 0.0)
     if record:
         hook.trim(loop.log.n)
@@ -359,10 +365,19 @@ SWEEP_KEYS = ("completed", "fell", "duration_s", "torque_limit_violations", "qp_
               "com_xy_rms_m", "normal_force_discrepancy_max_N")
 
 
-def sweep_runs(modes, seeds: int, torque_scales, duration: float | None = None) -> list[RunSpec]:
+def sweep_runs(modes, seeds: int, torque_scales, duration: float | None = None,
+               robot: str | None = None) -> list[RunSpec]:
     """The sweep's matrix: each mode x torque scale x mass-error seeds 0..seeds-1."""
-    return [RunSpec(SWEEP_SCENARIO, m, seed=s, torque_scale=float(ts), duration=duration)
+    return [RunSpec(SWEEP_SCENARIO, m, seed=s, torque_scale=float(ts), duration=duration, robot=robot)
             for m in modes for ts in torque_scales for s in range(seeds)]
+
+
+def robot_identity(robot: str | None = None) -> dict:
+    """name, file, model, joints, mass of `robot` (None: controller.yaml's), for the outputs."""
+    from ..core.controller_config import ControllerConfig
+    from ..core.robot import RobotDescription
+
+    return RobotDescription.load(robot or ControllerConfig.load("controller.yaml").robot).identity()
 
 
 def _rounded(value):
@@ -394,5 +409,5 @@ def sweep_result(specs: list[RunSpec], outcomes: list[dict]) -> dict:
         sel = [r for r in runs if r["mode"] == m]
         rate[m] = {f"{ts:g}": float(np.mean([r["success"] for r in sel if r["torque_scale"] == ts])) for ts in scales}
         rate[m]["all"] = float(np.mean([r["success"] for r in sel]))
-    return {"scenario": SWEEP_SCENARIO, "modes": modes, "seeds": seeds, "torque_scales": scales,
+    return {"scenario": SWEEP_SCENARIO, "robot": robot_identity(specs[0].robot), "modes": modes, "seeds": seeds, "torque_scales": scales,
             "mass_error": specs[0].mass_error, "duration": specs[0].duration, "runs": runs, "success_rate": rate}
