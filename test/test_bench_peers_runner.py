@@ -121,7 +121,10 @@ class _FakeBench:
     """Our side of the interleaving, with step times of 1000 us * (its repeat number)."""
 
     def __init__(self, log):
+        from hrp_qp_control.core.robot import RobotDescription
+
         self.log, self.n = log, 0
+        self.desc = RobotDescription.load()  # the peers are given its model, names and soles
 
     def run(self, steps):
         with open(self.log, "a") as f:
@@ -134,7 +137,7 @@ class _FakeBench:
 def test_ours_and_the_peers_are_interleaved_and_their_ratios_paired_by_repeat(tmp_path, monkeypatch):
     log = tmp_path / "runs.log"
     _counting_peer(tmp_path, "tsid", log)  # placo has no venv here
-    monkeypatch.setattr(suite, "Bench", lambda mode: _FakeBench(log))
+    monkeypatch.setattr(suite, "Bench", lambda mode, setup: _FakeBench(log))
     settings = suite.BenchSettings(steps=5, repeats=3, peers=True, repo_root=str(tmp_path))
     ours, peers, paired = suite.measure_headline_and_peers(settings, progress=lambda msg: None)
     assert log.read_text().split() == ["ours", "tsid"] * 3
@@ -174,14 +177,14 @@ def scenario():
 
 def _signals(refs, t):
     """Every reference signal at t as (position, velocity, acceleration) triples."""
-    return [refs.com(t)] + [refs.hand(side, t) for side in sc.HAND_SITES]
+    return [refs.com(t)] + [refs.hand(side, t) for side in sc.RobotSpec().hand_sites]
 
 
 def test_references_start_at_rest_at_the_initial_pose(scenario):
     refs = scenario.references
     com, dcom, ddcom = refs.com(0.0)
     np.testing.assert_allclose(com, scenario.com(), atol=1e-12)
-    for side, site in sc.HAND_SITES.items():
+    for side, site in sc.RobotSpec().hand_sites.items():
         p, dp, ddp = refs.hand(side, 0.0)
         np.testing.assert_allclose(p, scenario.site_pos(site), atol=1e-12)
         np.testing.assert_allclose(dp, 0.0, atol=1e-12)
@@ -213,7 +216,7 @@ def test_full_motions_have_the_specified_amplitude_and_radius(scenario):
     sway = np.array([refs.com(t)[0] - refs.com0 for t in ts])
     assert np.max(np.abs(sway[:, 1])) == pytest.approx(sc.COM_SWAY_AMPLITUDE, rel=1e-4)
     np.testing.assert_allclose(sway[:, [0, 2]], 0.0, atol=1e-15)
-    for side in sc.HAND_SITES:
+    for side in sc.RobotSpec().hand_sites:
         centre = refs.hands0[side] + np.array([-sc.HAND_CIRCLE_RADIUS, 0.0, 0.0])
         radii = [np.linalg.norm(refs.hand(side, t)[0] - centre) for t in ts]
         np.testing.assert_allclose(radii, sc.HAND_CIRCLE_RADIUS, rtol=1e-12)
@@ -224,7 +227,7 @@ def test_full_motions_have_the_specified_amplitude_and_radius(scenario):
 
 def test_initial_state_has_both_soles_flat_on_the_floor(scenario):
     scenario.reset()
-    for sites in sc.SOLE_VERTEX_SITES.values():
+    for sites in sc.RobotSpec().sole_vertex_sites.values():
         heights = [scenario.site_pos(s)[2] for s in sites]
         np.testing.assert_allclose(heights, 0.0, atol=1e-4)
 
@@ -244,11 +247,11 @@ def test_state_conversion_matches_pinocchio_kinematics(scenario):
     pin.forwardKinematics(model, data, q, v)
     pin.updateFramePlacements(model, data)
     np.testing.assert_allclose(pin.centerOfMass(model, data, q), scenario.com(), atol=1e-10)
-    hand = model.getFrameId(sc.HAND_SITES["left"])
-    np.testing.assert_allclose(data.oMf[hand].translation, scenario.site_pos(sc.HAND_SITES["left"]), atol=1e-10)
+    hand = model.getFrameId(sc.RobotSpec().hand_sites["left"])
+    np.testing.assert_allclose(data.oMf[hand].translation, scenario.site_pos(sc.RobotSpec().hand_sites["left"]), atol=1e-10)
     # Hand linear velocity in the world: pinocchio from v, MuJoCo from qvel.
     vel = np.zeros(6)
-    mujoco.mj_objectVelocity(scenario.model, d, mujoco.mjtObj.mjOBJ_SITE, scenario.site_ids[sc.HAND_SITES["left"]], vel, 0)
+    mujoco.mj_objectVelocity(scenario.model, d, mujoco.mjtObj.mjOBJ_SITE, scenario.site_ids[sc.RobotSpec().hand_sites["left"]], vel, 0)
     pin_vel = pin.getFrameVelocity(model, data, hand, pin.LOCAL_WORLD_ALIGNED)
     np.testing.assert_allclose(pin_vel.linear, vel[3:], atol=1e-9)
 

@@ -53,7 +53,7 @@ def test_box_sole_gives_its_bottom_face_and_the_posture_touches_the_floor(little
         assert sites == corners
         centre = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, sole.center_site)]
         np.testing.assert_allclose(centre, c + R @ [0, 0, -hz], atol=1e-9)
-        assert min(p[2] for p in sites) == pytest.approx(0.0, abs=1e-9)  # on the floor, not in it
+        assert min(p[2] for p in sites) == pytest.approx(0.0, abs=1e-5)  # on the floor (to the printed digits)
     assert any(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE for g in range(m.ngeom))  # a floor was added
     assert desc.frames["left_foot"] == desc.soles["left"].center_site
     jm = joint_map(desc, build_controller_model(desc, 0.0))  # the controller's model sees the same sites

@@ -29,7 +29,7 @@ SCENARIO = "lifting_feet"
 
 
 def inprocess_rtf(duration: float | None = None, config: str = "controller.yaml", mass_error: float = 0.10,
-                  seed: int = 0) -> dict:
+                  seed: int = 0, robot: str | None = None) -> dict:
     """The lifting_feet scenario in passivity mode; `duration` None runs the whole scenario."""
     from dataclasses import replace
 
@@ -38,9 +38,10 @@ def inprocess_rtf(duration: float | None = None, config: str = "controller.yaml"
 
     cfg = ControllerConfig.load(config)
     cfg.integral.mode = "passivity"
-    desc = RobotDescription.load(cfg.robot)
+    robot = robot or cfg.robot
+    desc = RobotDescription.load(robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, mass_error, seed))
-    loop = ClosedLoop(Simulator(desc, replace(load_sim_params(), robot=cfg.robot)), ctrl)
+    loop = ClosedLoop(Simulator(desc, replace(load_sim_params(), robot=robot)), ctrl)
     hook = ScenarioHook(loop, SCENARIO)
     run_for = hook.duration if duration is None else duration
     t0 = time.perf_counter()
@@ -69,7 +70,7 @@ _ROUND_TRIP = re.compile(r"round trip state -> command median ([0-9.]+) ms p99 (
 _FELL = re.compile(r"fell (True|False)")
 
 
-def nodes_lockstep(duration: float, timeout_s: float | None = None) -> dict:
+def nodes_lockstep(duration: float, timeout_s: float | None = None, robot: str | None = None) -> dict:
     """The three nodes on lifting_feet in lockstep for `duration` simulated seconds.
 
     {"rtf", "roundtrip_median_us", "roundtrip_p99_us", "fell", ...}, or {"rtf": None, "reason"}
@@ -78,7 +79,7 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None) -> dict:
     from ..ros.launch_support import child_env, stop_process
 
     commands = node_commands(scenario=SCENARIO, integral_mode="passivity",
-                             extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]})
+                             extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]}, robot=robot)
     env = child_env()
     timeout_s = timeout_s if timeout_s is not None else 120.0 + 20.0 * duration
     procs, logs, pumps = {}, {}, []

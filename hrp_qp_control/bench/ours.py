@@ -41,6 +41,7 @@ class BenchSetup:
     config: str = "controller.yaml"
     mass_error: float = 0.10  # the paper's link-mass error of the controller's model
     seed: int = 0
+    robot: str | None = None  # a packaged robot or a robot file; None: the config's
 
 
 class _Precomputed:
@@ -92,11 +93,12 @@ class Bench:
 
         cfg = ControllerConfig.load(setup.config)
         cfg.integral.mode = mode
-        self.desc = RobotDescription.load(cfg.robot)
+        robot = setup.robot or cfg.robot
+        self.desc = RobotDescription.load(robot)
         self.ctrl = WholeBodyController(self.desc, cfg, build_controller_model(self.desc, setup.mass_error, setup.seed))
         for task, (kp, kv) in SCENARIO_GAINS.items():
             self.ctrl.set_task_gains(task, kp, kv)
-        self.sim = Simulator(self.desc, replace(load_sim_params(), robot=cfg.robot))
+        self.sim = Simulator(self.desc, replace(load_sim_params(), robot=robot))
         self.loop = ClosedLoop(self.sim, self.ctrl)
         self.exact = ConfigurationMeasure(self.desc)  # tracking is scored on the exact model
         self.mode = mode

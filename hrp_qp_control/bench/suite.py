@@ -21,10 +21,12 @@ import numpy as np
 
 from ..core.controller import STEP_PHASES
 from ..core.integral import MODES
-from ..resources import model_path
+from ..core.robot import ConfigError
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
-from .ours import Bench
+from .ours import Bench, BenchSetup
+from ..report.runs import robot_identity
+from .peer_robot import write_peer_robot_spec
 from .peers.runner import PEERS, PeerSeries
 
 HEADLINE_MODE = "passivity"
@@ -39,6 +41,7 @@ class BenchSettings:
     nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes
     roundtrip_samples: int = 2000
     repo_root: str = "."
+    robot: str | None = None  # a packaged robot or a robot file; None: controller.yaml's
 
 
 def _stats(per_repeat_s: list[np.ndarray]) -> dict:
@@ -64,7 +67,7 @@ def _mode_stats(runs: list[dict]) -> dict:
 
 
 def measure_mode(mode: str, settings: BenchSettings) -> dict:
-    bench = Bench(mode)
+    bench = Bench(mode, BenchSetup(robot=settings.robot))
     return _mode_stats([bench.run(settings.steps) for _ in range(settings.repeats)])
 
 
@@ -77,8 +80,14 @@ def _paired(ours_us: list[float], peer_us: list[float]) -> dict:
 def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple[dict, dict, dict]:
     """(headline mode, peers' results, paired ratios): for each repeat, ours, then every peer, one
     after another on the same core, so that each repeat's ours/peer ratio sees one machine speed."""
-    bench = Bench(HEADLINE_MODE)
-    series = PeerSeries(settings.repo_root, model_path(), settings.steps) if settings.peers else None
+    bench = Bench(HEADLINE_MODE, BenchSetup(robot=settings.robot))
+    series, refused = None, None
+    if settings.peers:
+        try:  # the peers run on the same robot: its model, joint order, frames and soles
+            series = PeerSeries(settings.repo_root, bench.desc.model_path, settings.steps,
+                                robot_spec=write_peer_robot_spec(bench.desc))
+        except ConfigError as e:
+            refused = str(e)
     runs, peer_us = [], {name: [] for name in PEERS}
     for r in range(settings.repeats):
         progress(f"ours, {HEADLINE_MODE} mode" + (", then the peers" if series else "")
@@ -89,7 +98,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
                 peer_us[name].append(report["median_us"])
     if series is None:
         peers = {name: None for name in PEERS}
-        peers["reasons"] = {name: "not run (no --peers)" for name in PEERS}
+        peers["reasons"] = {name: refused or "not run (no --peers)" for name in PEERS}
     else:
         peers = series.results()
     ours_us = [float(np.median(run["step_s"])) * 1e6 for run in runs]
@@ -99,7 +108,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
 
 def measure_floors(settings: BenchSettings) -> dict:
     """Both floors at the states and QPs of the headline mode's run (untimed controller)."""
-    bench = Bench(HEADLINE_MODE)
+    bench = Bench(HEADLINE_MODE, BenchSetup(robot=settings.robot))
     pin_runs, qp_runs, total_runs, unsolved = [], [], [], 0
     for _ in range(settings.repeats):
         probe = FloorProbe(bench.ctrl, settings.steps)
@@ -149,10 +158,10 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
     progress("floors")
     floor = measure_floors(settings)
     progress("in-process closed loop (lifting_feet)")
-    inprocess = inprocess_rtf(settings.closed_loop_s)
+    inprocess = inprocess_rtf(settings.closed_loop_s, robot=settings.robot)
     with _affinity(all_cores):
         progress(f"the three nodes over DDS (lifting_feet, {settings.nodes_s:g} s simulated, lockstep)")
-        nodes = nodes_lockstep(settings.nodes_s)
+        nodes = nodes_lockstep(settings.nodes_s, robot=settings.robot)
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
 
@@ -188,6 +197,7 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
             "middleware_roundtrip": roundtrip,
         },
         "settings": {"steps": settings.steps, "repeats": settings.repeats},
+        "robot": robot_identity(settings.robot),
     }
 
 
@@ -253,6 +263,9 @@ def format_table(r: dict) -> str:
     widths = [max(len(str(row_[i])) for row_ in rows) for i in range(5)]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row_, widths)).rstrip() for row_ in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    robot = r.get("robot")
+    if robot:
+        lines.insert(0, f"robot {robot['name']} ({robot['joints']} joints, {robot['mass_kg']:g} kg, {robot['file']})")
     lines.append("")
     for key, label in (("ratios", "ratios (wall medians)"), ("ratios_cpu", "ratios (cpu medians)")):
         lines.append(f"{label}: " + ", ".join(f"{k} {_fmt(v) if v is None else f'{v:.2f}'}" for k, v in r[key].items()))

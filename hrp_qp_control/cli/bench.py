@@ -12,6 +12,7 @@ import os
 import sys
 
 from .json_output import write_json
+from .robot_option import add_robot_argument
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50}
@@ -25,6 +26,7 @@ def add_arguments(parser):
     parser.add_argument("--peers", action="store_true", help="also run TSID and PlaCo (their venvs: make bench-peers)")
     parser.add_argument("--tiny", action="store_true",
                         help=f"a quick check that everything runs ({TINY['steps']} steps, 1 repeat, short closed loop)")
+    add_robot_argument(parser)
 
 
 def _single_threaded() -> bool:
@@ -51,9 +53,10 @@ def run(args) -> int:
 
     from ..bench.suite import BenchSettings, format_table, run_bench
 
-    settings = BenchSettings(steps=args.steps, repeats=args.repeats, peers=args.peers, repo_root=os.getcwd())
+    settings = BenchSettings(steps=args.steps, repeats=args.repeats, peers=args.peers, repo_root=os.getcwd(),
+                             robot=args.robot)
     if args.tiny:
-        settings = BenchSettings(**TINY, peers=args.peers, repo_root=os.getcwd())
+        settings = BenchSettings(**TINY, peers=args.peers, repo_root=os.getcwd(), robot=args.robot)
     if settings.steps < 1 or settings.repeats < 1:
         print("hrpqp bench: --steps and --repeats must be >= 1", file=sys.stderr)
         return 2

@@ -75,17 +75,17 @@ class PlacoController:
         self._configure(self.com_task, "com", COM_KP, COM_WEIGHT)
 
         self.hand_tasks = {}
-        for side, site in sc.HAND_SITES.items():
+        for side, site in scenario.robot.hand_sites.items():
             task = self.solver.add_position_task(site, targets.hands[side][0])
             self._configure(task, f"{side}_hand", HAND_KP, HAND_WEIGHT)
             self.hand_tasks[side] = task
 
-        for frame, rot in ((sc.BASE_BODY, scenario.base_rot0), (sc.CHEST_BODY, scenario.chest_rot0)):
+        for frame, rot in ((scenario.robot.base_body, scenario.base_rot0), (scenario.robot.chest_body, scenario.chest_rot0)):
             task = self.solver.add_orientation_task(frame, rot)
             self._configure(task, frame, ORIENTATION_KP, ORIENTATION_WEIGHT)
 
         self.feet = []
-        for side, site in sc.SOLE_CENTER_SITES.items():
+        for side, site in scenario.robot.sole_center_sites.items():
             foot = self.solver.add_frame_task(site, self.robot.get_T_world_frame(site))
             foot.configure(f"{side}_foot", "hard", 1.0, 1.0)
             for sub in (foot.position(), foot.orientation()):
@@ -108,9 +108,9 @@ class PlacoController:
     @staticmethod
     def _sole_size(scenario: sc.Scenario, side: str) -> tuple[float, float]:
         """Length (x) and width (y) of the sole rectangle from its vertex sites, in the sole frame."""
-        center = scenario.data.site_xpos[scenario.site_ids[sc.SOLE_CENTER_SITES[side]]]
-        rot = scenario.data.site_xmat[scenario.site_ids[sc.SOLE_CENTER_SITES[side]]].reshape(3, 3)
-        local = np.array([rot.T @ (scenario.site_pos(s) - center) for s in sc.SOLE_VERTEX_SITES[side]])
+        center = scenario.data.site_xpos[scenario.site_ids[scenario.robot.sole_center_sites[side]]]
+        rot = scenario.data.site_xmat[scenario.site_ids[scenario.robot.sole_center_sites[side]]].reshape(3, 3)
+        local = np.array([rot.T @ (scenario.site_pos(s) - center) for s in scenario.robot.sole_vertex_sites[side]])
         return float(np.ptp(local[:, 0])), float(np.ptp(local[:, 1]))
 
     def _set_state(self, q: np.ndarray, v: np.ndarray) -> None:

@@ -53,14 +53,18 @@ def default_repo_root() -> Path:
     return Path(__file__).resolve().parents[3]
 
 
-def run_peer(repo_root, name: str, model_path, steps: int, repeats: int, torque_scale: float = 1.0) -> tuple[dict | None, str | None]:
-    """(report, None) on success, (None, reason) when the peer is not set up or its run failed."""
+def run_peer(repo_root, name: str, model_path, steps: int, repeats: int, torque_scale: float = 1.0,
+             robot_spec=None) -> tuple[dict | None, str | None]:
+    """(report, None) on success, (None, reason) when the peer is not set up or its run failed.
+    `robot_spec`: a RobotSpec JSON file (bench/peer_robot.py); None: the HRP-5P-like model's names."""
     python = peer_python(repo_root, name)
     if not python.exists():
         return None, f"{name}: no venv at {python.parent.parent} ({SETUP_HINT})"
     command = pinning_prefix() + [str(python), str(peer_script(name)), "--model", str(model_path), "--steps", str(steps), "--repeats", str(repeats)]
     if torque_scale != 1.0:
         command += ["--torque-scale", str(torque_scale)]
+    if robot_spec is not None:
+        command += ["--robot-spec", str(robot_spec)]
     timeout_s = 300 + 0.05 * steps * repeats  # far above a working peer's time (~2 ms per tick with the sim)
     try:
         done = subprocess.run(command, env=peer_environment(), capture_output=True, text=True, timeout=timeout_s)
@@ -94,8 +98,9 @@ class PeerSeries:
     deliver torque_scale times the command).
     """
 
-    def __init__(self, repo_root, model_path, steps: int, torque_scale: float = 1.0):
+    def __init__(self, repo_root, model_path, steps: int, torque_scale: float = 1.0, robot_spec=None):
         self.repo_root, self.model_path, self.steps, self.torque_scale = repo_root, model_path, steps, torque_scale
+        self.robot_spec = robot_spec
         self.runs: dict[str, list[dict]] = {name: [] for name in PEERS}
         self.reasons: dict[str, str] = {}
 
@@ -105,7 +110,8 @@ class PeerSeries:
         for name in PEERS:
             if name in self.reasons:
                 continue
-            report, reason = run_peer(self.repo_root, name, self.model_path, self.steps, 1, self.torque_scale)
+            report, reason = run_peer(self.repo_root, name, self.model_path, self.steps, 1, self.torque_scale,
+                                      self.robot_spec)
             if reason is None:
                 self.runs[name].append(report)
                 done[name] = report

@@ -1,8 +1,9 @@
 """The common benchmark scenario every peer controller closes its loop on (numpy + mujoco only).
 
 This module runs inside the peers' own venvs (PlaCo pins another pinocchio), so it must not
-import hrp_qp_control. Scenario: the robot starts in keyframe `halfsit` with both soles flat on
-the floor; the CoM sways sideways, both hands draw circles, chest and base orientations are held,
+import hrp_qp_control: the robot's names come from `--robot-spec FILE` (a RobotSpec as JSON, which
+our bench writes from the robot description), by default the HRP-5P-like model's. Scenario: the
+robot starts in its initial keyframe with both soles flat on the floor; the CoM sways sideways, both hands draw circles, chest and base orientations are held,
 the posture task pulls to half-sitting, and torques are bounded by the motors' ctrlrange.
 Control at 200 Hz of a MuJoCo sim at the model's 1 ms step (5 physics steps per tick).
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
@@ -28,14 +29,6 @@ except ImportError:
     from aggregate import over_repeats  # a sibling file, as the peer scripts run it
 
 CONTROL_PERIOD = 0.005  # s, 200 Hz
-KEYFRAME = "halfsit"
-BASE_BODY = "Body"
-CHEST_BODY = "Chest_Link2"
-HAND_SITES = {"left": "L_hand", "right": "R_hand"}
-SOLE_CENTER_SITES = {"left": "L_sole_center", "right": "R_sole_center"}
-SOLE_VERTEX_SITES = {side: [f"{p}_sole_{c}" for c in ("fl", "fr", "bl", "br")] for side, p in (("left", "L"), ("right", "R"))}
-SOLE_GEOMS = {"left": "L_sole", "right": "R_sole"}
-FLOOR_GEOM = "floor"
 
 COM_SWAY_AMPLITUDE = 0.03  # m, along y
 COM_SWAY_FREQUENCY = 0.5  # Hz
@@ -43,9 +36,31 @@ HAND_CIRCLE_RADIUS = 0.05  # m, in each hand's sagittal (x-z) plane
 HAND_CIRCLE_FREQUENCY = 0.5  # Hz
 ONSET = 1.0  # s, the motions grow in over this time so references start at rest at the initial pose
 
-# Same thresholds as the robot config's fall detector.
-FALL_MIN_BASE_HEIGHT = 0.45  # m
-FALL_MAX_TILT_DEG = 45.0
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot's MJCF names the scenario and the peers use; the defaults: the HRP-5P-like model."""
+
+    keyframe: str = "halfsit"  # the initial posture
+    base_body: str = "Body"
+    chest_body: str = "Chest_Link2"
+    hand_sites: dict = field(default_factory=lambda: {"left": "L_hand", "right": "R_hand"})
+    sole_center_sites: dict = field(default_factory=lambda: {"left": "L_sole_center", "right": "R_sole_center"})
+    sole_vertex_sites: dict = field(default_factory=lambda: {
+        side: [f"{p}_sole_{c}" for c in ("fl", "fr", "bl", "br")] for side, p in (("left", "L"), ("right", "R"))})
+    sole_geoms: dict = field(default_factory=lambda: {"left": "L_sole", "right": "R_sole"})
+    floor_geom: str = "floor"
+    fall_min_base_height: float = 0.45  # m, the robot file's fall detector
+    fall_max_tilt_deg: float = 45.0
+
+    @classmethod
+    def from_json(cls, path: str) -> "RobotSpec":
+        with open(path) as f:
+            return cls(**json.load(f))
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
 
 
 def onset_envelope(t: float) -> tuple[float, float, float]:
@@ -123,19 +138,20 @@ def mujoco_to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray,
 class Scenario:
     """The MuJoCo sim, the references and the tracking metrics of one closed-loop run."""
 
-    def __init__(self, model_path: str, torque_scale: float = 1.0):
+    def __init__(self, model_path: str, torque_scale: float = 1.0, robot: RobotSpec = RobotSpec()):
+        self.robot = robot
         self.model_path = str(model_path)
         self.model = mujoco.MjModel.from_xml_path(self.model_path)
         m = self.model
         m.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # the scenario's, whatever the file says
         self.physics_steps = int(round(CONTROL_PERIOD / m.opt.timestep))
         self.data = mujoco.MjData(m)
-        self.key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, KEYFRAME)
+        self.key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, robot.keyframe)
         if self.key < 0:
-            raise ValueError(f"{model_path}: no keyframe '{KEYFRAME}'")
+            raise ValueError(f"{model_path}: no keyframe '{robot.keyframe}'")
         self.site_ids = {name: self._id(mujoco.mjtObj.mjOBJ_SITE, name) for name in self.site_names()}
-        self.base_id = self._id(mujoco.mjtObj.mjOBJ_BODY, BASE_BODY)
-        self.chest_id = self._id(mujoco.mjtObj.mjOBJ_BODY, CHEST_BODY)
+        self.base_id = self._id(mujoco.mjtObj.mjOBJ_BODY, robot.base_body)
+        self.chest_id = self._id(mujoco.mjtObj.mjOBJ_BODY, robot.chest_body)
         # Actuated joints in actuator order and their joint-side torque limits.
         self.joint_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in m.actuator_trnid[:, 0]]
         self.gear = m.actuator_gear[:, 0].copy()
@@ -150,15 +166,15 @@ class Scenario:
             raise ValueError(f"model has no {kind.name} named '{name}'")
         return i
 
-    @staticmethod
-    def site_names() -> list[str]:
-        names = list(HAND_SITES.values()) + list(SOLE_CENTER_SITES.values())
-        return names + [s for side in SOLE_VERTEX_SITES.values() for s in side]
+    def site_names(self) -> list[str]:
+        r = self.robot
+        names = list(r.hand_sites.values()) + list(r.sole_center_sites.values())
+        return names + [s for side in r.sole_vertex_sites.values() for s in side]
 
     def _sole_friction(self) -> float:
         # MuJoCo combines a pair's friction by the max of the two geoms' (default solmix/priority).
-        floor = self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM), 0]
-        soles = [self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, g), 0] for g in SOLE_GEOMS.values()]
+        floor = self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, self.robot.floor_geom), 0]
+        soles = [self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, g), 0] for g in self.robot.sole_geoms.values()]
         return float(min(max(floor, s) for s in soles))
 
     def reset(self) -> None:
@@ -168,7 +184,8 @@ class Scenario:
         self.q_halfsit = self.data.qpos.copy()
         self.base_rot0 = self.data.xmat[self.base_id].reshape(3, 3).copy()
         self.chest_rot0 = self.data.xmat[self.chest_id].reshape(3, 3).copy()
-        self.references = ReferenceGenerator(self.com(), {side: self.site_pos(name) for side, name in HAND_SITES.items()})
+        self.references = ReferenceGenerator(self.com(), {side: self.site_pos(name)
+                                                          for side, name in self.robot.hand_sites.items()})
         self._com_sq = 0.0
         self._hands_sq = 0.0
         self._samples = 0
@@ -201,11 +218,13 @@ class Scenario:
         mujoco.mj_comPos(self.model, self.data)
         target = self.targets()
         self._com_sq += float(np.sum((self.com() - target.com[0]) ** 2))
-        self._hands_sq += sum(float(np.sum((self.site_pos(HAND_SITES[s]) - target.hands[s][0]) ** 2)) for s in HAND_SITES) / len(HAND_SITES)
+        hands = self.robot.hand_sites
+        self._hands_sq += sum(float(np.sum((self.site_pos(hands[s]) - target.hands[s][0]) ** 2)) for s in hands) / len(hands)
         self._samples += 1
         up = self.data.xmat[self.base_id].reshape(3, 3)[2, 2]
         tilt = np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))
-        if self.data.xpos[self.base_id, 2] < FALL_MIN_BASE_HEIGHT or tilt > FALL_MAX_TILT_DEG or not np.all(np.isfinite(self.data.qpos)):
+        if (self.data.xpos[self.base_id, 2] < self.robot.fall_min_base_height or tilt > self.robot.fall_max_tilt_deg
+                or not np.all(np.isfinite(self.data.qpos))):
             self.fell = True
 
     def metrics(self) -> dict:
@@ -280,8 +299,10 @@ def main(name: str, version: str, make_controller, argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", help="also write the JSON object to this file")
     parser.add_argument("--torque-scale", type=float, default=1.0, help="delivered / commanded torque (1: ideal)")
+    parser.add_argument("--robot-spec", help="JSON of the robot's names (RobotSpec; default: the HRP-5P-like model's)")
     args = parser.parse_args(argv)
-    scenario = Scenario(args.model, args.torque_scale)
+    scenario = Scenario(args.model, args.torque_scale, RobotSpec.from_json(args.robot_spec) if args.robot_spec
+                        else RobotSpec())
     repeats = []
     for _ in range(args.repeats):
         scenario.reset()

@@ -56,7 +56,7 @@ class TsidController:
         data = form.data()
 
         self.contacts = []
-        for side, site in sc.SOLE_CENTER_SITES.items():
+        for side, site in scenario.robot.sole_center_sites.items():
             contact = tsid.Contact6d(
                 f"contact_{side}", robot, site, self._sole_corners(scenario, side), np.array([0.0, 0, 1]),
                 scenario.friction, MIN_NORMAL_FORCE, MAX_NORMAL_FORCE,
@@ -72,7 +72,7 @@ class TsidController:
         self.com_sample = tsid.TrajectorySample(3)
 
         self.hand_tasks = {}
-        for side, site in sc.HAND_SITES.items():
+        for side, site in scenario.robot.hand_sites.items():
             task = tsid.TaskSE3Equality(f"task-{side}-hand", robot, site)
             _gains(task, HAND_KP, 6)
             task.setMask(POSITION_MASK)
@@ -84,7 +84,7 @@ class TsidController:
             self.hand_tasks[side] = (task, sample)
 
         self.orientation_tasks = []
-        for frame in (sc.BASE_BODY, sc.CHEST_BODY):
+        for frame in (scenario.robot.base_body, scenario.robot.chest_body):
             task = tsid.TaskSE3Equality(f"task-{frame}-orientation", robot, frame)
             _gains(task, ORIENTATION_KP, 6)
             task.setMask(ORIENTATION_MASK)
@@ -109,10 +109,10 @@ class TsidController:
     @staticmethod
     def _sole_corners(scenario: sc.Scenario, side: str) -> np.ndarray:
         """(3, 4) sole vertices in the sole-centre frame, from the MJCF sites."""
-        sid = scenario.site_ids[sc.SOLE_CENTER_SITES[side]]
+        sid = scenario.site_ids[scenario.robot.sole_center_sites[side]]
         center = scenario.data.site_xpos[sid]
         rot = scenario.data.site_xmat[sid].reshape(3, 3)
-        return np.array([rot.T @ (scenario.site_pos(s) - center) for s in sc.SOLE_VERTEX_SITES[side]]).T
+        return np.array([rot.T @ (scenario.site_pos(s) - center) for s in scenario.robot.sole_vertex_sites[side]]).T
 
     @staticmethod
     def _se3_vector(placement) -> np.ndarray:
