@@ -8,14 +8,17 @@ from hrp_qp_control.resources import config_path
 from sim_bridge.params import load_sim_params, sim_params_from_dict
 
 
+SOURCE = config_path("robots/hrp5p_like.yaml")  # its model path is relative to this file's folder
+
+
 @pytest.fixture
 def raw():
-    with open(config_path("robots/hrp5p_like.yaml")) as f:
+    with open(SOURCE) as f:
         return yaml.safe_load(f)
 
 
 def test_the_shipped_description_loads(raw):
-    desc = RobotDescription.from_dict(raw)
+    desc = RobotDescription.from_dict(raw, source=SOURCE)
     assert desc.nj == 35
     assert desc.joint_names[:6] == ("RCY", "RCR", "RCP", "RKP", "RAP", "RAR")
     assert desc.gear_ratios[desc.joint_names.index("RKP")] == 200
@@ -24,13 +27,13 @@ def test_the_shipped_description_loads(raw):
 def test_unknown_key(raw):
     raw["gear_ratio"] = {}
     with pytest.raises(ConfigError, match="gear_ratio"):
-        RobotDescription.from_dict(raw)
+        RobotDescription.from_dict(raw, source=SOURCE)
 
 
 def test_missing_model_file(raw):
     raw["model"] = "models/no_such_robot.xml"
     with pytest.raises(ConfigError, match="no_such_robot.xml"):
-        RobotDescription.from_dict(raw)
+        RobotDescription.from_dict(raw, source=SOURCE)
 
 
 def test_missing_description_file():
@@ -41,13 +44,13 @@ def test_missing_description_file():
 def test_gear_ratio_for_a_joint_the_model_lacks(raw):
     raw["gear_ratios"]["RTOE"] = 100
     with pytest.raises(ConfigError, match="RTOE"):
-        RobotDescription.from_dict(raw)
+        RobotDescription.from_dict(raw, source=SOURCE)
 
 
 def test_sole_site_the_model_lacks(raw):
     raw["soles"]["left"]["vertex_sites"][0] = "L_sole_nowhere"
     with pytest.raises(ConfigError, match="L_sole_nowhere"):
-        RobotDescription.from_dict(raw)
+        RobotDescription.from_dict(raw, source=SOURCE)
 
 
 def test_shipped_sim_params_load():

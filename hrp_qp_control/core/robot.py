@@ -107,8 +107,9 @@ class RobotDescription:
         if not has(mujoco.mjtObj.mjOBJ_BODY, base):
             fail(f"floating_base_body '{base}' is not a body of {mname}")
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, base)
-        if m.body_jntnum[b] != 1 or m.jnt_type[m.body_jntadr[b]] != mujoco.mjtJoint.mjJNT_FREE:
-            fail(f"floating_base_body '{base}' has no free joint in {mname}")
+        free = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        if free and free != [m.body_jntadr[b]]:  # no free joint at all: a robot welded to the world
+            fail(f"floating_base_body '{base}' must carry the one free joint of {mname}")
 
         joint_names, limits, arm, prange = [], [], [], []
         for a in range(m.nu):
@@ -123,8 +124,7 @@ class RobotDescription:
         for j in range(m.njnt):
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
             if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-                if j != m.body_jntadr[b]:
-                    fail(f"{mname} has a second free joint '{name}': one floating base only")
+                continue
             elif int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 fail(f"joint '{name}' of {mname} is a ball joint: only hinge and slide joints are controlled")
             elif m.body_jntnum[m.jnt_bodyid[j]] > 1:
@@ -135,11 +135,12 @@ class RobotDescription:
                 fail(f"joint '{name}' of {mname} is passive (no <motor>): weld it (delete the <joint>) or give "
                      "it a motor")
 
-        defaults = Defaults(sites={}, keyframe_posture=None, add_floor=not has_floor(m))
-        soles, generated = {}, {}
         soles_raw = need("soles")
-        if not isinstance(soles_raw, dict) or not soles_raw:
-            fail("'soles' must map each sole's name to its geom (at least one sole)")
+        if not isinstance(soles_raw, dict) or (free and not soles_raw):
+            fail("'soles' must map each sole's name to its geom (at least one sole for a floating base)")
+        # a floating robot stands on the floor; one welded to the world is left as its MJCF has it
+        defaults = Defaults(sites={}, keyframe_posture=None, add_floor=bool(soles_raw) and not has_floor(m))
+        soles, generated = {}, {}
         for sname, s in soles_raw.items():
             pre = f"soles.{sname}."
             geom = need("geom", s, pre)
@@ -183,6 +184,8 @@ class RobotDescription:
             if not has(mujoco.mjtObj.mjOBJ_KEY, posture):
                 fail(f"initial_posture: '{posture}' is not a keyframe of {mname}")
             key_name = posture
+        elif not soles_raw and not posture:
+            key_name = ""  # welded to the world, no posture given: the MJCF's qpos0
         elif isinstance(posture, dict) or posture in ("", None):
             angles = {}
             for joint, angle in (posture or {}).items():
