@@ -4,7 +4,7 @@
 # python -m hrp_qp_control.params_files
 sim_bridge:
   ros__parameters:
-    robot: robots/hrp5p_like.yaml        # robot description (MJCF + bodies, soles, gear ratios)
+    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
     physics_dt: 0.001                    # physics time step [s, > 0]
     integrator: discrete                 # MuJoCo integrator (see README) [discrete | implicitfast | implicit]
     actuator:

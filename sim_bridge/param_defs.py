@@ -16,7 +16,7 @@ SIM_BRIDGE_PARAMS = Schema(
     notes={"actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
            "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref"},
     params=(
-        Param("robot", "robots/hrp5p_like.yaml", "robot description (MJCF + bodies, soles, gear ratios)"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
         Param("physics_dt", 0.001, "physics time step", "s", positive=True),
         Param("integrator", "discrete", "MuJoCo integrator (see README)",
               choices=("discrete", "implicitfast", "implicit")),

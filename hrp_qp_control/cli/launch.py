@@ -16,6 +16,7 @@ import sys
 import threading
 
 from ..ros.launch_support import node_commands
+from .robot_option import add_robot_argument
 
 
 def stop_with_parent() -> None:
@@ -38,6 +39,7 @@ def add_arguments(parser):
     parser.add_argument("--duration", type=float, default=0.0,
                         help="stop after this many simulated seconds (default: run until Ctrl-C)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    add_robot_argument(parser)
 
 
 def run(args) -> int:
@@ -52,7 +54,8 @@ def run(args) -> int:
     pumps = []
     try:
         extra = {"sim_bridge": ["-p", f"max_sim_time:={float(args.duration)}"]} if args.duration else None
-        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra).items():
+        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra,
+                                       robot=args.robot).items():
             # own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order
             proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                     start_new_session=True, preexec_fn=stop_with_parent)

@@ -34,7 +34,7 @@ TASK_MANAGER_PARAMS = Schema(
            "Generated from TASK_MANAGER_PARAMS (hrp_qp_control/core/task_manager_params.py): edit there, then run\n"
            "python -m hrp_qp_control.params_files",
     params=(
-        Param("robot_description", "robots/hrp5p_like.yaml", "robot description (MJCF + bodies, soles, gear ratios)"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
         Param("reference_period", 0.005, "the controller's tick: references are sampled on this grid", "s",
               positive=True),
         Param("update_period", 0.02, "sim time between task-manager updates (a multiple of reference_period)", "s",

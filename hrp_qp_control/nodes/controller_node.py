@@ -83,9 +83,11 @@ class ControllerNode:
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         cfg = ControllerConfig.from_dict({k: v for k, v in values.items() if k not in NODE_PARAMS}, "controller")
-        self.desc = RobotDescription.load(cfg.robot_description)
+        self.desc = RobotDescription.load(cfg.robot)
         model = build_controller_model(self.desc, float(own["mass_error"]), int(own["seed"]))
         self.ctrl = WholeBodyController(self.desc, cfg, model)
+        for task, why in self.ctrl.skipped_tasks.items():
+            self.log.info(f"task {task} left out ({why})")
         self.period_ns = int(round(cfg.period * 1e9))
         self.diag_ns = int(round(float(own["diagnostics_period"]) * 1e9))
         self.derate = bool(own["derate_lambda"])
@@ -410,8 +412,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def run(ros, node, controller):
         with node_loop(node.get_logger().warn, controller.mode == "realtime", controller.thread_priority):
-            node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode})")
+            node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode}): "
+                                   f"{controller.desc.summary()}")
             controller.safety.spin(ros)
+        if controller.safety.robot_mismatch is not None:
+            return 2
         node.get_logger().info(controller.summary() + "; " + controller.safety.summary())
 
     return run_node("controller", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, ControllerNode, run, argv)

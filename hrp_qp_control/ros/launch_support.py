@@ -130,10 +130,11 @@ MODULES = {
 
 def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
                   gain_set: str = "", extra: dict[str, list[str]] | None = None,
-                  python: str = sys.executable) -> dict[str, list[str]]:
+                  python: str = sys.executable, robot: str | None = None) -> dict[str, list[str]]:
     """Command line of each node (name -> argv), as bringup.launch.py configures them.
 
     `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
+    `robot`: the three nodes' `robot` parameter (default: the params files', hrp5p_like).
     """
     mode = "realtime" if realtime else "lockstep"
     params = {
@@ -143,7 +144,8 @@ def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime
     }
     files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
     out = {}
+    same_robot = ["-p", f"robot:={robot}"] if robot else []
     for name, module in MODULES.items():
         out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
-                     "-p", "use_sim_time:=true", *params[name], *(extra or {}).get(name, [])]
+                     "-p", "use_sim_time:=true", *params[name], *same_robot, *(extra or {}).get(name, [])]
     return out
