@@ -5,7 +5,6 @@ The peer libraries themselves (TSID, PlaCo) are optional and never needed here.
 """
 
 import json
-import os
 import stat
 import subprocess
 import sys
@@ -52,7 +51,7 @@ def _fake_peer_python(tmp_path, name, body):
     return exe
 
 
-def test_report_is_parsed_and_the_peer_runs_single_threaded(tmp_path):
+def test_report_is_parsed_and_the_peer_runs_single_threaded(tmp_path, monkeypatch):
     # The fake peer echoes its thread settings and argv inside a well-formed report.
     _fake_peer_python(
         tmp_path,
@@ -63,11 +62,8 @@ def test_report_is_parsed_and_the_peer_runs_single_threaded(tmp_path):
         " 'env': [os.environ.get(k) for k in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'PYTHONPATH')],"
         " 'argv': sys.argv[1:]}))",
     )
-    os.environ["PYTHONPATH"] = "/nonexistent-site"
-    try:
-        results = _run_series(tmp_path, repeats=1, steps=7, torque_scale=0.9)
-    finally:
-        del os.environ["PYTHONPATH"]
+    monkeypatch.setenv("PYTHONPATH", "/nonexistent-site")  # restored after the test (a sourced ROS 2 sets it)
+    results = _run_series(tmp_path, repeats=1, steps=7, torque_scale=0.9)
     report = results["placo"]
     assert report is not None and "placo" not in results["reasons"]
     assert report["env"] == ["1", "1", None]  # single-threaded, and no foreign site-packages

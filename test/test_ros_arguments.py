@@ -3,7 +3,8 @@
 import pytest
 
 from hrp_qp_control.ros import launch_support
-from hrp_qp_control.ros.arguments import flatten, parameter_overrides, parse_ros_args, split_ros_args
+from hrp_qp_control.ros.arguments import (RuleError, check_rules, flatten, parameter_overrides, parse_ros_args,
+                                          split_ros_args)
 
 
 def test_split_ros_args_blocks():
@@ -15,7 +16,7 @@ def test_split_ros_args_blocks():
 
 def test_parse_values_as_yaml_and_remaps():
     args = parse_ros_args(["p", "--ros-args", "-p", "f:=1.0", "-p", "i:=3", "-p", "b:=true", "-p", "s:=text",
-                           "-p", "l:=[1, 2]", "-p", "e:=", "-r", "__ns:=robot", "-r", "__node:=ctl",
+                           "-p", "l:=[1, 2]", "-p", "e:=''", "-r", "__ns:=robot", "-r", "__node:=ctl",
                            "-r", "cmd:=/other", "--log-level", "warn"])
     values = dict(src for kind, src in args.param_sources)
     assert values == {"f": 1.0, "i": 3, "b": True, "s": "text", "l": [1, 2], "e": ""}
@@ -29,6 +30,15 @@ def test_unsupported_argument_is_an_error():
         parse_ros_args(["--ros-args", "--enclave", "/x"])
     with pytest.raises(ValueError):
         parse_ros_args(["--ros-args", "-p", "no_separator"])
+
+
+def test_a_rule_without_value_is_refused_as_rcl_does():
+    # rcl: "Couldn't parse parameter override rule: '-p scenario:='"; we say it before any middleware
+    with pytest.raises(RuleError, match=r"'scenario:=' has no value"):
+        check_rules(["node", "--ros-args", "-p", "scenario:="])
+    with pytest.raises(RuleError, match="has no name"):
+        check_rules(["node", "--ros-args", "-r", ":=/x"])
+    check_rules(["node", "--ros-args", "--enclave", "/e", "-p", "a:=''", "-r", "__ns:=/n"])  # rcl's to judge
 
 
 def test_flatten_nested_dicts_to_dotted_names():

@@ -35,7 +35,9 @@ def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime
     params = {
         "sim_bridge": ["-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"],
         "controller": ["-p", f"mode:={mode}", "-p", f"integral.mode:={integral_mode}"],
-        "task_manager": ["-p", f"scenario:={scenario}", "-p", f"gain_set:={gain_set}"],
+        # an empty value is the params file's default; rcl refuses an empty `-p name:=`
+        "task_manager": [item for name, value in (("scenario", scenario), ("gain_set", gain_set)) if value
+                         for item in ("-p", f"{name}:={value}")],
     }
     files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
     out = {}

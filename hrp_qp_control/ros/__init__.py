@@ -58,7 +58,7 @@ def _select():
 # Chosen on first use (module __getattr__), so that modules of this package that need only the
 # message definitions (e.g. mcap_log) never load a middleware.
 _FROM_BACKEND = ("Node", "Time", "init", "ok", "shutdown", "create_node", "spin", "spin_once", "spin_until",
-                 "remove_ros_args", "QOS_STATE", "QOS_CLOCK", "QOS_LATCHED", "qos_of")
+                 "remove_ros_args", "QOS_STATE", "QOS_CLOCK", "QOS_LATCHED", "qos_of", "CONFIG_ERRORS")
 QosSpec = profiles.QosSpec
 
 

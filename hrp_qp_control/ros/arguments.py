@@ -65,15 +65,31 @@ def parse_ros_args(argv: list[str]) -> RosArgs:
     return out
 
 
+class RuleError(ValueError):
+    """A malformed `-p`/`-r` rule, refused the same way by rcl and by us (before any middleware)."""
+
+
 def _rule(text: str, flag: str) -> tuple[str, str]:
     if ":=" not in text:
-        raise ValueError(f"{flag} expects name:=value, got {text!r}")
+        raise RuleError(f"{flag} expects name:=value, got {text!r}")
     name, value = text.split(":=", 1)
+    if not name or not value.strip():  # rcl: "Couldn't parse parameter override rule"
+        raise RuleError(f"{flag} {text!r} has no {'name' if not name else 'value'} "
+                        f"(an empty string is {name or 'name'}:=\"''\")")
     return name, value
 
 
+def check_rules(argv: list[str]) -> None:
+    """RuleError for the first malformed `-p`/`-r` rule of the --ros-args blocks; other items are
+    left to the backend (rcl knows more arguments than we parse)."""
+    ros, _ = split_ros_args(argv)
+    for flag, text in zip(ros, ros[1:]):
+        if flag in ("-p", "--param", "-r", "--remap"):
+            _rule(text, flag)
+
+
 def _yaml_value(text: str):
-    value = yaml.safe_load(text) if text.strip() else ""
+    value = yaml.safe_load(text)
     return "" if value is None else value
 
 
@@ -116,3 +132,18 @@ def parameter_overrides(args: RosArgs, fq_node_name: str) -> dict:
             name, value = source
             params[name] = value
     return params
+
+
+_PARAMETER_KINDS = (bool, int, float, str, (list, tuple))  # bool first: it is an int subclass
+
+
+def same_kind(default, value) -> bool:
+    """rclpy refuses an override of another type than the declared default (e.g. int for double)."""
+    kind = lambda v: next((i for i, k in enumerate(_PARAMETER_KINDS) if isinstance(v, k)), type(v))
+    return kind(default) == kind(value)
+
+
+def check_override(name: str, default, override) -> None:
+    """TypeError (the node's one-line configuration error) for an override of another type."""
+    if default is not None and not same_kind(default, override):
+        raise TypeError(f"parameter {name!r}: override {override!r} is not of the declared type {type(default).__name__}")

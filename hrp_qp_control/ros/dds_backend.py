@@ -15,8 +15,6 @@ Not provided: parameter services, /rosout, services and actions.
 from __future__ import annotations
 
 import math
-import signal
-import socket
 import sys
 import threading
 import time as _time
@@ -28,13 +26,14 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from . import dds_messages
-from .arguments import parse_ros_args, parameter_overrides, split_ros_args
+from . import dds_messages, signals
+from .arguments import check_override, parse_ros_args, parameter_overrides, split_ros_args
 from .launch_support import cyclone_config, domain_id
 from .profiles import CLOCK, LATCHED, STATE, QosSpec
 
 NAME = "dds"
 QOS_STATE, QOS_CLOCK, QOS_LATCHED = STATE, CLOCK, LATCHED
+CONFIG_ERRORS = ()  # the DDS look-alike raises TypeError/ValueError, caught with the others
 
 _DISCOVERY_TOPIC = "ros_discovery_info"
 _DISCOVERY_TYPE = "rmw_dds_common/msg/ParticipantEntitiesInfo"
@@ -176,15 +175,6 @@ class Parameter:
         return f"Parameter({self.name!r}, {self.value!r})"
 
 
-_PARAMETER_KINDS = (bool, int, float, str, (list, tuple))  # bool first: it is an int subclass
-
-
-def _same_kind(default, value) -> bool:
-    """rclpy refuses an override of another type than the declared default (e.g. int for double)."""
-    kind = lambda v: next((i for i, k in enumerate(_PARAMETER_KINDS) if isinstance(v, k)), type(v))
-    return kind(default) == kind(value)
-
-
 # --- context: participant, discovery info, signals, wait set ---------------------------------
 
 
@@ -315,39 +305,18 @@ class GraphListener:
 _context: Context | None = None
 
 
-def _install_signal_handlers():
-    """SIGINT/SIGTERM -> request shutdown, even while the main thread is blocked in a DDS wait.
-
-    A Python signal handler only runs once the main thread is back in the interpreter, so the C
-    level wakeup fd (written at signal time) is watched by a thread that triggers the guard
-    condition; the wait returns, spin sees the request and returns, the process exits 0.
-    """
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: None)
-
-    def watch():
-        while reader.recv(1):
-            if _context is not None:
-                _context.request_shutdown()
-
-    threading.Thread(target=watch, name="ros-signal-watch", daemon=True).start()
-    return reader, writer
-
-
-_signal_sockets = None
+def _on_signal():
+    if _context is not None:
+        _context.request_shutdown()
 
 
 def init(args: list[str] | None = None) -> Context:
     """Create the process's participant; SIGINT/SIGTERM request a clean shutdown (spin returns)."""
-    global _context, _signal_sockets
+    global _context
     if _context is not None:
         raise RuntimeError("ros already initialised")
     _context = Context(sys.argv if args is None else args)
-    if _signal_sockets is None and threading.current_thread() is threading.main_thread():
-        _signal_sockets = _install_signal_handlers()
+    signals.install(_on_signal)
     return _context
 
 
@@ -575,9 +544,7 @@ class Node:
             raise ValueError(f"parameter {name!r} already declared")
         if not ignore_override and name in self._overrides:
             override = self._overrides[name]
-            if value is not None and not _same_kind(value, override):
-                raise TypeError(
-                    f"parameter {name!r}: override {override!r} is not of the declared type {type(value).__name__}")
+            check_override(name, value, override)
             value = override
         param = Parameter(name, list(value) if isinstance(value, tuple) else value)
         self._parameters[name] = param

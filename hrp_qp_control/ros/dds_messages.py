@@ -60,8 +60,29 @@ def ros_type_name(dds_name: str) -> str:
 
 
 def type_hash(ros_type: str) -> str:
-    """RIHS01 type hash as ROS 2 Jazzy puts it in endpoint USER_DATA."""
-    return typestore().hash_rihs01(ros_type)
+    """RIHS01 type hash as ROS 2 Jazzy puts it in endpoint USER_DATA.
+
+    Jazzy hashes the type description of the message's IDL, where a `.msg` `char` is `uint8`
+    (rosidl_adapter's mapping); rosbags hashes it as CHAR, so `char` fields are hashed as uint8.
+    """
+    return _hashing_typestore().hash_rihs01(ros_type)
+
+
+def _char_as_uint8(desc):
+    kind, rest = desc
+    if kind == Nodetype.BASE:
+        return (kind, ("uint8", rest[1])) if rest[0] == "char" else desc
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return (kind, (_char_as_uint8(rest[0]), rest[1]))
+    return desc
+
+
+@functools.cache
+def _hashing_typestore():
+    store = get_typestore(Stores.EMPTY)
+    store.register({name: (consts, [(f, _char_as_uint8(d)) for f, d in fields])
+                    for name, (consts, fields) in typestore().fielddefs.items()})
+    return store
 
 
 def message_names() -> list[str]:

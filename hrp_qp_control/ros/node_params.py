@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import yaml
 
 from ..resources import config_path
-from .arguments import flatten, parameter_overrides, parse_ros_args, split_ros_args
+from .arguments import check_override, flatten, parameter_overrides, parse_ros_args, split_ros_args
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,8 @@ def declare_all(node, argv: list[str], file_defaults: dict, node_params: dict[st
     values = {}
     for name in list(names) + [k for k in extra if k not in names and k != "use_sim_time"]:
         default = names.get(name, extra.get(name))
+        if name in extra:
+            check_override(name, default, extra[name])  # before rclpy's own exception, the same line on both
         values[name] = node.get_parameter(name).value if node.has_parameter(name) else \
             node.declare_parameter(name, default).value
     return values

@@ -6,16 +6,22 @@ import importlib
 import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.time import Time
 from rclpy.utilities import remove_ros_args
 
+from . import signals
 from .profiles import CLOCK, LATCHED, STATE, QosSpec
 
 NAME = "rclpy"
 __all__ = ["Node", "Time", "remove_ros_args"]
+CONFIG_ERRORS = (ParameterException,)  # a bad parameter override, e.g. of another type: exit 2
 
 
 def qos_of(spec: QosSpec) -> QoSProfile:
@@ -30,15 +36,43 @@ def qos_of(spec: QosSpec) -> QoSProfile:
 QOS_STATE, QOS_CLOCK, QOS_LATCHED = qos_of(STATE), qos_of(CLOCK), qos_of(LATCHED)
 
 
+# Set by SIGINT/SIGTERM (or shutdown()): spin returns while the rcl context is still valid, so the
+# node's last log lines and publications go out; rclpy's own handlers would shut the context down
+# under the running callbacks (errors from publish, wait sets and /rosout at every exit).
+_stop: Future | None = None
+
+
+def _on_signal():
+    stop = _stop
+    if stop is not None and not stop.done():
+        stop.set_result(True)
+        rclpy.get_global_executor().wake()
+
+
 def init(args: list[str] | None = None):
-    rclpy.init(args=args)  # installs SIGINT/SIGTERM handlers that shut the context down
+    global _stop
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.UnknownROSArgsError as e:  # a --ros-args item rcl refuses: the one-line configuration error
+        raise ValueError(f"unsupported ROS argument(s) {e}") from e
+    except _rclpy.RCLError as e:
+        raise ValueError(str(e).splitlines()[0]) from e
+    _stop = Future()
+    signals.install(_on_signal)
 
 
 def ok() -> bool:
-    return rclpy.ok()
+    return rclpy.ok() and _stop is not None and not _stop.done()
 
 
 def shutdown():
+    global _stop
+    _on_signal()
+    _stop = None
+    executor = rclpy.get_global_executor()
+    for node in executor.get_nodes():
+        executor.remove_node(node)
+        node.destroy_node()
     rclpy.try_shutdown()
 
 
@@ -48,22 +82,23 @@ def create_node(node_name: str, namespace: str | None = None) -> Node:
 
 def spin(node):
     """Run callbacks until SIGINT/SIGTERM or shutdown; returns normally then (exit code 0)."""
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    while ok():
+        spin_once(node)
 
 
 def spin_once(node, timeout_sec: float | None = None):
+    """Run at most one ready callback, waiting up to `timeout_sec` (None: until one, or a stop)."""
+    executor = rclpy.get_global_executor()
+    executor.add_node(node)
     try:
-        rclpy.spin_once(node, timeout_sec=timeout_sec)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor.spin_once_until_future_complete(_stop, timeout_sec)
+    except ExternalShutdownException:
         pass
 
 
 def spin_until(node, condition, timeout_sec: float) -> bool:
     deadline = time.monotonic() + timeout_sec
-    while rclpy.ok():
+    while ok():
         if condition():
             return True
         left = deadline - time.monotonic()

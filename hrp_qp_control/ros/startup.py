@@ -9,6 +9,7 @@ from typing import Callable
 
 import yaml
 
+from .arguments import RuleError, check_rules
 from .node_params import NodeParam, declare_all, help_text, packaged_defaults, wants_help
 
 
@@ -45,8 +46,13 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
     from hrp_qp_control.core.robot import ConfigError
 
     try:
+        check_rules(argv)  # the same line on both backends (rcl would add its own ERROR line first)
+    except RuleError as e:
+        fatal(name, str(e))
+        return 2
+    try:
         ros.init(argv)  # the first use of the ROS layer: where the backend is loaded
-    except ros.BackendError as e:
+    except (ros.BackendError, ValueError) as e:  # ValueError: a --ros-args item the backend refuses
         fatal(name, str(e))
         return 2
     try:
@@ -56,7 +62,7 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
         try:
             values = declare_all(node, argv, packaged_defaults(params_file, section), node_params)
             obj = build(ros, node, values)
-        except (ConfigError, ValueError, TypeError) as e:
+        except (ConfigError, ValueError, TypeError, *ros.CONFIG_ERRORS) as e:
             node.get_logger().fatal(f"configuration: {e}")
             return 2
         run(ros, node, obj)
