@@ -74,6 +74,19 @@ def test_child_env_reserves_distinct_domains():
     assert "<AllowMulticast>false</AllowMulticast>" in config and '<Peer address="localhost"/>' in config
 
 
+def test_cyclone_config_follows_rmw_cyclonedds_per_discovery_range():
+    cfg = lambda **env: launch_support.cyclone_config(env)
+    localhost = cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS="10.1.2.3;", CYCLONEDDS_URI="<x/>")
+    assert '<NetworkInterface name="lo"/>' in localhost and "<AllowMulticast>false" in localhost
+    assert '<Peer address="localhost"/><Peer address="10.1.2.3"/>' in localhost and localhost.endswith(",<x/>")
+    for subnet in (cfg(), cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")):  # unset is SUBNET in rcl
+        assert "<MaxAutoParticipantIndex>32<" in subnet and "Multicast" not in subnet and "<Peers>" not in subnet
+    assert "<Tag>ros_discovery_off_" in cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="OFF", ROS_STATIC_PEERS="10.1.2.3")
+    assert "10.1.2.3" not in cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="OFF", ROS_STATIC_PEERS="10.1.2.3")
+    assert cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT") is None
+    assert '<Peer address="localhost"/>' in cfg(ROS_LOCALHOST_ONLY="1", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+
+
 def test_logger_throttle_and_once(capsys):
     from hrp_qp_control.ros.dds_backend import Logger
 

@@ -46,6 +46,10 @@ def cyclone_config(env: dict | None = None) -> str | None:
     return f"<CycloneDDS><Domain>{general}<Discovery>{discovery}</Discovery></Domain></CycloneDDS>," + base
 
 
+# Domain ids usable with the default port mapping (7400 + 250 * id must stay below 65536).
+_DOMAIN_RANGE = (100, 232)
+
+
 def domain_id(env: dict | None = None) -> int:
     env = os.environ if env is None else env
     return int(env.get("ROS_DOMAIN_ID", "0") or 0)
