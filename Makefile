@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test bench bench-peers clean
+.PHONY: venv demo test bench bench-peers ros2 test-ros2 clean
 
 venv: $(STAMP)
 
@@ -28,5 +28,23 @@ bench: $(STAMP)
 bench-peers:
 	bash hrp_qp_control/bench/peers/setup_peers.sh
 
+# ROS 2 Jazzy from the tarball (if present) into .ros2/, with its run-time needs: apt packages
+# when root, the Python ones into the venv. Then `make test-ros2` runs the suite with it sourced.
+ROS2_TARBALL ?= ../shared/ros2/ros2-jazzy-min-bookworm-py311.tar.xz
+ROS2_SETUP := .ros2/ros2-jazzy-min/setup.bash
+ros2: $(STAMP)
+	@test -f $(ROS2_TARBALL) || { echo "no ROS 2 tarball at $(ROS2_TARBALL) (set ROS2_TARBALL=...)"; exit 1; }
+	test -f $(ROS2_SETUP) || { mkdir -p .ros2 && tar -C .ros2 -xJf $(ROS2_TARBALL); }
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  dpkg -s libyaml-0-2 libpython3.11 >/dev/null 2>&1 || { apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libyaml-0-2 libpython3.11; }; fi
+	$(BIN)/python -m pip install --quiet lark netifaces argcomplete catkin_pkg psutil packaging PyYAML
+	bash -c '$(WITH_ROS2) && python -c "import rclpy" && ros2 pkg prefix rclpy >/dev/null' && echo "ROS 2 ready: $(WITH_ROS2)"
+
+# the venv first on PATH: the ros2 scripts run the first python3 there
+WITH_ROS2 := source $(BIN)/activate && source $(ROS2_SETUP)
+test-ros2: ros2
+	bash -c '$(WITH_ROS2) && python -m pytest test'
+
 clean:
-	rm -rf $(VENV) build install log .pytest_cache
+	rm -rf $(VENV) build install log .pytest_cache .ros2

@@ -1,7 +1,7 @@
 """`sim_bridge` node: the MuJoCo simulator core on the topics of the contract (DESIGN.md section 3).
 
-Every control period it publishes /joint_states, /floating_base/odom, /foot_wrenches/<sole> and
-/clock, all stamped with the sim time of the state, and it applies /joint_commands (efforts by
+Every control period it publishes /joint_states, /floating_base/odom, /foot_wrenches/<sole>, /tf
+(world -> base_link, when tf2_msgs is installed) and /clock, all stamped with the sim time of the state, and it applies /joint_commands (efforts by
 joint name) through the actuator model.
 
 mode `lockstep` (default): publish the state of tick k, then advance `control_period` only once
@@ -106,6 +106,12 @@ class SimBridge:
         self.pub_wrench = {s: node.create_publisher(self.Wrench, st.foot_wrench_topic(s), stream)
                            for s in self.desc.soles}
         self.pub_clock = node.create_publisher(self.Clock, st.CLOCK, ros.QOS_CLOCK)
+        try:
+            TF, self.Transform = msg("tf2_msgs/msg/TFMessage"), msg("geometry_msgs/msg/TransformStamped")
+            self.pub_tf, self._tf_msg = node.create_publisher(TF, st.TF, ros.qos_of(st.TF_QOS)), TF()
+        except ImportError:  # a minimal ROS 2 without tf2_msgs: the rest of the contract is unaffected
+            self.pub_tf = None
+            self.log.info("tf2_msgs is not installed: /tf is not published")
         self.sub_cmd = node.create_subscription(self.JointState, st.JOINT_COMMANDS, self._on_command, ros.QOS_STATE)
         self._joints_msg, self._odom_msg, self._clock_msg = self.JointState(), self.Odometry(), self.Clock()
         self._wrench_msgs = {s: self.Wrench() for s in self.desc.soles}
@@ -154,6 +160,8 @@ class SimBridge:
             self.pub_wrench[name].publish(self._wrench_msgs[name])
         self.pub_joints.publish(self._joints_msg)
         self.pub_odom.publish(self._odom_msg)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(st.fill_tf_from_odometry(self._tf_msg, self.Transform, self._odom_msg))
         self.st.set_time_ns(self._clock_msg.clock, stamp)
         self.pub_clock.publish(self._clock_msg)
         if len(self._sent) > 1000:  # states never answered (realtime): forget the oldest

@@ -90,6 +90,11 @@ def run(args) -> int:
             threading.Thread(target=lambda p=proc: (p.wait(), stop.set()), daemon=True).start()
         stop.wait()
     finally:
+        # all at once, as `ros2 launch` does: stopped one by one, a lockstep node left running waits
+        # for the stopped ones and reports a lost stream at every exit
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
         for name in reversed(list(procs)):
             stop_process(procs[name])
         for thread in pumps:

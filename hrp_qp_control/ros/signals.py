@@ -36,3 +36,12 @@ def install(on_signal) -> bool:
     threading.Thread(target=watch, name="ros-signal-watch", daemon=True).start()
     _sockets = (reader, writer)
     return True
+
+
+def ignore_from_now() -> None:
+    """After shutdown: SIGINT/SIGTERM ignored. A late one (a second Ctrl-C) would otherwise kill the
+    process with -2 while it finishes: rclpy's shutdown and Python's finalization both put back the
+    default handlers (Python leaves SIG_IGN in place)."""
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)

@@ -4,6 +4,7 @@ sim_bridge -> controller, task_manager:
   /joint_states           sensor_msgs/JointState   name, position, velocity, effort (applied torque)
   /floating_base/odom     nav_msgs/Odometry        frame `world`, child `base_link`; twist in the child frame
   /foot_wrenches/<sole>   geometry_msgs/WrenchStamped  wrench on the sole at its centre, frame = sole site
+  /tf                     tf2_msgs/TFMessage       world -> base_link from the odometry (for RViz, Foxglove)
 controller -> sim_bridge:
   /joint_commands         sensor_msgs/JointState   name + effort; header.stamp = the answered state's stamp
 
@@ -25,6 +26,8 @@ JOINT_COMMANDS = "/joint_commands"
 EFFORT_COMMANDS = "/effort_controller/commands"
 COM = "/controller/com"
 CLOCK = "/clock"
+TF = "/tf"
+TF_QOS = QosSpec(reliable=True, depth=100)  # tf2's default for /tf
 WORLD_FRAME = "world"
 BASE_FRAME = "base_link"
 
@@ -57,6 +60,19 @@ def fill_odometry(msg, stamp_ns: int, base_pos, base_quat_xyzw, lin_vel_body, an
     set_xyz(msg.twist.twist.linear, lin_vel_body)
     set_xyz(msg.twist.twist.angular, ang_vel_body)
     return msg
+
+
+def fill_tf_from_odometry(tf_msg, transform_cls, odom):
+    """/tf as odometry sources publish it: one transform header.frame_id -> child_frame_id, the pose."""
+    if not tf_msg.transforms:
+        tf_msg.transforms = [transform_cls()]
+    t = tf_msg.transforms[0]
+    t.header.stamp.sec, t.header.stamp.nanosec = odom.header.stamp.sec, odom.header.stamp.nanosec
+    t.header.frame_id, t.child_frame_id = odom.header.frame_id, odom.child_frame_id
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = p.x, p.y, p.z
+    t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w = q.x, q.y, q.z, q.w
+    return tf_msg
 
 
 def fill_wrench(msg, stamp_ns: int, frame_id: str, wrench6):

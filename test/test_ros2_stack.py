@@ -1,0 +1,236 @@
+"""Against a real ROS 2 Jazzy (sourced; `make test-ros2` sources the tarball's): the `ros2` tools
+as the client of our nodes on both backends, mixed graphs, the life cycle under signals, the type
+hashes, and the README's colcon quick start. Skipped, with one reason, where no Jazzy is sourced."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hrp_qp_control.cli.launch import node_commands, stop_with_parent
+from hrp_qp_control.ros import dds_messages
+from hrp_qp_control.ros.launch_support import child_env, wait_for
+
+from launch_fixtures import Bringup
+
+REPO = Path(__file__).resolve().parents[1]
+HRPQP = [sys.executable, "-c", "import sys; from hrp_qp_control.cli import main; sys.exit(main())"]
+NODES = {"/sim_bridge", "/controller", "/task_manager"}
+BAD_LINE = ("Traceback", "[ERROR]", "[FATAL]", "Failed to publish", "died")
+
+
+def _jazzy_missing() -> str | None:
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make test-ros2` with the tarball)"
+    if shutil.which("ros2") is None or os.environ.get("ROS_DISTRO") != "jazzy":
+        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make test-ros2` with the tarball)"
+    return None
+
+
+pytestmark = [pytest.mark.integration,
+              pytest.mark.skipif(_jazzy_missing() is not None, reason=str(_jazzy_missing()))]
+
+
+def ros2(env, *args, timeout=60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def ros_env(discovery_range="LOCALHOST", **extra) -> dict:
+    env = child_env(ROS_AUTOMATIC_DISCOVERY_RANGE=discovery_range, **extra)
+    env.pop("CYCLONEDDS_URI", None)
+    env.pop("HRP_ROS_BACKEND", None)
+    return env
+
+
+def start(argv, env, **kw) -> subprocess.Popen:
+    return subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=stop_with_parent, **kw)
+
+
+def node_list(env) -> set[str]:
+    out = ros2(env, "node", "list", "--no-daemon", "--spin-time", "2")
+    return set(out.stdout.split())
+
+
+def first_line_with(argv, env, text, timeout=60.0) -> str:
+    """Run a never-ending command (`ros2 topic hz`) until a line with `text`; that line."""
+    proc = start(argv, env)
+    try:
+        return wait_for(lambda: next((l for l in iter(proc.stdout.readline, "") if text in l), "EOF"), timeout,
+                        what=text)
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def clean_exit(proc, timeout=60.0) -> str:
+    """Its output after it exits (asserted 0, without a traceback or an error line)."""
+    out, _ = proc.communicate(timeout=timeout)
+    bad = [line for line in out.splitlines() if any(b in line for b in BAD_LINE)]
+    assert proc.returncode == 0 and not bad, f"exit {proc.returncode}, {bad}\n{out[-3000:]}"
+    return out
+
+
+def test_type_hashes_match_the_installed_jazzy():
+    """Every type the DDS backend knows hashes as the installed Jazzy's rosidl output says
+    (share/<pkg>/msg/<Name>.json), the types with `char` fields included."""
+    prefixes = [Path(p) for p in os.environ["AMENT_PREFIX_PATH"].split(os.pathsep) if p]
+    compared = {}
+    for name in dds_messages.message_names():
+        pkg, _, msg = name.split("/")
+        found = next((p / "share" / pkg / "msg" / f"{msg}.json" for p in prefixes
+                      if (p / "share" / pkg / "msg" / f"{msg}.json").exists()), None)
+        if found is not None:
+            hashes = json.loads(found.read_text())["type_hashes"]
+            compared[name] = next(h["hash_string"] for h in hashes if h["type_name"] == name)
+    assert len(compared) > 100
+    for char_type in ("rmw_dds_common/msg/Gid", "rmw_dds_common/msg/ParticipantEntitiesInfo",
+                      "rmw_dds_common/msg/NodeEntitiesInfo", "std_msgs/msg/Char", "service_msgs/msg/ServiceEventInfo"):
+        assert char_type in compared
+    wrong = {n: (dds_messages.type_hash(n), h) for n, h in compared.items() if dds_messages.type_hash(n) != h}
+    assert not wrong
+
+
+@pytest.mark.parametrize("backend, discovery_range, ros_first", [
+    ("dds", "LOCALHOST", False), ("dds", "LOCALHOST", True), ("dds", "SUBNET", False), ("dds", "SUBNET", True),
+    ("rclpy", "LOCALHOST", False)])
+def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, ros_first):
+    """Same domain and range, nothing else configured on the ROS side, whichever starts first."""
+    env = ros_env(discovery_range)
+    echo = start(["ros2", "topic", "echo", "--once", "/clock", "rosgraph_msgs/msg/Clock"], env) if ros_first else None
+    launch = start(HRPQP + ["launch"], dict(env, HRP_ROS_BACKEND=backend), start_new_session=True)
+    try:
+        wait_for(lambda: NODES <= node_list(env), 60.0, what="ros2 node list showing the three nodes")
+        if echo is not None:
+            out, _ = echo.communicate(timeout=60)
+            assert echo.returncode == 0 and "clock:" in out, out
+        else:
+            topics = ros2(env, "topic", "list", "-t", "--no-daemon").stdout
+            assert "/floating_base/odom [nav_msgs/msg/Odometry]" in topics, topics
+            odom = ros2(env, "topic", "echo", "--once", "/floating_base/odom", "nav_msgs/msg/Odometry")
+            assert "child_frame_id: base_link" in odom.stdout, odom.stdout + odom.stderr
+            assert "average rate:" in first_line_with(["ros2", "topic", "hz", "/clock"], env, "average rate:")
+            goal = ros2(env, "topic", "pub", "--once", "-w", "1", "/task_manager/scenario", "std_msgs/msg/String",
+                        "{data: no_such_scenario}")
+            assert goal.returncode == 0, goal.stdout + goal.stderr
+    finally:
+        if echo is not None and echo.poll() is None:
+            echo.kill()
+        launch.send_signal(signal.SIGINT)
+    out = clean_exit(launch)
+    assert "exit codes: sim_bridge 0, controller 0, task_manager 0" in out
+    if not ros_first:  # the task manager heard the goal of `ros2 topic pub`
+        assert "goal rejected: " in out and "no_such_scenario" in out, out[-3000:]
+
+
+@pytest.mark.parametrize("backend, how", [("rclpy", "SIGINT"), ("rclpy", "Ctrl-C"), ("rclpy", "SIGTERM"),
+                                          ("dds", "Ctrl-C")])
+def test_hrpqp_launch_stops_cleanly(backend, how):
+    """SIGINT to the launcher, a terminal's Ctrl-C (SIGINT to the whole process group: each node gets
+    it twice) or SIGTERM: every node exits 0, no traceback, no error line."""
+    env = ros_env(HRP_ROS_BACKEND=backend)
+    launch = start(HRPQP + ["launch"], env, start_new_session=True)
+    lines = []
+    try:
+        for line in launch.stdout:
+            lines.append(line)
+            if "running (lockstep)" in line:
+                break
+        wait_for(lambda: NODES <= node_list(env), 60.0, what="the three nodes")
+    finally:
+        if how == "Ctrl-C":
+            os.killpg(launch.pid, signal.SIGINT)
+        else:
+            launch.send_signal(signal.SIGINT if how == "SIGINT" else signal.SIGTERM)
+    out = "".join(lines) + clean_exit(launch)
+    assert "exit codes: sim_bridge 0, controller 0, task_manager 0" in out
+    assert out.count("stopped") >= 3  # every node said its last line
+
+
+def test_ros2_param_serves_the_rclpy_controller():
+    env = ros_env(HRP_ROS_BACKEND="rclpy")
+    ctl = start([sys.executable, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args",
+                 "-p", "integral.mode:=decoupled"], env)
+    try:
+        wait_for(lambda: "/controller" in node_list(env), 60.0, what="/controller")
+        assert "integral.mode" in ros2(env, "param", "list", "/controller", "--no-daemon").stdout.split()
+        got = ros2(env, "param", "get", "/controller", "integral.mode", "--no-daemon")
+        assert got.stdout.strip() == "String value is: decoupled", got.stdout + got.stderr
+        put = ros2(env, "param", "set", "/controller", "diagnostics_period", "0.2", "--no-daemon")
+        assert "Set parameter successful" in put.stdout, put.stdout + put.stderr
+        got = ros2(env, "param", "get", "/controller", "diagnostics_period", "--no-daemon")
+        assert got.stdout.strip() == "Double value is: 0.2", got.stdout + got.stderr
+    finally:
+        ctl.send_signal(signal.SIGINT)
+    clean_exit(ctl)
+
+
+@pytest.mark.parametrize("sim_backend, mode", [("dds", "lockstep"), ("rclpy", "realtime")])
+def test_mixed_graph_stands(sim_backend, mode):
+    """The simulator on one backend, the controller and the task manager on the other."""
+    other = {"dds": "rclpy", "rclpy": "dds"}[sim_backend]
+    cmds = node_commands(realtime=mode == "realtime")
+    cmds = {name: ["env", f"HRP_ROS_BACKEND={sim_backend if name == 'sim_bridge' else other}", *argv]
+            for name, argv in cmds.items()}
+    b = Bringup(cmds).start()
+    try:
+        b.wait_sim_time(1.5, 120.0)
+        heights = b.base_heights(0.5)
+        assert heights.min() > 0.6, heights.min()  # standing, not fallen
+        assert b.wait_status(lambda s: s.get("phase") == "idle", 20.0, "task manager idle")
+    finally:
+        codes = b.stop()
+    assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()
+    bad = [line for n in codes for line in b.log_lines(n) if any(x in line for x in BAD_LINE)]
+    assert not bad, bad
+
+
+@pytest.fixture(scope="module")
+def colcon_ws(tmp_path_factory):
+    """The README's quick start: clone into ws/src, `python -m colcon build` with the interpreter
+    that has the dependencies (this venv), source the install."""
+    ws = tmp_path_factory.mktemp("ros2_ws")
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True).stdout.split()
+    for rel in files:
+        if (REPO / rel).is_file():
+            (ws / "src/hrp_qp_control" / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(REPO / rel, ws / "src/hrp_qp_control" / rel)
+    built = subprocess.run([sys.executable, "-m", "colcon", "build", "--packages-select", "hrp_qp_control",
+                            "--event-handlers", "console_direct-"], cwd=ws, capture_output=True, text=True,
+                           timeout=300)
+    assert built.returncode == 0, built.stdout[-2000:] + built.stderr[-2000:]
+    return ws
+
+
+def in_ws(ws, command: str) -> list[str]:
+    return ["bash", "-c", f"source {ws}/install/setup.bash && exec {command}"]
+
+
+def test_ros2_run_and_ros2_launch_from_the_workspace(colcon_ws):
+    env = ros_env()
+    helped = subprocess.run(in_ws(colcon_ws, "ros2 run hrp_qp_control controller --help"), env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert helped.returncode == 0 and "integral.mode" in helped.stdout, helped.stderr[-2000:]
+    # Ctrl-C in the terminal of `ros2 launch`: SIGINT to the process group, each node gets it twice
+    launch = start(in_ws(colcon_ws, "ros2 launch hrp_qp_control bringup.launch.py"), env, start_new_session=True)
+    try:
+        wait_for(lambda: NODES <= node_list(env), 90.0, what="the launched nodes")
+        got = ros2(env, "param", "get", "/controller", "integral.mode", "--no-daemon")
+        assert got.stdout.strip() == "String value is: passivity", got.stdout + got.stderr
+    finally:
+        os.killpg(launch.pid, signal.SIGINT)
+    out, _ = launch.communicate(timeout=60)
+    assert launch.returncode == 0, out[-3000:]
+    bad = [line for line in out.splitlines() if any(b in line for b in BAD_LINE)]
+    assert not bad, bad
+    for node in ("sim_bridge", "controller", "task_manager"):
+        assert f"[{node}-" in out and "process has finished cleanly" in out, out[-3000:]
