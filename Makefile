@@ -38,7 +38,8 @@ ros2: $(STAMP)
 	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	  dpkg -s libyaml-0-2 libpython3.11 >/dev/null 2>&1 || { apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libyaml-0-2 libpython3.11; }; fi
-	$(BIN)/python -m pip install --quiet lark netifaces argcomplete catkin_pkg psutil packaging PyYAML
+	$(BIN)/python -m pip install --quiet lark netifaces argcomplete catkin_pkg psutil packaging PyYAML \
+	  colcon-bash colcon-package-selection
 	bash -c '$(WITH_ROS2) && python -c "import rclpy" && ros2 pkg prefix rclpy >/dev/null' && echo "ROS 2 ready: $(WITH_ROS2)"
 
 # the venv first on PATH: the ros2 scripts run the first python3 there
