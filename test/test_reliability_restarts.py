@@ -50,7 +50,13 @@ def _standing(b, robot, z0):
 
 def test_controller_and_simulator_restarts():
     robot = RobotDescription.load()
-    b = Bringup({"controller": CONTROLLER, "sim_bridge": SIM}).start()
+    b = Bringup({"controller": CONTROLLER, "sim_bridge": SIM})
+    # The restart logic is the same on both backends; the test needs a controller that answers within
+    # the simulator's stale threshold (4 periods, 20 ms) so that each outage is a new stale episode.
+    # On rclpy, with the 2 cores shared, its ticks took longer (executor and publish in Python), the
+    # first episode (before the controller starts) never ended and no new "command stale" came.
+    b.env["HRP_ROS_BACKEND"] = "dds"
+    b.start()
     try:
         b.wait_sim_time(1.0, START)
         z0 = b.seen.odom[min(b.seen.odom)][0][2]

@@ -132,11 +132,10 @@ def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, r
         assert "goal rejected: " in out and "no_such_scenario" in out, out[-3000:]
 
 
-@pytest.mark.parametrize("backend, how", [("rclpy", "SIGINT"), ("rclpy", "Ctrl-C"), ("rclpy", "SIGTERM"),
-                                          ("dds", "Ctrl-C")])
-def test_hrpqp_launch_stops_cleanly(backend, how):
-    """SIGINT to the launcher, a terminal's Ctrl-C (SIGINT to the whole process group: each node gets
-    it twice) or SIGTERM: every node exits 0, no traceback, no error line."""
+@pytest.mark.parametrize("backend", ["rclpy", "dds"])
+def test_hrpqp_launch_stops_cleanly_on_sigterm(backend):
+    """SIGTERM to the launcher (SIGINT is in the test above, a terminal's Ctrl-C under `ros2 launch`
+    in the workspace test): every node exits 0, no traceback, no error line."""
     env = ros_env(HRP_ROS_BACKEND=backend)
     launch = start(HRPQP + ["launch"], env, start_new_session=True)
     lines = []
@@ -147,10 +146,7 @@ def test_hrpqp_launch_stops_cleanly(backend, how):
                 break
         wait_for(lambda: NODES <= node_list(env), 60.0, what="the three nodes")
     finally:
-        if how == "Ctrl-C":
-            os.killpg(launch.pid, signal.SIGINT)
-        else:
-            launch.send_signal(signal.SIGINT if how == "SIGINT" else signal.SIGTERM)
+        launch.send_signal(signal.SIGTERM)
     out = "".join(lines) + clean_exit(launch)
     assert "exit codes: sim_bridge 0, controller 0, task_manager 0" in out
     assert out.count("stopped") >= 3  # every node said its last line
