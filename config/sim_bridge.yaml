@@ -20,9 +20,12 @@ sim_bridge:
         enable_coulomb: true             # apply the Coulomb term
         enable_viscous: true             # apply the viscous term
     contact:                             # Table II, per sole vertex; see sim_bridge/params.py contact_solref
+      model: mujoco_soft                 # mujoco_soft: MuJoCo's soft contact (contact_solref); table2: Table II's per-vertex penalty contact (sim_bridge/penalty_contact.py) [mujoco_soft | table2]
       stiffness: 1.0e+7                  # Table II stiffness per sole vertex [N/m, > 0]
       damping: 1000.0                    # Table II damping per sole vertex (raised to min_damping_ratio: Table II's rings) [N s/m, >= 0]
-      friction: 0.4                      # static friction coefficient (MuJoCo has a single one) [> 0]
+      friction: 0.4                      # Table II static friction coefficient (mujoco_soft has this one only) [> 0]
+      kinetic_friction: 0.3              # Table II kinetic friction coefficient (table2 only) [> 0]
+      stick_slip_velocity: 0.001         # Table II stick-slip velocity threshold (table2 only) [m/s, > 0]
       vertex_mass: 0.0                   # mass per sole vertex; 0 = robot mass / number of sole vertices [kg, >= 0]
       impedance: 0.01                    # MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles chatter) [> 0, < 1]
       min_timeconst_steps: 1.0           # stiffness cap: time constant >= this many physics steps [> 0]

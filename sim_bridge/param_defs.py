@@ -7,6 +7,8 @@ from __future__ import annotations
 from hrp_qp_control.core.param_schema import Param, Schema
 from hrp_qp_control.scheduling import PRIORITY_HELP
 
+CONTACT_MODELS = ("mujoco_soft", "table2")  # MuJoCo's soft contact; Table II's per-vertex penalty contact
+
 SIM_BRIDGE_PARAMS = Schema(
     node="sim_bridge",
     header="Simulator parameters (ROS 2 params-file shape; the sim_bridge node passes ros__parameters on).\n"
@@ -32,10 +34,16 @@ SIM_BRIDGE_PARAMS = Schema(
         Param("actuator.friction.enable_stribeck", True, "apply the Stribeck term"),
         Param("actuator.friction.enable_coulomb", True, "apply the Coulomb term"),
         Param("actuator.friction.enable_viscous", True, "apply the viscous term"),
+        Param("contact.model", "mujoco_soft", "mujoco_soft: MuJoCo's soft contact (contact_solref); table2: Table II's "
+                                              "per-vertex penalty contact (sim_bridge/penalty_contact.py)",
+              choices=CONTACT_MODELS),
         Param("contact.stiffness", 1.0e7, "Table II stiffness per sole vertex", "N/m", positive=True),
         Param("contact.damping", 1.0e3, "Table II damping per sole vertex (raised to min_damping_ratio: Table II's "
                                         "rings)", "N s/m", low=0.0),
-        Param("contact.friction", 0.4, "static friction coefficient (MuJoCo has a single one)", positive=True),
+        Param("contact.friction", 0.4, "Table II static friction coefficient (mujoco_soft has this one only)", positive=True),
+        Param("contact.kinetic_friction", 0.3, "Table II kinetic friction coefficient (table2 only)", positive=True),
+        Param("contact.stick_slip_velocity", 0.001, "Table II stick-slip velocity threshold (table2 only)", "m/s",
+              positive=True),
         Param("contact.vertex_mass", 0.0, "mass per sole vertex; 0 = robot mass / number of sole vertices", "kg",
               low=0.0),
         Param("contact.impedance", 0.01, "MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles "
