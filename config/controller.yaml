@@ -10,7 +10,9 @@ controller:
     qp:
       regularization: 1.0e-4       # gamma of eq. (22)
       eps_abs: 1.0e-6
-      max_iter: 200
+      max_iter: 10                 # outer iterations; with max_iter_in they bound a tick's solve
+      max_iter_in: 4               # inner (Newton) iterations per outer one
+      max_task_acceleration: 1.0e+4 # a task objective beyond it (m/s^2, rad/s^2) fails the tick unsolved
 
     integral:
       mode: passivity              # none | decoupled | passivity

@@ -328,7 +328,7 @@ class WholeBodyController:
         clock, phase = time.perf_counter, self.phase_s
         t0 = clock()
         if not (_finite(state.q) and _finite(state.v)):
-            self.qp.status, self.qp.iterations, self.qp.solve_time_s = "non-finite state", 0, 0.0
+            self.qp.refuse("non-finite state")
             phase[:] = 0.0
             return self._command(state, False, self._zeros_nv, self._zeros_nv, False, loaded=False)
         self._load_state(state)
@@ -415,12 +415,29 @@ class WholeBodyController:
         self._u_box[act] = self._hi_j
         t2 = clock()
 
-        ok = self.qp.solve(H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in,
-                           self._l_box, self._u_box)
+        unsolvable = self._unsolvable_objective()
+        if unsolvable:
+            ok = self.qp.refuse(unsolvable)
+        else:
+            ok = self.qp.solve(H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in,
+                               self._l_box, self._u_box)
         t3 = clock()
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
         return cmd
+
+    def _unsolvable_objective(self) -> str:
+        """Why this tick's task objectives are not worth a solve ('' when they are): an active row
+        asking beyond qp.max_task_acceleration (a reference kilometres away, gains of 1e12) makes a
+        QP that proxsuite cannot solve to tolerance and that churns its active set to the cap."""
+        work = np.abs(self._b_task, out=self._work_m)
+        work *= self._w_task != 0.0
+        limit = self.config.qp.max_task_acceleration
+        if not (work.size and work.max() > limit):  # a NaN is left to proxsuite's data check
+            return ""
+        row = int(np.argmax(work))
+        task = list(self.tasks)[int(np.searchsorted(self._task_starts, row, side="right")) - 1]
+        return f"task '{task}' objective {work[row]:.3g} beyond qp.max_task_acceleration {limit:g}"
 
     def _command(self, state, ok, Ls, MinvLs, use_L, loaded: bool = True) -> Command:
         dyn, nv = self.dyn, self.nv

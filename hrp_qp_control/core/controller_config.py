@@ -102,7 +102,10 @@ class ControllerConfig:
         regularization = qr.number("regularization", 1e-4, positive=True)
         qp = QPSettings(eps_abs=qr.number("eps_abs", 1e-6, positive=True),
                         eps_rel=qr.number("eps_rel", 0.0),
-                        max_iter=int(qr.number("max_iter", 200, positive=True)))
+                        max_iter=int(qr.number("max_iter", QPSettings.max_iter, positive=True)),
+                        max_iter_in=int(qr.number("max_iter_in", QPSettings.max_iter_in, positive=True)),
+                        max_task_acceleration=qr.number("max_task_acceleration", QPSettings.max_task_acceleration,
+                                                        positive=True))
         qr.no_unknown()
         cr = _Reader(r.section("contacts"), source, "contacts.")
         contacts = ContactConfig(

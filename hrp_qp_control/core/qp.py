@@ -4,6 +4,11 @@
 
 One solver object per equality count (the count changes only when the contact set does), built
 on first use and then `update`d every tick and warm-started from its previous result.
+
+Bounded work: proxsuite has no time limit, so a solve is bounded by its iteration caps, outer
+(`max_iter`, multiplier updates) and inner (`max_iter_in`, Newton steps per outer iteration): at
+most max_iter * (max_iter_in + 1) Newton steps. Primal infeasibility is checked at every outer
+iteration (proxsuite's `eps_primal_inf` test), so an infeasible QP usually ends before the cap.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 class QPSettings:
     eps_abs: float = 1e-6
     eps_rel: float = 0.0
-    max_iter: int = 200
+    max_iter: int = 10  # outer iterations
+    max_iter_in: int = 4  # inner (Newton) iterations per outer one
+    max_task_acceleration: float = 1.0e4  # |task objective| beyond it fails the tick unsolved
 
 
 class DenseQP:
@@ -33,7 +40,8 @@ class DenseQP:
         self._initialised: set[int] = set()
         self.x = np.zeros(n)
         self.status = "not run"
-        self.iterations = 0
+        self.iterations = 0  # inner (Newton) iterations of the last solve, all outer ones together
+        self.outer_iterations = 0
         self.solve_time_s = 0.0
         self.problem: tuple | None = None  # the last solve's arrays (the caller's: valid until it refills them)
 
@@ -44,10 +52,17 @@ class DenseQP:
             qp.settings.eps_abs = self.settings.eps_abs
             qp.settings.eps_rel = self.settings.eps_rel
             qp.settings.max_iter = self.settings.max_iter
+            qp.settings.max_iter_in = self.settings.max_iter_in
+            qp.settings.frequence_infeasibility_check = 1
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.settings.verbose = False
             self._solvers[n_eq] = qp
         return qp
+
+    def refuse(self, status: str) -> bool:
+        """Fail this tick without solving (the caller found its data beyond what is solvable)."""
+        self.status, self.iterations, self.outer_iterations, self.solve_time_s = status, 0, 0, 0.0
+        return False
 
     def solve(self, H, g, A, b, C, l, u, l_box, u_box) -> bool:
         """Solve; True when proxsuite reports a solution within tolerance (x then holds it)."""
@@ -67,13 +82,14 @@ class DenseQP:
         except (RuntimeError, ValueError) as e:  # proxsuite rejects non-finite or mis-shaped data
             self.solve_time_s = time.perf_counter() - t0
             self.status = f"error: {e}"
-            self.iterations = 0
+            self.iterations = self.outer_iterations = 0
             self._initialised.discard(n_eq)
             return False
         self.solve_time_s = time.perf_counter() - t0
         results = qp.results
         info, x = results.info, results.x
         self.iterations = int(info.iter)
+        self.outer_iterations = int(info.iter_ext)
         ok = info.status == _SOLVED and math.isfinite(x @ x)  # x @ x: NaN or inf if any entry is
         self.status = "solved" if ok else str(info.status).rsplit(".", 1)[-1].lower()
         if ok:
