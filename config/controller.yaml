@@ -10,8 +10,9 @@ controller:
     qp:
       regularization: 1.0e-4       # gamma of eq. (22)
       eps_abs: 1.0e-6
-      max_iter: 10                 # outer iterations; with max_iter_in they bound a tick's solve
-      max_iter_in: 4               # inner (Newton) iterations per outer one
+      max_iter: 12                 # outer iterations; with max_iter_in they bound a tick's solve
+      max_iter_in: 6               # inner (Newton) iterations per outer one
+      eps_primal_inf: 1.0e-6       # infeasibility test, checked every outer iteration
       max_task_acceleration: 1.0e+4 # a task objective beyond it (m/s^2, rad/s^2) fails the tick unsolved
 
     integral:
@@ -28,6 +29,7 @@ controller:
 
     contacts:
       soles: [left, right]         # soles in contact at start (names of the robot description)
+      model: pyramid               # pyramid (the paper's: 4 generators x 4 vertices per sole) | wrench (a 6D wrench per sole)
       friction_coefficient: 0.3    # pyramid mu, below the simulated floor's 0.4
       release_duration: 0.2        # s, force bound ramp to zero when a sole is released
       kp: [0.0, 0.0, 0.0, 100.0, 100.0, 0.0]      # Table IV: [x y z roll pitch yaw]

@@ -80,9 +80,11 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("contact_model", ["pyramid", "wrench"])
 @pytest.mark.parametrize("mode,gain,aware", CASES)
-def test_simulated_acceleration_is_eq31(desc, base_config, mj, mode, gain, aware):
+def test_simulated_acceleration_is_eq31(desc, base_config, mj, mode, gain, aware, contact_model):
     cfg = copy.deepcopy(base_config)
+    cfg.contacts.model = contact_model
     cfg.integral.mode, cfg.integral.gain = mode, gain
     cfg.integral.aware_passivity = cfg.integral.aware_decoupled = aware
     ctrl, cmd = command_with_integral_error(desc, cfg, mj)

@@ -58,6 +58,8 @@ def cold_qp_solve(problem: tuple, settings) -> tuple[float, bool]:
     qp.settings.eps_abs = settings.eps_abs
     qp.settings.eps_rel = settings.eps_rel
     qp.settings.max_iter = settings.max_iter
+    qp.settings.max_iter_in = settings.max_iter_in
+    qp.settings.eps_primal_inf = settings.eps_primal_inf
     qp.settings.verbose = False
     t0 = time.perf_counter()
     qp.init(H, g, A, b, C, l, u, l_box, u_box, compute_preconditioner=False)

@@ -7,6 +7,12 @@ With x = [alpha_dot_r; rho] and u = M alpha_dot_r + C alpha + g - D rho + L s (e
 The paper prints "+L s" on the right of (32)-(33); substituting (30) in u_B = 0 gives the minus
 sign used here (as in mc_rtc's Tasks TorqueFbTermMotionConstr), pinned by test_integral_sign.py.
 When the QP is not made aware of the integral term (the decoupled baseline), L s is left out.
+
+Contact models (`contacts.model`), the columns rho of x for one sole and D's block J^T G:
+  pyramid  the paper's: 4 generators at each sole vertex, rho >= 0 (16 per rectangular sole)
+  wrench   one 6D wrench [f; tau] per sole, sole frame, about its centre (G = I, as TSID's Contact6d
+           or PlaCo's planar contact): fz >= 0 and the 16 rows of the rectangle's contact wrench
+           cone (friction, centre of pressure, yaw torque; `wrench_inequalities`).
 """
 
 from __future__ import annotations
@@ -17,6 +23,8 @@ import pinocchio as pin
 from .dynamics import RobotDynamics
 
 GENERATORS_PER_VERTEX = 4
+CONTACT_MODELS = ("pyramid", "wrench")
+FZ = 2  # the normal force's index in a sole wrench [fx fy fz tx ty tz]
 
 
 def pyramid_wrench_map(vertices: np.ndarray, mu: float) -> np.ndarray:
@@ -35,6 +43,34 @@ def pyramid_wrench_map(vertices: np.ndarray, mu: float) -> np.ndarray:
     return G
 
 
+def wrench_inequalities(vertices: np.ndarray, mu: float) -> np.ndarray:
+    """(16, 6) matrix C with C w <= 0: the contact wrench cone of a rectangular sole (Caron, Pham
+    and Nakamura, "Stability of surface contacts for humanoid robots", ICRA 2015), for w = [f; tau]
+    in the sole frame about its origin. The rectangle is the vertices' bounding box, half-lengths
+    X, Y about its centre c; each vertex force in the square friction pyramid |f_x|, |f_y| <= mu' f_z
+    with mu' = mu / sqrt(2) (inscribed in the friction cone of mu). Rows, for the wrench about c:
+    friction (4), centre of pressure |tau_x| <= Y f_z, |tau_y| <= X f_z (4), and the yaw torque
+    between -mu'(X+Y) f_z + |Y f_x - mu' tau_x| + |X f_y - mu' tau_y| and
+    mu'(X+Y) f_z - |Y f_x + mu' tau_x| - |X f_y + mu' tau_y| (8)."""
+    lo, hi = vertices[:, :2].min(axis=0), vertices[:, :2].max(axis=0)
+    (X, Y), (cx, cy) = (hi - lo) / 2.0, (hi + lo) / 2.0
+    m = mu / np.sqrt(2.0)
+    rows = []
+    for s in (1.0, -1.0):
+        rows.append([s, 0, -m, 0, 0, 0])
+        rows.append([0, s, -m, 0, 0, 0])
+        rows.append([0, 0, -Y, s, 0, 0])
+        rows.append([0, 0, -X, 0, s, 0])
+    for s1 in (1.0, -1.0):
+        for s2 in (1.0, -1.0):
+            rows.append([s1 * Y, s2 * X, -m * (X + Y), -s1 * m, -s2 * m, -1.0])
+            rows.append([s1 * Y, s2 * X, -m * (X + Y), s1 * m, s2 * m, 1.0])
+    # the wrench about c from the one about the origin: tau_c = tau - c x f (c in the sole plane)
+    T = np.eye(6)
+    T[3:, :3] = -np.array([[0.0, 0.0, cy], [0.0, 0.0, -cx], [-cy, cx, 0.0]])
+    return np.array(rows) @ T
+
+
 class ContactSurface:
     """A sole: its friction pyramids and its surface-frame constraint (29)/(34).
 
@@ -42,17 +78,27 @@ class ContactSurface:
     zero), 'released' (no constraint, no force: the foot's pose task takes over).
     """
 
-    def __init__(self, name: str, frame_id: int, vertices: np.ndarray, mu: float, kp, kv):
+    def __init__(self, name: str, frame_id: int, vertices: np.ndarray, mu: float, kp, kv, model: str = "pyramid"):
+        if model not in CONTACT_MODELS:
+            raise ValueError(f"contact model must be one of {CONTACT_MODELS}, got '{model}'")
         self.name = name
         self.frame_id = frame_id
-        self.G_local = pyramid_wrench_map(vertices, mu)
+        self.model = model
+        self.vertices = np.asarray(vertices, dtype=float)  # in the sole frame
+        # G_local: rho -> sole wrench; inequalities: rows C with C rho <= 0 (beside rho's bounds)
+        if model == "pyramid":
+            self.G_local = pyramid_wrench_map(vertices, mu)
+            self.inequalities = np.zeros((0, self.G_local.shape[1]))
+        else:
+            self.G_local = np.eye(6)
+            self.inequalities = wrench_inequalities(vertices, mu)
         self.n_rho = self.G_local.shape[1]
         self.kp = np.asarray(kp, dtype=float)
         self.kv = np.asarray(kv, dtype=float)
         self.state = "active"
         self.p_d = np.zeros(3)
         self.R_d = np.eye(3)
-        self.rho_max = np.inf  # upper bound on each generator coefficient (ramps on release)
+        self.rho_max = np.inf  # bound on each generator coefficient, or on fz (ramps on release)
         self._ramp_start = (0.0, 0.0, 1.0)  # (t0, rho bound at t0, duration)
         self.error = np.zeros(6)
 
@@ -75,7 +121,8 @@ class ContactSurface:
 
     def start_release(self, t: float, rho_now: np.ndarray, duration: float) -> None:
         self.state = "releasing"
-        start = float(rho_now.max()) if rho_now.size else 0.0
+        now = rho_now.max() if self.model == "pyramid" else rho_now[FZ]
+        start = max(float(now), 0.0)
         self._ramp_start = (t, start, max(duration, 1e-9))
         self.rho_max = start
 
@@ -91,7 +138,19 @@ class ContactSurface:
     def force_map(self, dyn: RobotDynamics) -> np.ndarray:
         """(nv, n_rho): rho -> generalized force J^T w, w the sole-centre wrench (J and w in the
         sole's axes: the rotations to world cancel in the product)."""
-        return dyn.local_jacobian(self.frame_id).T @ self.G_local
+        J = dyn.local_jacobian(self.frame_id)
+        return J.T if self.model == "wrench" else J.T @ self.G_local
+
+    def bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """rho's box: pyramid 0 <= rho <= rho_max; wrench 0 <= fz <= rho_max, the rest bounded by
+        the inequalities; all zero once released."""
+        if not self.in_qp:
+            lo[:] = hi[:] = 0.0
+        elif self.model == "pyramid":
+            lo[:], hi[:] = 0.0, self.rho_max
+        else:
+            lo[:], hi[:] = -np.inf, np.inf
+            lo[FZ], hi[FZ] = 0.0, self.rho_max
 
     def fill(self, dyn: RobotDynamics, J: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
         """Rows of eq. (29): J alpha_dot_r = Kp e - Kv v - Jdot alpha (caller adds -J M^-1 L s), v = J alpha."""

@@ -5,8 +5,9 @@ with the weighted tasks and the constraints of core/constraints.py; then the tor
 
     u = M alpha_dot_r + C alpha + g - D rho + L s,      tau = actuated rows of u, clipped,
 
-and alpha_r <- alpha_r + T alpha_dot_r. D maps the pyramid coefficients rho to generalized
-forces (D = sum over soles of J_sole^T G_sole), so -D rho is -u_e,r of (30).
+and alpha_r <- alpha_r + T alpha_dot_r. D maps the contact variables rho (the pyramid coefficients,
+or one wrench per sole: `contacts.model`) to generalized forces (D = sum over soles of
+J_sole^T G_sole), so -D rho is -u_e,r of (30).
 
 Safe command: if the QP fails (infeasible, iteration limit, non-finite data), `step` does not
 raise. For the first `failure_hold_ticks` failures in a row (0 unless set) it returns ok=False,
@@ -60,7 +61,7 @@ class Command:
     tau: np.ndarray  # (nj,) joint torques, description order, clipped to the limits
     tau_unclipped: np.ndarray
     alpha_dot_r: np.ndarray  # (nv,) QP reference acceleration
-    rho: np.ndarray  # pyramid coefficients, soles in description order
+    rho: np.ndarray  # contact variables (pyramid coefficients or sole wrenches), soles in description order
     expected_wrenches: dict  # sole -> (6,) [force, torque] on the sole at its centre, sole frame
     predicted_acc: np.ndarray  # (nv,) eq. (31): alpha_dot_r + M^-1 L s
     u_unactuated: np.ndarray  # (b,) unactuated rows of u (30): ~0 when the QP is aware of L s
@@ -108,7 +109,8 @@ class WholeBodyController:
                 fid = jm.sole_frame_ids[name]
                 oMc = dyn.placement(fid)
                 verts = np.array([(oMc.actInv(dyn.placement(v))).translation for v in jm.sole_vertex_frame_ids[name]])
-                c = ContactSurface(name, fid, verts, cfg.contacts.friction_coefficient, cfg.contacts.kp, cfg.contacts.kv)
+                c = ContactSurface(name, fid, verts, cfg.contacts.friction_coefficient, cfg.contacts.kp, cfg.contacts.kv,
+                                   cfg.contacts.model)
                 self.soles[name] = c
                 self._rho_cols[name] = slice(col, col + c.n_rho)
                 col += c.n_rho
@@ -172,18 +174,25 @@ class WholeBodyController:
         self._g = np.zeros(self.nx)
         self._A_eq = np.zeros((nb + 6 * len(self.soles), self.nx))
         self._b_eq = np.zeros(nb + 6 * len(self.soles))
-        self._C_in = np.zeros((nj, self.nx))
-        self._l_in = np.zeros(nj)
-        self._u_in = np.zeros(nj)
+        # Inequalities: torque limits (33) on the first nj rows, then each sole's contact-model
+        # rows (constant in the sole frame: written once), C rho <= 0.
+        n_in = nj + sum(c.inequalities.shape[0] for c in self.soles.values())
+        self._C_in = np.zeros((n_in, self.nx))
+        self._l_in = np.full(n_in, -np.inf)
+        self._u_in = np.zeros(n_in)
+        row = nj
+        for name, c in self.soles.items():
+            k = c.inequalities.shape[0]
+            self._C_in[row:row + k, self._rho_cols[name]] = c.inequalities
+            row += k
         self._l_box = np.full(self.nx, -np.inf)
         self._u_box = np.full(self.nx, np.inf)
-        self._l_box[nv:] = 0.0
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
         self._D = np.zeros((nv, self.nx - nv))
         self._zeros_nv = np.zeros(nv)
         self._u = np.zeros(nv)
-        self.qp = DenseQP(self.nx, nj, cfg.qp)
+        self.qp = DenseQP(self.nx, n_in, cfg.qp)
         self._last_tau: np.ndarray | None = None
         self._t = 0.0
 
@@ -387,7 +396,7 @@ class WholeBodyController:
         for name, c in self.soles.items():
             cols = self._rho_cols[name]
             D[:, cols.start - nv:cols.stop - nv] = c.force_map(dyn)
-            self._u_box[cols] = c.rho_max if c.in_qp else 0.0
+            c.bounds(self._l_box[cols], self._u_box[cols])
             if c.in_qp:
                 J = dyn.jacobian(c.frame_id)
                 c.fill(dyn, J, A_eq[row:row + 6, :nv], b_eq[row:row + 6])  # the rho columns stay 0
@@ -403,12 +412,12 @@ class WholeBodyController:
             if aware:
                 b_eq[:nb] -= Ls[unact]
         # Torque limits (33).
-        C_in = self._C_in
-        C_in[:, :nv] = M[act]
-        np.negative(D[act], out=C_in[:, nv:])
+        C_in, nj = self._C_in, self.nj
+        C_in[:nj, :nv] = M[act]
+        np.negative(D[act], out=C_in[:nj, nv:])
         bias = nle[act] + Ls[act] if aware else nle[act]
-        np.subtract(-self._tau_qp, bias, out=self._l_in)
-        np.subtract(self._tau_qp, bias, out=self._u_in)
+        np.subtract(-self._tau_qp, bias, out=self._l_in[:nj])
+        np.subtract(self._tau_qp, bias, out=self._u_in[:nj])
         # Joint range and speed limits as bounds on the joint accelerations.
         self.joint_limits.bounds(self._q, self._v, self._lo_j, self._hi_j)
         self._l_box[act] = self._lo_j

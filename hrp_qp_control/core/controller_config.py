@@ -12,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from ..resources import config_file
+from .constraints import CONTACT_MODELS
 from .integral import GAINS, MODES, IntegralSettings
 from .qp import QPSettings
 from .robot import ConfigError
@@ -35,6 +36,7 @@ class TaskConfig:
 @dataclass
 class ContactConfig:
     soles: list[str]
+    model: str = "pyramid"  # constraints.CONTACT_MODELS
     friction_coefficient: float = 0.3
     release_duration: float = 0.2
     kp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 100.0, 100.0, 0.0])
@@ -104,12 +106,14 @@ class ControllerConfig:
                         eps_rel=qr.number("eps_rel", 0.0),
                         max_iter=int(qr.number("max_iter", QPSettings.max_iter, positive=True)),
                         max_iter_in=int(qr.number("max_iter_in", QPSettings.max_iter_in, positive=True)),
+                        eps_primal_inf=qr.number("eps_primal_inf", QPSettings.eps_primal_inf, positive=True),
                         max_task_acceleration=qr.number("max_task_acceleration", QPSettings.max_task_acceleration,
                                                         positive=True))
         qr.no_unknown()
         cr = _Reader(r.section("contacts"), source, "contacts.")
         contacts = ContactConfig(
             soles=cr.strings("soles", []),
+            model=cr.choice("model", CONTACT_MODELS, "pyramid"),
             friction_coefficient=cr.number("friction_coefficient", 0.3, positive=True),
             release_duration=cr.number("release_duration", 0.2, positive=True),
             kp=cr.numbers("kp", 6, [0.0, 0.0, 0.0, 100.0, 100.0, 0.0]),

@@ -27,8 +27,10 @@ _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 class QPSettings:
     eps_abs: float = 1e-6
     eps_rel: float = 0.0
-    max_iter: int = 10  # outer iterations
-    max_iter_in: int = 4  # inner (Newton) iterations per outer one
+    max_iter: int = 12  # outer iterations
+    max_iter_in: int = 6  # inner (Newton) iterations per outer one
+    # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS)
+    eps_primal_inf: float = 1e-6
     max_task_acceleration: float = 1.0e4  # |task objective| beyond it fails the tick unsolved
 
 
@@ -54,6 +56,7 @@ class DenseQP:
             qp.settings.max_iter = self.settings.max_iter
             qp.settings.max_iter_in = self.settings.max_iter_in
             qp.settings.frequence_infeasibility_check = 1
+            qp.settings.eps_primal_inf = self.settings.eps_primal_inf
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.settings.verbose = False
             self._solvers[n_eq] = qp
