@@ -23,7 +23,7 @@ def bench_run(tmp_path_factory):
     done = subprocess.run([sys.executable, "-c", ENTRY, "bench", "--tiny", "--json", str(out), "--plot", str(plot)],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert "ours passivity" in done.stdout  # the table
+    assert "ours passivity, wrench (headline)" in done.stdout  # the table
     return json.loads(out.read_text()), plot.read_bytes()
 
 
@@ -38,15 +38,25 @@ def test_the_plot_is_a_png_with_every_controller(bench_run):
     report, png = bench_run
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
     labels = [label for label, _, _ in _rows(report)]
-    assert labels == ["ours, none", "ours, decoupled", "ours, passivity", "floor: pinocchio + cold QP"]
+    assert labels == ["ours, none, wrench", "ours, decoupled, wrench", "ours, passivity, wrench",
+                      "ours, passivity, pyramid", "floor, wrench: pinocchio + cold QP", "floor, pyramid: pinocchio + cold QP"]
 
 
 def test_report_has_the_issue_shape(report):
-    assert {"median_us", "p99_us"} <= set(report["ours"])
+    assert {"median_us", "p99_us", "max_us"} <= set(report["ours"])
+    assert report["ours"]["contact_model"] == "wrench" and report["ours"] == report["ours_wrench"]
+    assert report["ours_pyramid"]["contact_model"] == "pyramid"
+    assert report["ours_wrench"]["qp_size"]["n"] == report["ours_pyramid"]["qp_size"]["n"] - 20  # 6 vs 16 per sole
     assert report["tsid"] is None and report["placo"] is None  # no --peers
-    assert {"median_us", "p99_us"} <= set(report["floor"])
-    assert set(report["ratios"]) == {"ours_over_tsid", "ours_over_placo", "ours_over_floor"}
-    assert report["ratios_paired"] == {"ours_over_tsid": None, "ours_over_placo": None}
+    assert {"median_us", "p99_us", "pinocchio", "qp_cold"} <= set(report["floor"])
+    assert report["floor"]["contact_model"] == "wrench" and report["floor_pyramid"]["contact_model"] == "pyramid"
+    peer_ratios = {f"{tag}_over_{p}" for tag in ("ours", "ours_pyramid") for p in ("tsid", "placo")}
+    assert set(report["ratios"]) == peer_ratios | {f"{tag}_{what}" for tag in ("ours", "ours_pyramid")
+                                                   for what in ("over_floor", "overhead_over_pinocchio")}
+    assert report["ratios_paired"] == dict.fromkeys(peer_ratios)
+    assert report["max_tick_us"] == report["worst_tick"]["wrench"]["max_tick_us"]
+    for worst in report["worst_tick"].values():
+        assert set(worst) >= {"com_1000km", "gains_1e12", "infeasible", "max_tick_us", "cpu_max_tick_us"}
     assert set(report["peers_reasons"]) == {"tsid", "placo"}
     assert {"inprocess_rtf", "nodes_rtf", "roundtrip_median_us"} <= set(report["closed_loop"])
     assert set(report["modes"]) == {"none", "decoupled", "passivity"}
@@ -62,13 +72,21 @@ def test_every_reported_figure_is_finite_and_positive(report):
     assert not bad
     # not measured without --peers, and only those
     missing = {path for path, x in found if x is None}
-    assert missing == {f"{key}.ours_over_{peer}" for key in ("ratios", "ratios_cpu", "ratios_paired") for peer in ("tsid", "placo")}
+    assert missing == ({f"{key}.{tag}_over_{peer}" for key in ("ratios", "ratios_paired")
+                        for tag in ("ours", "ours_pyramid") for peer in ("tsid", "placo")}
+                       | {f"ratios_cpu.ours_over_{peer}" for peer in ("tsid", "placo")})
 
 
 def test_the_tiny_runs_control_the_robot(report):
     for mode in report["modes"].values():
         assert mode["steps"] == 200 and not mode["fell"] and mode["qp_failures"] == 0
-    assert report["floor"]["qp_cold"]["unsolved"] == 0
+    assert report["floor"]["qp_cold"]["unsolved"] == 0 and report["floor_pyramid"]["qp_cold"]["unsolved"] == 0
+    for model in ("wrench", "pyramid"):
+        assert report[f"ours_{model}"]["qp_failures"] == 0 and not report[f"ours_{model}"]["fell"]
+        # every pathological episode took the failure path, within the iteration caps
+        for name in ("com_1000km", "gains_1e12", "infeasible"):
+            episode = report["worst_tick"][model][name]
+            assert episode["qp_failures"] >= 20 and episode["max_qp_outer_iterations"] <= 12
     assert not report["closed_loop"]["inprocess"]["fell"]
     nodes = report["closed_loop"]["nodes"]
     assert not nodes["fell"] and nodes["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}

@@ -1,8 +1,9 @@
 """The floors of a control step, measured on our own problem at the states of a benchmark run.
 
-- pinocchio: the quantities any whole-body QP of this robot needs, each computed once: M (crba),
-  the nonlinear effects, the Jacobians and classical drifts of the controller's contact and task
-  frames, and the CoM Jacobian;
+- pinocchio: the quantities our tick needs, each computed once: M (crba), the nonlinear effects,
+  the Jacobians and classical drifts of the controller's contact and task frames, the CoM Jacobian,
+  the Coriolis matrix in passivity mode (L = C + K), and with an integral term the Cholesky
+  factorisation of M and one solve (M^-1 L s of (31) and (34));
 - QP: one cold proxsuite dense solve of the tick's QP (the very arrays our controller solved), on
   a fresh solver object with `compute_preconditioner=False`, default initial guess, our settings.
 Both are timed per tick; the floor of a tick is their sum.
@@ -29,9 +30,10 @@ def controller_frames(ctrl: WholeBodyController) -> list[int]:
 
 
 class PinocchioFloor:
-    def __init__(self, model: pin.Model, frame_ids: list[int]):
+    def __init__(self, model: pin.Model, frame_ids: list[int], coriolis: bool = False, mass_solve: bool = False):
         self.model, self.data = model, model.createData()
         self.frame_ids = frame_ids
+        self.coriolis, self.mass_solve = coriolis, mass_solve
         self._zero = np.zeros(model.nv)
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
@@ -47,6 +49,11 @@ class PinocchioFloor:
             pin.getFrameJacobian(model, data, fid, LWA)
             pin.getFrameClassicalAcceleration(model, data, fid, LWA)
         pin.jacobianCenterOfMass(model, data, q)
+        if self.coriolis:
+            pin.computeCoriolisMatrix(model, data, q, v)
+        if self.mass_solve:
+            pin.cholesky.decompose(model, data)
+            pin.cholesky.solve(model, data, v)
         return time.perf_counter() - t0
 
 
@@ -73,7 +80,9 @@ class FloorProbe:
 
     def __init__(self, ctrl: WholeBodyController, steps: int):
         self.ctrl = ctrl
-        self.pinocchio = PinocchioFloor(ctrl.dyn.model, controller_frames(ctrl))
+        mode = ctrl.integral.mode
+        self.pinocchio = PinocchioFloor(ctrl.dyn.model, controller_frames(ctrl), coriolis=mode == "passivity",
+                                        mass_solve=mode != "none")
         self.pin_s = np.zeros(steps)
         self.qp_s = np.zeros(steps)
         self.unsolved = 0

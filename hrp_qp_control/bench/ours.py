@@ -41,6 +41,7 @@ class BenchSetup:
     config: str = "controller.yaml"
     mass_error: float = 0.10  # the paper's link-mass error of the controller's model
     seed: int = 0
+    contact_model: str | None = None  # contacts.model; None: the config's
 
 
 class _Precomputed:
@@ -92,6 +93,8 @@ class Bench:
 
         cfg = ControllerConfig.load(setup.config)
         cfg.integral.mode = mode
+        if setup.contact_model is not None:
+            cfg.contacts.model = setup.contact_model
         self.desc = RobotDescription.load(cfg.robot_description)
         self.ctrl = WholeBodyController(self.desc, cfg, build_controller_model(self.desc, setup.mass_error, setup.seed))
         for task, (kp, kv) in SCENARIO_GAINS.items():
@@ -100,11 +103,14 @@ class Bench:
         self.loop = ClosedLoop(self.sim, self.ctrl)
         self.exact = ConfigurationMeasure(self.desc)  # tracking is scored on the exact model
         self.mode = mode
+        self.contact_model = cfg.contacts.model
+        self.refs: ScenarioReferences | None = None
 
     def start(self) -> ScenarioReferences:
         self.sim.reset()
         self.loop.start()
-        return ScenarioReferences(self.ctrl)
+        self.refs = ScenarioReferences(self.ctrl)
+        return self.refs
 
     def run(self, steps: int, on_tick=None) -> dict:
         """One repeat from the initial state: per-step wall times (s) of the step and of its phases,

@@ -17,13 +17,19 @@ TARGET_FRACTION = 0.8  # of the faster peer's median
 
 def _rows(report: dict) -> list[tuple[str, dict, list[tuple[str, float, str]]]]:
     """(label, figure, stacked parts (name, us, color)) from the slowest-to-read to the fastest."""
-    rows = []
-    for mode, s in report["modes"].items():
-        parts = [(p, s["breakdown"][p]["median_us"], PHASE_COLORS.get(p, "tab:gray")) for p in s["breakdown"]]
-        rows.append((f"ours, {mode}", s, parts))
-    f = report["floor"]
-    rows.append(("floor: pinocchio + cold QP", f, [("pinocchio", f["pinocchio"]["median_us"], "tab:green"),
-                                                   ("cold proxsuite solve", f["qp_cold"]["median_us"], "tab:olive")]))
+    def phases(s):
+        return [(p, s["breakdown"][p]["median_us"], PHASE_COLORS.get(p, "tab:gray")) for p in s["breakdown"]]
+
+    model = report["ours"]["contact_model"]
+    rows = [(f"ours, {mode}, {model}", s, phases(s)) for mode, s in report["modes"].items()]
+    for key in (k for k in report if k.startswith("ours_") and report[k]["contact_model"] != model):
+        s = report[key]
+        rows.append((f"ours, {s['mode']}, {s['contact_model']}", s, phases(s)))
+    for key in ("floor", *(k for k in report if k.startswith("floor_"))):
+        f = report[key]
+        rows.append((f"floor, {f['contact_model']}: pinocchio + cold QP", f,
+                     [("pinocchio", f["pinocchio"]["median_us"], "tab:green"),
+                      ("cold proxsuite solve", f["qp_cold"]["median_us"], "tab:olive")]))
     for peer, color in (("tsid", "tab:red"), ("placo", "tab:orange")):
         p = report.get(peer)
         if p is not None:

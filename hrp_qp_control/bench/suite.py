@@ -4,10 +4,13 @@ Statistics: each repeat runs the benchmark scenario for `steps` control steps fr
 state; a repeat's figures are the median and p99 over its steps, the reported figure is the median
 over repeats, and `spread_us` is [min, max] of the per-repeat medians (the machine's noise).
 
-The machine's speed drifts over minutes, so the headline mode and the peers are interleaved:
-repeat r of ours, then repeat r of TSID, then of PlaCo, for every r. `ratios` divides the medians
-over repeats; `ratios_paired` divides within each repeat (ours_r / peer_r, seconds apart rather
-than minutes) and gives the median, min and max of those per-repeat ratios.
+The machine's speed drifts over minutes, so the headline mode (both contact models) and the peers
+are interleaved: repeat r of ours with each contact model, then repeat r of TSID, then of PlaCo,
+for every r. `ours` is the headline contact model (HEADLINE_MODEL, the faster one), also reported
+as `ours_<model>` beside the other. `ratios` divides the medians over repeats; `ratios_paired`
+divides within each repeat (ours_r / peer_r, seconds apart rather than minutes) and gives the
+median, min and max of those per-repeat ratios. `max_tick_us` is the worst step of runs with
+pathological episodes (bench/worst_tick.py).
 """
 
 from __future__ import annotations
@@ -19,15 +22,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.constraints import CONTACT_MODELS
 from ..core.controller import STEP_PHASES
 from ..core.integral import MODES
 from ..resources import model_path
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
-from .ours import Bench
+from .ours import Bench, BenchSetup
 from .peers.runner import PEERS, PeerSeries
+from .worst_tick import measure_worst_tick
 
 HEADLINE_MODE = "passivity"
+HEADLINE_MODEL = "wrench"  # contacts.model of `ours`: the faster of the two in our runs
+OVERHEAD_PHASES = ("dynamics", "assembly", "torque")  # our own code around the solve
 
 
 @dataclass
@@ -54,6 +61,7 @@ def _mode_stats(runs: list[dict]) -> dict:
     out["cpu_median_us"] = float(np.median([np.median(r["cpu_s"]) for r in runs])) * 1e6
     out["cpu_p99_us"] = float(np.median([np.percentile(r["cpu_s"], 99) for r in runs])) * 1e6
     out["breakdown"] = {name: _stats([r["phase_s"][:, i] for r in runs]) for i, name in enumerate(STEP_PHASES)}
+    out["max_us"] = float(max(r["step_s"].max() for r in runs)) * 1e6
     out["steps"] = min(r["steps"] for r in runs)
     out["repeats"] = len(runs)
     out["fell"] = any(r["fell"] for r in runs)
@@ -63,8 +71,12 @@ def _mode_stats(runs: list[dict]) -> dict:
     return out
 
 
-def measure_mode(mode: str, settings: BenchSettings) -> dict:
-    bench = Bench(mode)
+def _setup(model: str) -> BenchSetup:
+    return BenchSetup(contact_model=model)
+
+
+def measure_mode(mode: str, settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
+    bench = Bench(mode, _setup(model))
     return _mode_stats([bench.run(settings.steps) for _ in range(settings.repeats)])
 
 
@@ -75,15 +87,17 @@ def _paired(ours_us: list[float], peer_us: list[float]) -> dict:
 
 
 def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple[dict, dict, dict]:
-    """(headline mode, peers' results, paired ratios): for each repeat, ours, then every peer, one
-    after another on the same core, so that each repeat's ours/peer ratio sees one machine speed."""
-    bench = Bench(HEADLINE_MODE)
+    """({contact model: headline mode's figures}, peers' results, paired ratios): for each repeat,
+    ours with each contact model, then every peer, one after another on the same core, so that
+    each repeat's ours/peer ratio sees one machine speed."""
+    benches = {model: Bench(HEADLINE_MODE, _setup(model)) for model in CONTACT_MODELS}
     series = PeerSeries(settings.repo_root, model_path(), settings.steps) if settings.peers else None
-    runs, peer_us = [], {name: [] for name in PEERS}
+    runs, peer_us = {model: [] for model in CONTACT_MODELS}, {name: [] for name in PEERS}
     for r in range(settings.repeats):
-        progress(f"ours, {HEADLINE_MODE} mode" + (", then the peers" if series else "")
-                 + f": repeat {r + 1}/{settings.repeats}, {settings.steps} steps")
-        runs.append(bench.run(settings.steps))
+        progress(f"ours, {HEADLINE_MODE} mode, contact models {', '.join(CONTACT_MODELS)}"
+                 + (", then the peers" if series else "") + f": repeat {r + 1}/{settings.repeats}, {settings.steps} steps")
+        for model, bench in benches.items():
+            runs[model].append(bench.run(settings.steps))
         if series is not None:
             for name, report in series.run_repeat().items():
                 peer_us[name].append(report["median_us"])
@@ -92,14 +106,18 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
         peers["reasons"] = {name: "not run (no --peers)" for name in PEERS}
     else:
         peers = series.results()
-    ours_us = [float(np.median(run["step_s"])) * 1e6 for run in runs]
-    paired = {f"ours_over_{name}": None if peers[name] is None else _paired(ours_us, peer_us[name]) for name in PEERS}
-    return _mode_stats(runs), peers, paired
+    paired = {}
+    for model in (HEADLINE_MODEL, *(m for m in CONTACT_MODELS if m != HEADLINE_MODEL)):
+        ours_us = [float(np.median(run["step_s"])) * 1e6 for run in runs[model]]
+        tag = "ours" if model == HEADLINE_MODEL else f"ours_{model}"
+        paired.update({f"{tag}_over_{name}": None if peers[name] is None else _paired(ours_us, peer_us[name])
+                       for name in PEERS})
+    return {model: _mode_stats(r) for model, r in runs.items()}, peers, paired
 
 
-def measure_floors(settings: BenchSettings) -> dict:
+def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
     """Both floors at the states and QPs of the headline mode's run (untimed controller)."""
-    bench = Bench(HEADLINE_MODE)
+    bench = Bench(HEADLINE_MODE, _setup(model))
     pin_runs, qp_runs, total_runs, unsolved = [], [], [], 0
     for _ in range(settings.repeats):
         probe = FloorProbe(bench.ctrl, settings.steps)
@@ -114,7 +132,14 @@ def measure_floors(settings: BenchSettings) -> dict:
     out["qp_cold"] = _stats(qp_runs)
     out["qp_cold"]["unsolved"] = unsolved
     out["frames"] = len(probe.pinocchio.frame_ids)
+    out["contact_model"] = model
+    out["qp_size"] = _qp_size(bench.ctrl)
     return out
+
+
+def _qp_size(ctrl) -> dict:
+    """Variables, equalities (two soles in contact), inequality rows (box bounds not counted)."""
+    return {"n": int(ctrl.nx), "n_eq": int(ctrl.qp.problem[2].shape[0]), "n_in": int(ctrl.qp.n_in)}
 
 
 @contextmanager
@@ -138,16 +163,19 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
     """Everything, one after another (the headline mode and the peers interleaved by repeat).
     `all_cores`: the affinity to give back for the measurements that run several processes (the
     DDS round trip), when the caller pinned this one."""
-    headline, peers, paired = measure_headline_and_peers(settings, progress)
+    by_model, peers, paired = measure_headline_and_peers(settings, progress)
     modes = {}
     for mode in MODES:
         if mode == HEADLINE_MODE:
-            modes[mode] = headline
+            modes[mode] = by_model[HEADLINE_MODEL]
             continue
-        progress(f"ours, {mode} mode: {settings.repeats} x {settings.steps} steps")
+        progress(f"ours, {mode} mode ({HEADLINE_MODEL}): {settings.repeats} x {settings.steps} steps")
         modes[mode] = measure_mode(mode, settings)
-    progress("floors")
-    floor = measure_floors(settings)
+    progress("floors, each contact model")
+    floors = {model: measure_floors(settings, model) for model in CONTACT_MODELS}
+    floor = floors[HEADLINE_MODEL]
+    progress(f"worst tick: pathological episodes ({HEADLINE_MODE}, each contact model)")
+    worst = {model: measure_worst_tick(HEADLINE_MODE, model, settings.steps) for model in CONTACT_MODELS}
     progress("in-process closed loop (lifting_feet)")
     inprocess = inprocess_rtf(settings.closed_loop_s)
     with _affinity(all_cores):
@@ -156,22 +184,34 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
 
-    ours = dict(modes[HEADLINE_MODE], mode=HEADLINE_MODE)
+    per_model = {model: dict(by_model[model], mode=HEADLINE_MODE, contact_model=model,
+                             qp_size=floors[model]["qp_size"]) for model in CONTACT_MODELS}
+    ours = per_model[HEADLINE_MODEL]
     tsid, placo = peers["tsid"], peers["placo"]
-    med = ours["median_us"]
+    ratios = {}
+    for model in (HEADLINE_MODEL, *(m for m in CONTACT_MODELS if m != HEADLINE_MODEL)):
+        tag, s = ("ours" if model == HEADLINE_MODEL else f"ours_{model}"), per_model[model]
+        ratios.update({
+            f"{tag}_over_tsid": _ratio(s["median_us"], tsid and tsid["median_us"]),
+            f"{tag}_over_placo": _ratio(s["median_us"], placo and placo["median_us"]),
+            f"{tag}_over_floor": _ratio(s["median_us"], floors[model]["median_us"]),
+            # dynamics + assembly + torque over the pinocchio floor of the same quantities (target <= 1.5)
+            f"{tag}_overhead_over_pinocchio": _ratio(sum(s["breakdown"][p]["median_us"] for p in OVERHEAD_PHASES),
+                                                     floors[model]["pinocchio"]["median_us"]),
+        })
     return {
         "ours": ours,
+        **{f"ours_{model}": s for model, s in per_model.items()},
         "modes": modes,
         "tsid": tsid,
         "placo": placo,
         "peers_reasons": peers.get("reasons", {}),
         "floor": floor,
+        **{f"floor_{model}": f for model, f in floors.items() if model != HEADLINE_MODEL},
+        "max_tick_us": worst[HEADLINE_MODEL]["max_tick_us"],  # the headline model's; both in worst_tick
+        "worst_tick": worst,
         # ours' median over repeats / the other's
-        "ratios": {
-            "ours_over_tsid": _ratio(med, tsid and tsid["median_us"]),
-            "ours_over_placo": _ratio(med, placo and placo["median_us"]),
-            "ours_over_floor": _ratio(med, floor["median_us"]),
-        },
+        "ratios": ratios,
         # the same on thread CPU time (leaves out preemption by the machine's other processes)
         "ratios_cpu": {
             "ours_over_tsid": _ratio(ours["cpu_median_us"], tsid and tsid.get("cpu_median_us")),
@@ -230,16 +270,27 @@ def format_table(r: dict) -> str:
         rows.append((name, _fmt(s["median_us"]), _fmt(s["p99_us"]),
                      f"{spread[0]:.1f}..{spread[1]:.1f}" if spread else "-", notes))
 
-    for mode, s in r["modes"].items():
-        tag = " (headline)" if mode == r["ours"]["mode"] else ""
-        row(f"ours {mode}{tag}", s, cpu_note(s) + f"com rms {s['com_rms_m'] * 1e3:.2f} mm, hands rms {s['hands_rms_m'] * 1e3:.2f} mm"
-            + (", FELL" if s["fell"] else "") + (f", {s['qp_failures']} QP failures" if s["qp_failures"] else ""))
+    def ours_row(name, s):
+        size = s.get("qp_size")
+        row(name, s, cpu_note(s) + f"max {s['max_us']:.0f} us, com rms {s['com_rms_m'] * 1e3:.2f} mm, "
+            f"hands rms {s['hands_rms_m'] * 1e3:.2f} mm" + (", FELL" if s["fell"] else "")
+            + (f", {s['qp_failures']} QP failures" if s["qp_failures"] else "")
+            + (f", QP n {size['n']} n_eq {size['n_eq']} n_in {size['n_in']}" if size else ""))
         for phase, p in s["breakdown"].items():
             row(f"  {phase}", p)
-    f = r["floor"]
-    row("floor (pinocchio + cold QP)", f)
-    row(f"  pinocchio ({f['frames']} frames)", f["pinocchio"])
-    row("  cold proxsuite solve", f["qp_cold"], f"{f['qp_cold']['unsolved']} unsolved" if f["qp_cold"]["unsolved"] else "")
+
+    model = r["ours"]["contact_model"]
+    for mode, s in r["modes"].items():
+        ours_row(f"ours {mode}, {model}" + (" (headline)" if mode == r["ours"]["mode"] else ""),
+                 dict(s, qp_size=r["ours"]["qp_size"]) if mode == r["ours"]["mode"] else s)
+    others = [k for k in r if k.startswith("ours_") and r[k]["contact_model"] != model]
+    for key in others:
+        ours_row(f"ours {r[key]['mode']}, {r[key]['contact_model']}", r[key])
+    for key in ("floor", *(k for k in r if k.startswith("floor_"))):
+        f = r[key]
+        row(f"floor, {f['contact_model']} (pinocchio + cold QP)", f)
+        row(f"  pinocchio ({f['frames']} frames)", f["pinocchio"])
+        row("  cold proxsuite solve", f["qp_cold"], f"{f['qp_cold']['unsolved']} unsolved" if f["qp_cold"]["unsolved"] else "")
     for peer in ("tsid", "placo"):
         p = r[peer]
         if p is None:
@@ -260,6 +311,11 @@ def format_table(r: dict) -> str:
     for k, v in r["ratios_paired"].items():
         lines.append(f"  {k}: " + ("-" if v is None else f"median {v['median']:.2f} [{v['min']:.2f}..{v['max']:.2f}], "
                                    "per repeat " + " ".join(f"{x:.2f}" for x in v["per_repeat"])))
+    for model_, w in r["worst_tick"].items():
+        lines.append(f"worst tick, {model_}: max {w['max_tick_us']:.0f} us (cpu {w['cpu_max_tick_us']:.0f} us); " + "; ".join(
+            f"{name}: episode max {e['episode_max_us']:.0f} us, {e['qp_failures']} QP failures, "
+            f"max QP iterations {e['max_qp_iterations']} ({e['max_qp_outer_iterations']} outer)"
+            + (", FELL" if e["fell"] else "") for name, e in w.items() if isinstance(e, dict)))
     cl = r["closed_loop"]
     ip = cl["inprocess"]
     lines.append(f"in-process closed loop ({ip['scenario']}, {ip['simulated_s']:.2f} s simulated): "
