@@ -173,15 +173,27 @@ class JointLimits:
     """
 
     def __init__(self, q_idx, v_idx, q_min, q_max, v_max, position_horizon, velocity_horizon):
-        self.q_idx, self.v_idx = np.asarray(q_idx), np.asarray(v_idx)
+        self.q_idx, self.v_idx = q_idx, v_idx  # index arrays or slices into q and v
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
         self.v_max = np.broadcast_to(np.asarray(v_max, float), self.q_min.shape)
         self.hp, self.hv = float(position_horizon), float(velocity_horizon)
+        self._pred, self._work = np.zeros(self.q_min.shape), np.zeros(self.q_min.shape)
 
     def bounds(self, q: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         qj, vj = q[self.q_idx], v[self.v_idx]
         k = 2.0 / (self.hp * self.hp)
-        pred = qj + vj * self.hp
-        np.maximum(k * (self.q_min - pred), (-self.v_max - vj) / self.hv, out=lo)
-        np.minimum(k * (self.q_max - pred), (self.v_max - vj) / self.hv, out=hi)
+        pred, work = self._pred, self._work
+        np.multiply(vj, self.hp, out=pred)
+        pred += qj
+        # lo = max(k (q_min - pred), (-v_max - vj) / hv), hi = min(k (q_max - pred), (v_max - vj) / hv)
+        np.subtract(self.q_min, pred, out=lo)
+        lo *= k
+        np.add(self.v_max, vj, out=work)
+        work *= -1.0 / self.hv
+        np.maximum(lo, work, out=lo)
+        np.subtract(self.q_max, pred, out=hi)
+        hi *= k
+        np.subtract(self.v_max, vj, out=work)
+        work *= 1.0 / self.hv
+        np.minimum(hi, work, out=hi)
         np.minimum(lo, hi, out=lo)

@@ -89,7 +89,7 @@ class WholeBodyController:
         self.nv, self.nj = nv, nj
         self.act_q, self.act_v = jm.q_idx, jm.v_idx
         self.unact_v = np.setdiff1d(np.arange(nv), self.act_v)
-        self._act_v, self._unact_v = _as_slice(self.act_v), _as_slice(self.unact_v)
+        self._act_q, self._act_v, self._unact_v = _as_slice(self.act_q), _as_slice(self.act_v), _as_slice(self.unact_v)
         self.floating = dyn.floating
         self._q = pin.neutral(model)
         self._v = np.zeros(nv)
@@ -160,7 +160,7 @@ class WholeBodyController:
         lim = cfg.limits
         qlo = desc.position_limits[:, 0] + lim.position_margin
         qhi = desc.position_limits[:, 1] - lim.position_margin
-        self.joint_limits = JointLimits(self.act_q, self.act_v, qlo, qhi, lim.velocity_limit,
+        self.joint_limits = JointLimits(self._act_q, self._act_v, qlo, qhi, lim.velocity_limit,
                                         lim.position_horizon, lim.velocity_horizon)
         self.torque_limits = np.asarray(desc.torque_limits, dtype=float)
         self._tau_qp = lim.torque_limit_fraction * self.torque_limits
@@ -228,11 +228,11 @@ class WholeBodyController:
         if self.floating:
             self._q[:7] = q[:7]
             self._v[:6] = v[:6]
-            self._q[self.act_q] = q[7:]
-            self._v[self.act_v] = v[6:]
+            self._q[self._act_q] = q[7:]
+            self._v[self._act_v] = v[6:]
         else:
-            self._q[self.act_q] = q
-            self._v[self.act_v] = v
+            self._q[self._act_q] = q
+            self._v[self._act_v] = v
         self.dyn.update(self._q, self._v)
 
     # -- public API -------------------------------------------------------------------------------

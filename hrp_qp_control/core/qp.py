@@ -78,10 +78,13 @@ class DenseQP:
                 qp.update(H=H, g=g, A=A, b=b, C=C, l=l, u=u, l_box=l_box, u_box=u_box,
                           update_preconditioner=False)
                 qp.solve()
-            else:
+            else:  # a first solve, or the one after a failure: from the equality-constrained guess,
+                # not from the failed iterates (which made recovering solves 8-10x longer)
+                qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
                 qp.init(H, g, A, b, C, l, u, l_box, u_box)
-                self._initialised.add(n_eq)
                 qp.solve()
+                qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                self._initialised.add(n_eq)
         except (RuntimeError, ValueError) as e:  # proxsuite rejects non-finite or mis-shaped data
             self.solve_time_s = time.perf_counter() - t0
             self.status = f"error: {e}"
