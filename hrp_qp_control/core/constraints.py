@@ -141,6 +141,10 @@ class ContactSurface:
         J = dyn.local_jacobian(self.frame_id)
         return J.T if self.model == "wrench" else J.T @ self.G_local
 
+    def wrench(self, rho: np.ndarray) -> np.ndarray:
+        """The sole-centre wrench [f; tau] (sole frame) of this sole's rho."""
+        return rho.copy() if self.model == "wrench" else self.G_local @ rho
+
     def bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """rho's box: pyramid 0 <= rho <= rho_max; wrench 0 <= fz <= rho_max, the rest bounded by
         the inequalities; all zero once released."""

@@ -115,6 +115,7 @@ class WholeBodyController:
                 self._rho_cols[name] = slice(col, col + c.n_rho)
                 col += c.n_rho
         self.nx = col
+        self._rho_in_rho = [slice(c.start - nv, c.stop - nv) for c in self._rho_cols.values()]  # within rho
 
         # Tasks.
         self.tasks: dict[str, Task] = {}
@@ -191,7 +192,7 @@ class WholeBodyController:
         self._hi_j = np.zeros(nj)
         self._D = np.zeros((nv, self.nx - nv))
         self._zeros_nv = np.zeros(nv)
-        self._u = np.zeros(nv)
+        self._u, self._u_work = np.zeros(nv), np.zeros(nv)
         self.qp = DenseQP(self.nx, n_in, cfg.qp)
         self._last_tau: np.ndarray | None = None
         self._t = 0.0
@@ -462,15 +463,14 @@ class WholeBodyController:
                 self.held_ticks += 1
                 a, rho = (z.copy() for z in self._last_solution)
                 Ls = self._zeros_nv
-            for name, c in self.soles.items():
+            for c, cols in zip(self.soles.values(), self._rho_in_rho):
                 if not c.in_qp:  # bounded to [0, 0]: drop the solver's tolerance-sized residue
-                    cols = self._rho_cols[name]
-                    rho[cols.start - nv:cols.stop - nv] = 0.0
+                    rho[cols] = 0.0
             # u (30) = M a + (C alpha + g) - D rho + L s
             u = self._u
             np.dot(dyn.M, a, out=u)
             u += dyn.nle
-            u -= self._D @ rho
+            u -= np.dot(self._D, rho, out=self._u_work)
             u += Ls
             tau_unclipped = u[self._act_v].copy()
             u_unact = u[self._unact_v].copy()
@@ -497,8 +497,7 @@ class WholeBodyController:
         if clipped:
             self.clip_ticks += 1
             self.clipped_joints_total += clipped
-        wrenches = {name: c.G_local @ rho[self._rho_cols[name].start - nv:self._rho_cols[name].stop - nv]
-                    for name, c in self.soles.items()}
+        wrenches = {name: c.wrench(rho[cols]) for (name, c), cols in zip(self.soles.items(), self._rho_in_rho)}
         tracked = np.multiply(self._task_error, self._tracked_rows)
         tracked *= tracked
         norms = np.sqrt(np.add.reduceat(tracked, self._task_starts)).tolist() if self.tasks else []
