@@ -5,8 +5,9 @@ with the weighted tasks and the constraints of core/constraints.py; then the tor
 
     u = M alpha_dot_r + C alpha + g - D rho + L s,      tau = actuated rows of u, clipped,
 
-and alpha_r <- alpha_r + T alpha_dot_r. D maps the pyramid coefficients rho to generalized
-forces (D = sum over soles of J_sole^T G_sole), so -D rho is -u_e,r of (30).
+and alpha_r <- alpha_r + T alpha_dot_r. D maps the contact variables rho (the pyramid coefficients,
+or one wrench per sole: `contacts.model`) to generalized forces (D = sum over soles of
+J_sole^T G_sole), so -D rho is -u_e,r of (30).
 
 Safe command: if the QP fails (infeasible, iteration limit, non-finite data), `step` does not
 raise. For the first `failure_hold_ticks` failures in a row (0 unless set) it returns ok=False,
@@ -61,7 +62,7 @@ class Command:
     tau: np.ndarray  # (nj,) joint torques, description order, clipped to the limits
     tau_unclipped: np.ndarray
     alpha_dot_r: np.ndarray  # (nv,) QP reference acceleration
-    rho: np.ndarray  # pyramid coefficients, soles in description order
+    rho: np.ndarray  # contact variables (pyramid coefficients or sole wrenches), soles in description order
     expected_wrenches: dict  # sole -> (6,) [force, torque] on the sole at its centre, sole frame
     predicted_acc: np.ndarray  # (nv,) eq. (31): alpha_dot_r + M^-1 L s
     u_unactuated: np.ndarray  # (b,) unactuated rows of u (30): ~0 when the QP is aware of L s
@@ -90,7 +91,7 @@ class WholeBodyController:
         self.nv, self.nj = nv, nj
         self.act_q, self.act_v = jm.q_idx, jm.v_idx
         self.unact_v = np.setdiff1d(np.arange(nv), self.act_v)
-        self._act_v, self._unact_v = _as_slice(self.act_v), _as_slice(self.unact_v)
+        self._act_q, self._act_v, self._unact_v = _as_slice(self.act_q), _as_slice(self.act_v), _as_slice(self.unact_v)
         self.floating = dyn.floating
         self._q = pin.neutral(model)
         self._v = np.zeros(nv)
@@ -110,11 +111,13 @@ class WholeBodyController:
                 fid = jm.sole_frame_ids[name]
                 oMc = dyn.placement(fid)
                 verts = np.array([(oMc.actInv(dyn.placement(v))).translation for v in jm.sole_vertex_frame_ids[name]])
-                c = ContactSurface(name, fid, verts, cfg.contacts.friction_coefficient, cfg.contacts.kp, cfg.contacts.kv)
+                c = ContactSurface(name, fid, verts, cfg.contacts.friction_coefficient, cfg.contacts.kp, cfg.contacts.kv,
+                                   cfg.contacts.model)
                 self.soles[name] = c
                 self._rho_cols[name] = slice(col, col + c.n_rho)
                 col += c.n_rho
         self.nx = col
+        self._rho_in_rho = [slice(c.start - nv, c.stop - nv) for c in self._rho_cols.values()]  # within rho
 
         # Tasks.
         self.tasks: dict[str, Task] = {}
@@ -164,7 +167,7 @@ class WholeBodyController:
         lim = cfg.limits
         qlo = desc.position_limits[:, 0] + lim.position_margin
         qhi = desc.position_limits[:, 1] - lim.position_margin
-        self.joint_limits = JointLimits(self.act_q, self.act_v, qlo, qhi, lim.velocity_limit,
+        self.joint_limits = JointLimits(self._act_q, self._act_v, qlo, qhi, lim.velocity_limit,
                                         lim.position_horizon, lim.velocity_horizon)
         self.torque_limits = np.asarray(desc.torque_limits, dtype=float)
         self._tau_qp = lim.torque_limit_fraction * self.torque_limits
@@ -178,18 +181,25 @@ class WholeBodyController:
         self._g = np.zeros(self.nx)
         self._A_eq = np.zeros((nb + 6 * len(self.soles), self.nx))
         self._b_eq = np.zeros(nb + 6 * len(self.soles))
-        self._C_in = np.zeros((nj, self.nx))
-        self._l_in = np.zeros(nj)
-        self._u_in = np.zeros(nj)
+        # Inequalities: torque limits (33) on the first nj rows, then each sole's contact-model
+        # rows (constant in the sole frame: written once), C rho <= 0.
+        n_in = nj + sum(c.inequalities.shape[0] for c in self.soles.values())
+        self._C_in = np.zeros((n_in, self.nx))
+        self._l_in = np.full(n_in, -np.inf)
+        self._u_in = np.zeros(n_in)
+        row = nj
+        for name, c in self.soles.items():
+            k = c.inequalities.shape[0]
+            self._C_in[row:row + k, self._rho_cols[name]] = c.inequalities
+            row += k
         self._l_box = np.full(self.nx, -np.inf)
         self._u_box = np.full(self.nx, np.inf)
-        self._l_box[nv:] = 0.0
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
         self._D = np.zeros((nv, self.nx - nv))
         self._zeros_nv = np.zeros(nv)
-        self._u = np.zeros(nv)
-        self.qp = DenseQP(self.nx, nj, cfg.qp)
+        self._u, self._u_work = np.zeros(nv), np.zeros(nv)
+        self.qp = DenseQP(self.nx, n_in, cfg.qp)
         self._last_tau: np.ndarray | None = None
         self._t = 0.0
 
@@ -225,11 +235,11 @@ class WholeBodyController:
         if self.floating:
             self._q[:7] = q[:7]
             self._v[:6] = v[:6]
-            self._q[self.act_q] = q[7:]
-            self._v[self.act_v] = v[6:]
+            self._q[self._act_q] = q[7:]
+            self._v[self._act_v] = v[6:]
         else:
-            self._q[self.act_q] = q
-            self._v[self.act_v] = v
+            self._q[self._act_q] = q
+            self._v[self._act_v] = v
         self.dyn.update(self._q, self._v)
 
     # -- public API -------------------------------------------------------------------------------
@@ -334,7 +344,7 @@ class WholeBodyController:
         clock, phase = time.perf_counter, self.phase_s
         t0 = clock()
         if not (_finite(state.q) and _finite(state.v)):
-            self.qp.status, self.qp.iterations, self.qp.solve_time_s = "non-finite state", 0, 0.0
+            self.qp.refuse("non-finite state")
             phase[:] = 0.0
             return self._command(state, False, self._zeros_nv, self._zeros_nv, False, loaded=False)
         self._load_state(state)
@@ -393,7 +403,7 @@ class WholeBodyController:
         for name, c in self.soles.items():
             cols = self._rho_cols[name]
             D[:, cols.start - nv:cols.stop - nv] = c.force_map(dyn)
-            self._u_box[cols] = c.rho_max if c.in_qp else 0.0
+            c.bounds(self._l_box[cols], self._u_box[cols])
             if c.in_qp:
                 J = dyn.jacobian(c.frame_id)
                 c.fill(dyn, J, A_eq[row:row + 6, :nv], b_eq[row:row + 6])  # the rho columns stay 0
@@ -409,24 +419,41 @@ class WholeBodyController:
             if aware:
                 b_eq[:nb] -= Ls[unact]
         # Torque limits (33).
-        C_in = self._C_in
-        C_in[:, :nv] = M[act]
-        np.negative(D[act], out=C_in[:, nv:])
+        C_in, nj = self._C_in, self.nj
+        C_in[:nj, :nv] = M[act]
+        np.negative(D[act], out=C_in[:nj, nv:])
         bias = nle[act] + Ls[act] if aware else nle[act]
-        np.subtract(-self._tau_qp, bias, out=self._l_in)
-        np.subtract(self._tau_qp, bias, out=self._u_in)
+        np.subtract(-self._tau_qp, bias, out=self._l_in[:nj])
+        np.subtract(self._tau_qp, bias, out=self._u_in[:nj])
         # Joint range and speed limits as bounds on the joint accelerations.
         self.joint_limits.bounds(self._q, self._v, self._lo_j, self._hi_j)
         self._l_box[act] = self._lo_j
         self._u_box[act] = self._hi_j
         t2 = clock()
 
-        ok = self.qp.solve(H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in,
-                           self._l_box, self._u_box)
+        unsolvable = self._unsolvable_objective()
+        if unsolvable:
+            ok = self.qp.refuse(unsolvable)
+        else:
+            ok = self.qp.solve(H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in,
+                               self._l_box, self._u_box)
         t3 = clock()
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
         return cmd
+
+    def _unsolvable_objective(self) -> str:
+        """Why this tick's task objectives are not worth a solve ('' when they are): an active row
+        asking beyond qp.max_task_acceleration (a reference kilometres away, gains of 1e12) makes a
+        QP that proxsuite cannot solve to tolerance and that churns its active set to the cap."""
+        work = np.abs(self._b_task, out=self._work_m)
+        work *= self._w_task != 0.0
+        limit = self.config.qp.max_task_acceleration
+        if not (work.size and work.max() > limit):  # a NaN is left to proxsuite's data check
+            return ""
+        row = int(np.argmax(work))
+        task = list(self.tasks)[int(np.searchsorted(self._task_starts, row, side="right")) - 1]
+        return f"task '{task}' objective {work[row]:.3g} beyond qp.max_task_acceleration {limit:g}"
 
     def _command(self, state, ok, Ls, MinvLs, use_L, loaded: bool = True) -> Command:
         dyn, nv = self.dyn, self.nv
@@ -442,15 +469,14 @@ class WholeBodyController:
                 self.held_ticks += 1
                 a, rho = (z.copy() for z in self._last_solution)
                 Ls = self._zeros_nv
-            for name, c in self.soles.items():
+            for c, cols in zip(self.soles.values(), self._rho_in_rho):
                 if not c.in_qp:  # bounded to [0, 0]: drop the solver's tolerance-sized residue
-                    cols = self._rho_cols[name]
-                    rho[cols.start - nv:cols.stop - nv] = 0.0
+                    rho[cols] = 0.0
             # u (30) = M a + (C alpha + g) - D rho + L s
             u = self._u
             np.dot(dyn.M, a, out=u)
             u += dyn.nle
-            u -= self._D @ rho
+            u -= np.dot(self._D, rho, out=self._u_work)
             u += Ls
             tau_unclipped = u[self._act_v].copy()
             u_unact = u[self._unact_v].copy()
@@ -477,8 +503,7 @@ class WholeBodyController:
         if clipped:
             self.clip_ticks += 1
             self.clipped_joints_total += clipped
-        wrenches = {name: c.G_local @ rho[self._rho_cols[name].start - nv:self._rho_cols[name].stop - nv]
-                    for name, c in self.soles.items()}
+        wrenches = {name: c.wrench(rho[cols]) for (name, c), cols in zip(self.soles.items(), self._rho_in_rho)}
         tracked = np.multiply(self._task_error, self._tracked_rows)
         tracked *= tracked
         norms = np.sqrt(np.add.reduceat(tracked, self._task_starts)).tolist() if self.tasks else []
