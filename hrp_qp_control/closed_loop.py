@@ -69,6 +69,7 @@ class ClosedLoop:
         self.log: TickLog | None = None
         self.tick = 0
         self._t0 = 0.0
+        self._started = False
 
     def robot_state(self) -> RobotState:
         s = self.sim.state()
@@ -77,7 +78,9 @@ class ClosedLoop:
         return self.velocity(st)
 
     def start(self) -> None:
-        """Controller holds the simulator's current state (call after any simulator reset)."""
+        """Controller holds the simulator's current state (call after any simulator reset). `run`
+        calls it if nothing did: references set between `start` and `run` are kept."""
+        self._started = True
         self.tick = 0
         self.velocity = velocity_source(self.velocity_name, self.ctrl.dyn.model)
         state = self.robot_state()
@@ -86,7 +89,7 @@ class ClosedLoop:
 
     def run(self, duration: float, hook=None, progress=None, stop_on_fall: bool = True) -> dict:
         ctrl, sim = self.ctrl, self.sim
-        if self.tick == 0:
+        if not self._started:
             self.start()
         ticks = int(round(duration / ctrl.period))
         soles, tasks = tuple(ctrl.soles), tuple(ctrl.tasks)
@@ -136,7 +139,9 @@ class ClosedLoop:
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
         return {
             "fell": bool(fell),
-            "completed": bool(log.n == ticks and not fell),
+            # a run whose every QP failed held safe commands only: never a completed run
+            "completed": bool(log.n == ticks and not fell and not (log.n and not log.ok.any())),
+            "every_qp_failed": bool(log.n and not log.ok.any()),
             "duration_s": float(log.n * ctrl.period),
             "ticks": int(log.n),
             "mode": ctrl.mode,
@@ -151,4 +156,5 @@ class ClosedLoop:
             "com_final": log.com[-1].tolist() if log.n else None,
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),
+            "qp_status_last": ctrl.qp.status,
         }

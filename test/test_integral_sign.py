@@ -11,13 +11,7 @@ import pytest
 
 from hrp_qp_control.core.controller import WholeBodyController
 from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.robot import RobotDescription
 from hrp_qp_control.core.state import RobotState, mujoco_to_pinocchio
-
-
-@pytest.fixture(scope="module")
-def desc():
-    return RobotDescription.load()
 
 
 @pytest.fixture(scope="module")
@@ -80,9 +74,11 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("contact_model", ["pyramid", "wrench"])
 @pytest.mark.parametrize("mode,gain,aware", CASES)
-def test_simulated_acceleration_is_eq31(desc, base_config, mj, mode, gain, aware):
+def test_simulated_acceleration_is_eq31(desc, base_config, mj, mode, gain, aware, contact_model):
     cfg = copy.deepcopy(base_config)
+    cfg.contacts.model = contact_model
     cfg.integral.mode, cfg.integral.gain = mode, gain
     cfg.integral.aware_passivity = cfg.integral.aware_decoupled = aware
     ctrl, cmd = command_with_integral_error(desc, cfg, mj)

@@ -149,7 +149,7 @@ def test_contact_model_is_selected_by_name_and_today_s_stays():
     assert np.all(sim.penalty.depth < 1e-7)
     wrenches, _ = sim.sole_wrenches()
     assert sum(w[2] for w in wrenches.values()) == pytest.approx(sim.penalty.force[:, 2].sum())
-    with pytest.raises(ConfigError, match="contact.model: 'hard' is not one of mujoco_soft, table2"):
+    with pytest.raises(ConfigError, match=r"contact.model: must be one of \['mujoco_soft', 'table2'\], got 'hard'"):
         sim_params_from_dict({"contact": {"model": "hard"}})
-    with pytest.raises(ConfigError, match="kinetic_friction <= friction"):
+    with pytest.raises(ConfigError, match=r"contact.kinetic_friction must be in \(0, contact.friction\]"):
         sim_params_from_dict({"contact": {"model": "table2", "kinetic_friction": 0.5}})

@@ -52,7 +52,7 @@ def test_unknown_velocity_source_is_one_clear_error(model):
 
 def test_closed_loop_feeds_the_controller_the_differenced_velocity():
     cfg = ControllerConfig.load("controller.yaml")
-    desc = RobotDescription.load(cfg.robot_description)
+    desc = RobotDescription.load(cfg.robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.10, 0))
     loop = ClosedLoop(Simulator(desc, load_sim_params()), ctrl, velocity="finite_difference")
     summary = loop.run(0.5)

@@ -20,11 +20,13 @@ import sys
 import time
 from pathlib import Path
 
+from .robot_option import add_robot_argument
+
 
 SUMMARY_KEYS = ("name", "scenario", "mode", "seed", "torque_scale", "mass_error", "completed", "fell",
                 "duration_s", "ticks", "torque_limit_violations", "qp_failures", "cycle_ms_median",
                 "cycle_ms_p99", "normal_force_gap_mean_N", "com_final", "base_height_final", "windup_ticks",
-                "scenario_phase", "phases", "mcap")
+                "scenario_phase", "phases", "mcap", "robot")
 SCENARIO_KEYS = {
     "bowing": ("gain_set", "chest_pitch_final_error_deg", "chest_pitch_max_deg", "chest_pitch_hold_s"),
     "lifting_feet": ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m", "left_foot_lifted_s",
@@ -49,6 +51,7 @@ def add_arguments(parser):
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
     parser.add_argument("--duration", type=float, default=None,
                         help="cap every run at this many simulated seconds (default: each scenario's length)")
+    add_robot_argument(parser)
 
 
 def default_out_dir() -> Path:
@@ -72,10 +75,17 @@ def final_table(summaries) -> str:
 def run(args) -> int:
     from functools import partial
 
+    from ..core.errors import ConfigError
     from ..report import figures, renders, report_md
-    from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs
+    from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs, robot_identity
     from ..setups import SETUPS
 
+    robot = getattr(args, "robot", None)
+    try:
+        identity = robot_identity(robot)
+    except ConfigError as e:
+        print(f"hrpqp {args.command}: {e}", file=sys.stderr)
+        return 2
     margin = None
     if args.margin:
         try:
@@ -87,7 +97,7 @@ def run(args) -> int:
             return 2
     out = Path(args.out) if args.out else default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
-    specs = paper_runs(quick=args.quick, duration=args.duration, setup=args.setup)
+    specs = paper_runs(quick=args.quick, duration=args.duration, robot=robot, setup=args.setup)
     executor = LocalExecutor(args.jobs)
     progress = "bar" if executor.jobs == 1 and sys.stderr.isatty() else "lines"
     print(f"hrpqp reproduce: {len(specs)} runs, set-up {args.setup} ({SETUPS[args.setup].summary}), on "
@@ -112,7 +122,8 @@ def run(args) -> int:
     if render_note:
         print(f"hrpqp reproduce: {render_note}", file=sys.stderr)
     settings = {"quick": bool(args.quick), "duration": args.duration, "torque_scale": TORQUE_SCALE,
-                "mass_error": MASS_ERROR, "seed": SEED, "setup": args.setup, "setup_summary": SETUPS[args.setup].summary,
+                "mass_error": MASS_ERROR, "seed": SEED, "robot": identity, "setup": args.setup,
+                "setup_summary": SETUPS[args.setup].summary,
                 "renders": render_note or "rendered", "margin_file": args.margin}
     body = {"settings": settings, "runs": summaries}
     if margin is not None:

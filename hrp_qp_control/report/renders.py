@@ -31,9 +31,10 @@ def snapshot_times(phases: list[dict], t_end: float) -> list[float]:
     return mids
 
 
-def requests(results) -> dict:
-    """{figure file: [(t, q), ...]} from the passivity runs' traces (q: pinocchio convention)."""
-    out = {}
+def requests(results) -> tuple[dict, str | None]:
+    """({figure file: [(t, q), ...]}, the runs' robot) from the passivity runs' traces (q: pinocchio
+    convention)."""
+    out, robot = {}, None
     for r in results:
         if r.spec.mode != "passivity" or not r.trace or r.spec.scenario not in FIGURES:
             continue
@@ -44,10 +45,11 @@ def requests(results) -> dict:
                                                 snapshot_times(r.summary["phases"], float(t[-1]))) if i < len(t)]
         if shots:
             out[FIGURES[r.spec.scenario]] = shots
-    return out
+            robot = r.spec.robot
+    return out, robot
 
 
-def render_strips(shots: dict, out_dir: str) -> list[str]:
+def render_strips(shots: dict, out_dir: str, robot: str | None = None) -> list[str]:
     """In the child: each figure's snapshots side by side, with their times, as PNG."""
     import matplotlib
 
@@ -55,10 +57,11 @@ def render_strips(shots: dict, out_dir: str) -> list[str]:
     import matplotlib.pyplot as plt
     import mujoco
 
+    from ..core.controller_config import ControllerConfig
     from ..core.robot import RobotDescription
     from ..core.state import pinocchio_to_mujoco
 
-    desc = RobotDescription.load()
+    desc = RobotDescription.load(robot or ControllerConfig.load("controller.yaml").robot)
     m = mujoco.MjModel.from_xml_path(str(desc.model_path))
     d = mujoco.MjData(m)
     jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j) for j in desc.joint_names]
@@ -93,20 +96,20 @@ def render_strips(shots: dict, out_dir: str) -> list[str]:
 
 
 def _child_main() -> None:
-    shots, out_dir = pickle.load(sys.stdin.buffer)
-    sys.stdout.buffer.write(pickle.dumps(render_strips(shots, out_dir)))
+    shots, out_dir, robot = pickle.load(sys.stdin.buffer)
+    sys.stdout.buffer.write(pickle.dumps(render_strips(shots, out_dir, robot)))
 
 
 def robot_snapshots(results, out_dir) -> tuple[list[Path], str | None]:
     """Figs. 4-5 into out_dir: (paths, None), or ([], why they were skipped, one line)."""
-    shots = requests(results)
+    shots, robot = requests(results)
     if not shots:
         return [], "Figs. 4-5 not rendered: no passivity run of bowing (gain set a) or lifting_feet"
     tried = []
     for backend in BACKENDS:
         env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
         proc = subprocess.run([sys.executable, "-c", "from hrp_qp_control.report.renders import _child_main; _child_main()"],
-                              input=pickle.dumps((shots, str(out_dir))), capture_output=True, env=env, check=False)
+                              input=pickle.dumps((shots, str(out_dir), robot)), capture_output=True, env=env, check=False)
         if proc.returncode == 0:
             return [Path(p) for p in pickle.loads(proc.stdout)], None
         last = (proc.stderr.decode(errors="replace").strip().splitlines() or ["exit status %d" % proc.returncode])[-1]
