@@ -27,11 +27,23 @@ class SimSetup:
         return params if self.physics_dt is None else replace(params, physics_dt=self.physics_dt)
 
 
-SETUPS = {s.name: s for s in (
-    SimSetup("current", "mujoco_soft", None, "measured",
-             "MuJoCo soft contact, 1 ms physics step, exact velocity"),
-    SimSetup("table2", "table2", 0.0005, "measured",
-             "Table II penalty contact per sole vertex, 0.5 ms physics step, exact velocity"),
-    SimSetup("table2_fd", "table2", 0.0005, "finite_difference",
-             "Table II penalty contact, 0.5 ms physics step, velocity by finite differences"),
-)}
+SETUPS = {
+    s.name: s
+    for s in (
+        SimSetup("current", "mujoco_soft", None, "measured", "MuJoCo soft contact, 1 ms physics step, exact velocity"),
+        SimSetup(
+            "table2",
+            "table2",
+            0.0005,
+            "measured",
+            "Table II penalty contact per sole vertex, 0.5 ms physics step, exact velocity",
+        ),
+        SimSetup(
+            "table2_fd",
+            "table2",
+            0.0005,
+            "finite_difference",
+            "Table II penalty contact, 0.5 ms physics step, velocity by finite differences",
+        ),
+    )
+}

@@ -52,8 +52,11 @@ class PenaltyContact:
     def _floor_height(m, sole_geoms) -> float:
         """Height of the floor: the one horizontal plane geom outside the robot."""
         robot_root = m.body_rootid[m.geom_bodyid[next(iter(sole_geoms.values()))]]
-        planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-                  and m.body_rootid[m.geom_bodyid[g]] != robot_root]
+        planes = [
+            g
+            for g in range(m.ngeom)
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and m.body_rootid[m.geom_bodyid[g]] != robot_root
+        ]
         if len(planes) != 1:
             raise ConfigError(f"contact.model table2 needs exactly one floor plane, the model has {len(planes)}")
         g = planes[0]
@@ -64,7 +67,9 @@ class PenaltyContact:
     def friction_coefficient(self, slip: np.ndarray) -> np.ndarray:
         p = self.p
         r = slip / p.stick_slip_velocity
-        return np.where(r < 1.0, p.friction * r, p.kinetic_friction + (p.friction - p.kinetic_friction) * np.exp(1.0 - r))
+        return np.where(
+            r < 1.0, p.friction * r, p.kinetic_friction + (p.friction - p.kinetic_friction) * np.exp(1.0 - r)
+        )
 
     def apply(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """Forces at the current positions and velocities (call after mj_step1) into xfrc_applied."""

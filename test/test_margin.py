@@ -6,16 +6,39 @@ import pytest
 
 from hrp_qp_control.cli import build_parser
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.report.margin import (combine, comparison_table, largest_stable, margin_result, margin_runs,
-                                          margin_table, margin_verdict, rate_table)
+from hrp_qp_control.report.margin import (
+    combine,
+    comparison_table,
+    largest_stable,
+    margin_result,
+    margin_runs,
+    margin_table,
+    margin_verdict,
+    rate_table,
+)
 
 
 def _outcome(setup, mode, lam, seed, ok, gap=50.0):
-    return {"setup": setup, "mode": mode, "integral_lambda": lam, "seed": seed, "torque_scale": 0.9, "success": ok,
-            "completed": ok, "fell": not ok, "duration_s": 25.0, "torque_limit_violations": 0, "qp_failures": 0,
-            "scenario_phase": "completed" if ok else "7/9 lift_right", "com_xy_rms_m": 0.002 * lam / 10,
-            "right_hand_final_error_m": 0.001, "left_foot_rms_m": 0.003, "normal_force_gap_mean_N": {"left": gap},
-            "normal_force_discrepancy_max_N": 900.0, "windup_ticks": 0}
+    return {
+        "setup": setup,
+        "mode": mode,
+        "integral_lambda": lam,
+        "seed": seed,
+        "torque_scale": 0.9,
+        "success": ok,
+        "completed": ok,
+        "fell": not ok,
+        "duration_s": 25.0,
+        "torque_limit_violations": 0,
+        "qp_failures": 0,
+        "scenario_phase": "completed" if ok else "7/9 lift_right",
+        "com_xy_rms_m": 0.002 * lam / 10,
+        "right_hand_final_error_m": 0.001,
+        "left_foot_rms_m": 0.003,
+        "normal_force_gap_mean_N": {"left": gap},
+        "normal_force_discrepancy_max_N": 900.0,
+        "windup_ticks": 0,
+    }
 
 
 def test_largest_stable_is_a_margin_from_the_smallest_lambda():
@@ -28,12 +51,22 @@ def test_margin_result_rates_largest_and_comparison():
     specs = margin_runs(["current", "table2"], ["decoupled", "passivity"], [10.0, 30.0, 200.0], 2)
     assert len(specs) == 2 * 2 * 3 * 2 and {s.setup for s in specs} == {"current", "table2"}
     fails = {("table2", "decoupled", 200.0, 1), ("table2", "decoupled", 30.0, 0), ("table2", "passivity", 10.0, 0)}
-    outcomes = [_outcome(s.setup, s.mode, s.integral_lambda, s.seed,
-                         (s.setup, s.mode, s.integral_lambda, s.seed) not in fails, gap=40.0 + s.seed)
-                for s in reversed(specs)]
+    outcomes = [
+        _outcome(
+            s.setup,
+            s.mode,
+            s.integral_lambda,
+            s.seed,
+            (s.setup, s.mode, s.integral_lambda, s.seed) not in fails,
+            gap=40.0 + s.seed,
+        )
+        for s in reversed(specs)
+    ]
     m = margin_result(specs, outcomes)
-    assert m["largest_stable_lambda"] == {"current": {"decoupled": 200.0, "passivity": 200.0},
-                                          "table2": {"decoupled": 10.0, "passivity": None}}
+    assert m["largest_stable_lambda"] == {
+        "current": {"decoupled": 200.0, "passivity": 200.0},
+        "table2": {"decoupled": 10.0, "passivity": None},
+    }
     assert m["success_rate"]["table2"]["decoupled"] == {"10": 1.0, "30": 0.5, "200": 0.5}
     a = m["at_largest_stable_lambda"]["table2"]["decoupled"]
     assert a["lambda"] == 10.0 and a["runs"] == 2
@@ -55,7 +88,17 @@ def test_margin_result_rates_largest_and_comparison():
 
 def test_help_lists_the_set_ups():
     text = build_parser()._subparsers._group_actions[0].choices["margin"].format_help()
-    for name in ("current", "table2", "table2_fd", "--modes", "--lambdas", "--seeds", "--scheduler", "--json", "--plot"):
+    for name in (
+        "current",
+        "table2",
+        "table2_fd",
+        "--modes",
+        "--lambdas",
+        "--seeds",
+        "--scheduler",
+        "--json",
+        "--plot",
+    ):
         assert name in text
 
 
@@ -63,11 +106,34 @@ def test_tiny_grid_writes_json_and_plot(tmp_path):
     """Two set-ups x two modes x one lambda x one seed, 0.5 s each: cut short, no run completes
     lifting_feet, so none is stable; the files have every key and every run."""
     js, png = tmp_path / "m.json", tmp_path / "m.png"
-    assert hrpqp(["margin", "--setups", "current", "table2_fd", "--lambdas", "50", "--seeds", "1", "--duration", "0.5",
-                  "--jobs", "2", "--json", str(js), "--plot", str(png)]) == 0
+    assert (
+        hrpqp(
+            [
+                "margin",
+                "--setups",
+                "current",
+                "table2_fd",
+                "--lambdas",
+                "50",
+                "--seeds",
+                "1",
+                "--duration",
+                "0.5",
+                "--jobs",
+                "2",
+                "--json",
+                str(js),
+                "--plot",
+                str(png),
+            ]
+        )
+        == 0
+    )
     m = json.loads(js.read_text())
     assert m["largest_stable_lambda"] == {u: {"decoupled": None, "passivity": None} for u in ("current", "table2_fd")}
-    assert m["success_rate"] == {u: {"decoupled": {"50": 0.0}, "passivity": {"50": 0.0}} for u in ("current", "table2_fd")}
+    assert m["success_rate"] == {
+        u: {"decoupled": {"50": 0.0}, "passivity": {"50": 0.0}} for u in ("current", "table2_fd")
+    }
     assert len(m["runs"]) == 4
     for r in m["runs"]:
         assert r["duration_s"] == pytest.approx(0.5) and not r["fell"] and r["integral_lambda"] == 50.0
@@ -84,8 +150,10 @@ def test_bad_arguments_are_one_line(capsys):
 
 def test_margins_per_set_up_combine_into_the_whole(tmp_path, capsys):
     specs = margin_runs(["current", "table2"], ["decoupled", "passivity"], [10.0, 200.0], 2)
-    outcomes = [_outcome(s.setup, s.mode, s.integral_lambda, s.seed, s.integral_lambda < 100 or s.setup == "current")
-                for s in specs]
+    outcomes = [
+        _outcome(s.setup, s.mode, s.integral_lambda, s.seed, s.integral_lambda < 100 or s.setup == "current")
+        for s in specs
+    ]
     whole = margin_result(specs, outcomes)
     parts = []
     for u in ("current", "table2"):

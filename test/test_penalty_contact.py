@@ -85,8 +85,9 @@ def test_static_stiffness_per_vertex_is_table_ii():
     k = (forces[1] - forces[0]) / (depths[1] - depths[0])
     assert k == pytest.approx(1.0e7, rel=0.2)
     assert forces[1] / depths[1] == pytest.approx(1.0e7, rel=0.2)  # a spring from zero depth: no offset
-    print(f"static stiffness per vertex: {k:.4g} N/m (Table II 1e7); depth at {forces[1]:.0f} N: "
-          f"{1e6 * depths[1]:.1f} um")
+    print(
+        f"static stiffness per vertex: {k:.4g} N/m (Table II 1e7); depth at {forces[1]:.0f} N: {1e6 * depths[1]:.1f} um"
+    )
 
 
 def test_damping_per_vertex_is_table_ii():
@@ -95,7 +96,7 @@ def test_damping_per_vertex_is_table_ii():
     sole = LoadedSole(100.0)
     z = sole.trace(0.4)
     dt = sole.m.opt.timestep
-    x = z - z[-int(0.1 / dt):].mean()  # about the rest depth (the ringing is down to ~1e-4 by then)
+    x = z - z[-int(0.1 / dt) :].mean()  # about the rest depth (the ringing is down to ~1e-4 by then)
     peaks = [i for i in range(1, len(x) - 1) if x[i] > x[i - 1] and x[i] >= x[i + 1] and x[i] > 0]
     assert len(peaks) >= 5
     amp = x[peaks[:5]]
@@ -107,8 +108,10 @@ def test_damping_per_vertex_is_table_ii():
     k, b = m_vertex * omega_n**2, 2 * zeta * omega_n * m_vertex
     assert k == pytest.approx(1.0e7, rel=0.2)
     assert b == pytest.approx(1.0e3, rel=0.2)
-    print(f"from the ringing: stiffness {k:.4g} N/m, damping {b:.4g} N s/m per vertex (Table II 1e7, 1e3); "
-          f"damping ratio {zeta:.4f}")
+    print(
+        f"from the ringing: stiffness {k:.4g} N/m, damping {b:.4g} N s/m per vertex (Table II 1e7, 1e3); "
+        f"damping ratio {zeta:.4f}"
+    )
 
 
 def _settled(mass=100.0):

@@ -67,8 +67,10 @@ def test_closed_loop_feeds_the_controller_the_differenced_velocity():
 
 
 def _bringup(velocity: str):
-    b = Bringup(node_commands(extra={"sim_bridge": ["-p", "max_sim_time:=1.0"],
-                                     "controller": ["-p", f"velocity:={velocity}"]}), commands_topic=True).start()
+    b = Bringup(
+        node_commands(extra={"sim_bridge": ["-p", "max_sim_time:=1.0"], "controller": ["-p", f"velocity:={velocity}"]}),
+        commands_topic=True,
+    ).start()
     codes = b.run_to_end("sim_bridge", 120.0)
     assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()
     return b.seen

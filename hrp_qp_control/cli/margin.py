@@ -23,23 +23,45 @@ def add_arguments(parser):
     from .sweep import CONNECT_TIMEOUT
 
     setups = "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values())
-    parser.add_argument("--setups", nargs="+", choices=list(SETUPS), default=list(SETUPS),
-                        help=f"simulation set-ups (default all): {setups}")
+    parser.add_argument(
+        "--setups",
+        nargs="+",
+        choices=list(SETUPS),
+        default=list(SETUPS),
+        help=f"simulation set-ups (default all): {setups}",
+    )
     parser.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES), help="integral modes (default both)")
-    parser.add_argument("--lambdas", type=float, nargs="+", default=list(LAMBDAS),
-                        help="integral gains lambda [1/s] (default " + " ".join(f"{v:g}" for v in LAMBDAS) + ")")
+    parser.add_argument(
+        "--lambdas",
+        type=float,
+        nargs="+",
+        default=list(LAMBDAS),
+        help="integral gains lambda [1/s] (default " + " ".join(f"{v:g}" for v in LAMBDAS) + ")",
+    )
     parser.add_argument("--seeds", type=int, default=3, help="mass-perturbation seeds 0..N-1 (default 3)")
     parser.add_argument("--jobs", type=int, default=None, help="local worker processes (default: 2 or the cores)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="run on this Dask scheduler (e.g. tcp://host:8786); an error if it does not answer "
-                             f"within {CONNECT_TIMEOUT} s")
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask scheduler (e.g. tcp://host:8786); an error if it does not answer "
+        f"within {CONNECT_TIMEOUT} s",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the results (every run's metrics) there")
     parser.add_argument("--plot", metavar="FILE", help="write the success-rate plot (PNG) there")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="cap every run at this many simulated seconds (default: the scenario's length)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="cap every run at this many simulated seconds (default: the scenario's length)",
+    )
     add_robot_argument(parser)
-    parser.add_argument("--from", dest="sources", nargs="+", metavar="JSON",
-                        help="run nothing: combine these margin JSON files (e.g. one per set-up) into one result")
+    parser.add_argument(
+        "--from",
+        dest="sources",
+        nargs="+",
+        metavar="JSON",
+        help="run nothing: combine these margin JSON files (e.g. one per set-up) into one result",
+    )
 
 
 def run(args) -> int:
@@ -71,8 +93,11 @@ def run(args) -> int:
     print(f"hrpqp margin: {len(specs)} runs on {where}", file=sys.stderr)
 
     def done(r):
-        print(f"margin {r['setup']:<10} {r['mode']:<10} lambda {r['integral_lambda']:5g} seed {r['seed']:2d}: "
-              f"{'success' if r['success'] else 'FAILED (' + str(r['scenario_phase']) + ')'}", file=sys.stderr)
+        print(
+            f"margin {r['setup']:<10} {r['mode']:<10} lambda {r['integral_lambda']:5g} seed {r['seed']:2d}: "
+            f"{'success' if r['success'] else 'FAILED (' + str(r['scenario_phase']) + ')'}",
+            file=sys.stderr,
+        )
 
     try:
         margin = mg.run_margin(specs, executor, on_result=done)

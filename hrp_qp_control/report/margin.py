@@ -20,10 +20,16 @@ COMPARISON_KEYS = ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m"
 MARGIN_KEYS = (*SWEEP_KEYS, *COMPARISON_KEYS, "normal_force_gap_mean_N", "windup_ticks")
 
 
-def margin_runs(setups, modes, lambdas, seeds: int, duration: float | None = None,
-                robot: str | None = None) -> list[RunSpec]:
-    return [RunSpec(SWEEP_SCENARIO, m, seed=s, duration=duration, setup=u, integral_lambda=float(lam), robot=robot)
-            for u in setups for m in modes for lam in lambdas for s in range(seeds)]
+def margin_runs(
+    setups, modes, lambdas, seeds: int, duration: float | None = None, robot: str | None = None
+) -> list[RunSpec]:
+    return [
+        RunSpec(SWEEP_SCENARIO, m, seed=s, duration=duration, setup=u, integral_lambda=float(lam), robot=robot)
+        for u in setups
+        for m in modes
+        for lam in lambdas
+        for s in range(seeds)
+    ]
 
 
 def margin_outcome(spec: RunSpec) -> dict:
@@ -57,35 +63,56 @@ def _mean(values):
 
 
 def margin_result(specs, outcomes) -> dict:
-    meta = {"torque_scale": specs[0].torque_scale, "mass_error": specs[0].mass_error, "duration": specs[0].duration,
-            "robot": specs[0].robot}
-    return _assemble(list(dict.fromkeys(s.setup for s in specs)), list(dict.fromkeys(s.mode for s in specs)),
-                     sorted({s.integral_lambda for s in specs}), sorted({s.seed for s in specs}), meta, outcomes)
+    meta = {
+        "torque_scale": specs[0].torque_scale,
+        "mass_error": specs[0].mass_error,
+        "duration": specs[0].duration,
+        "robot": specs[0].robot,
+    }
+    return _assemble(
+        list(dict.fromkeys(s.setup for s in specs)),
+        list(dict.fromkeys(s.mode for s in specs)),
+        sorted({s.integral_lambda for s in specs}),
+        sorted({s.seed for s in specs}),
+        meta,
+        outcomes,
+    )
 
 
 def combine(margins: list[dict]) -> dict:
     """One result from several (e.g. one margin run per set-up), recomputed from their runs."""
+
     def union(key):
         return list(dict.fromkeys(v for m in margins for v in m[key]))
 
     meta = {k: margins[0].get(k) for k in ("torque_scale", "mass_error", "duration", "robot")}
     for m in margins[1:]:
         if any(m.get(k) != v for k, v in meta.items()):
-            raise ValueError(f"margins of different settings cannot be combined: {meta} vs "
-                             f"{ {k: m.get(k) for k in meta} }")
-    return _assemble(union("setups"), union("modes"), sorted(union("lambdas")), sorted(union("seeds")), meta,
-                     [r for m in margins for r in m["runs"]])
+            raise ValueError(
+                f"margins of different settings cannot be combined: {meta} vs { {k: m.get(k) for k in meta} }"
+            )
+    return _assemble(
+        union("setups"),
+        union("modes"),
+        sorted(union("lambdas")),
+        sorted(union("seeds")),
+        meta,
+        [r for m in margins for r in m["runs"]],
+    )
 
 
 def _assemble(setups, modes, lambdas, seeds, meta, outcomes) -> dict:
-    runs = sorted(outcomes, key=lambda r: (setups.index(r["setup"]), modes.index(r["mode"]),
-                                           r["integral_lambda"], r["seed"]))
+    runs = sorted(
+        outcomes, key=lambda r: (setups.index(r["setup"]), modes.index(r["mode"]), r["integral_lambda"], r["seed"])
+    )
     rate, largest, at_largest = {}, {}, {}
     for u in setups:
         rate[u], largest[u], at_largest[u] = {}, {}, {}
         for m in modes:
-            sel = {_key(lam): [r for r in runs if r["setup"] == u and r["mode"] == m and r["integral_lambda"] == lam]
-                   for lam in lambdas}
+            sel = {
+                _key(lam): [r for r in runs if r["setup"] == u and r["mode"] == m and r["integral_lambda"] == lam]
+                for lam in lambdas
+            }
             rate[u][m] = {k: float(np.mean([r["success"] for r in v])) if v else None for k, v in sel.items()}
             lam = largest[u][m] = largest_stable({k: v for k, v in rate[u][m].items() if v is not None})
             if lam is None:
@@ -93,14 +120,24 @@ def _assemble(setups, modes, lambdas, seeds, meta, outcomes) -> dict:
                 continue
             chosen = sel[_key(lam)]
             at_largest[u][m] = {
-                "lambda": lam, "runs": len(chosen),
+                "lambda": lam,
+                "runs": len(chosen),
                 **{k: _mean(r[k] for r in chosen) for k in COMPARISON_KEYS},
                 "normal_force_gap_mean_left_N": _mean((r["normal_force_gap_mean_N"] or {}).get("left") for r in chosen),
                 "normal_force_discrepancy_max_N": _mean(r["normal_force_discrepancy_max_N"] for r in chosen),
             }
-    return {"scenario": SWEEP_SCENARIO, "setups": setups, "modes": modes, "lambdas": lambdas, "seeds": seeds, **meta,
-            "largest_stable_lambda": largest, "success_rate": rate, "at_largest_stable_lambda": at_largest,
-            "runs": runs}
+    return {
+        "scenario": SWEEP_SCENARIO,
+        "setups": setups,
+        "modes": modes,
+        "lambdas": lambdas,
+        "seeds": seeds,
+        **meta,
+        "largest_stable_lambda": largest,
+        "success_rate": rate,
+        "at_largest_stable_lambda": at_largest,
+        "runs": runs,
+    }
 
 
 def margin_table(margin: dict) -> str:
@@ -120,23 +157,29 @@ def margin_table(margin: dict) -> str:
 
 def comparison_table(margin: dict) -> str:
     """Markdown: lifting feet at each mode's own largest stable lambda (means over the seeds)."""
+
     def mm(v):
         return "-" if v is None else f"{1e3 * v:.1f} mm"
 
     def n(v):
         return "-" if v is None else f"{v:.0f} N"
 
-    rows = ["| set-up | mode | lambda | CoM xy RMS | right hand final error | left foot RMS | "
-            "mean / max normal-force gap, left sole |", "|---|---|---|---|---|---|---|"]
+    rows = [
+        "| set-up | mode | lambda | CoM xy RMS | right hand final error | left foot RMS | "
+        "mean / max normal-force gap, left sole |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for u in margin["setups"]:
         for m in margin["modes"]:
             a = margin["at_largest_stable_lambda"][u][m]
             if a is None:
                 rows.append(f"| {u} | {m} | none stable | - | - | - | - |")
                 continue
-            rows.append(f"| {u} | {m} | {a['lambda']:g} | {mm(a['com_xy_rms_m'])} | {mm(a['right_hand_final_error_m'])} | "
-                        f"{mm(a['left_foot_rms_m'])} | {n(a['normal_force_gap_mean_left_N'])} / "
-                        f"{n(a['normal_force_discrepancy_max_N'])} |")
+            rows.append(
+                f"| {u} | {m} | {a['lambda']:g} | {mm(a['com_xy_rms_m'])} | {mm(a['right_hand_final_error_m'])} | "
+                f"{mm(a['left_foot_rms_m'])} | {n(a['normal_force_gap_mean_left_N'])} / "
+                f"{n(a['normal_force_discrepancy_max_N'])} |"
+            )
     return "\n".join(rows)
 
 
@@ -147,8 +190,11 @@ def rate_table(margin: dict) -> str:
     for u in margin["setups"]:
         for m in margin["modes"]:
             r = margin["success_rate"][u][m]
-            rows.append(f"| {u} | {m} | " + " | ".join("-" if r[_key(lam)] is None else f"{100 * r[_key(lam)]:.0f}%"
-                                                    for lam in lams) + " |")
+            rows.append(
+                f"| {u} | {m} | "
+                + " | ".join("-" if r[_key(lam)] is None else f"{100 * r[_key(lam)]:.0f}%" for lam in lams)
+                + " |"
+            )
     return "\n".join(rows)
 
 
@@ -184,8 +230,14 @@ def figure(margin: dict, path):
     for i, u in enumerate(margin["setups"]):
         for m in margin["modes"]:
             r = margin["success_rate"][u][m]
-            ax.plot(lams, [np.nan if r[_key(lam)] is None else 100 * r[_key(lam)] for lam in lams], linestyle=styles[i % 4], marker=markers[i % 4],
-                    color=COLORS.get(m), label=f"{LABELS.get(m, m)}, {u}")
+            ax.plot(
+                lams,
+                [np.nan if r[_key(lam)] is None else 100 * r[_key(lam)] for lam in lams],
+                linestyle=styles[i % 4],
+                marker=markers[i % 4],
+                color=COLORS.get(m),
+                label=f"{LABELS.get(m, m)}, {u}",
+            )
     ax.set_xscale("log")
     ax.set_xticks(lams, [f"{lam:g}" for lam in lams])
     ax.minorticks_off()

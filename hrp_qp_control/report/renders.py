@@ -24,8 +24,11 @@ SIZE = (360, 270)  # width, height of one snapshot
 
 def snapshot_times(phases: list[dict], t_end: float) -> list[float]:
     """Middles of the phases after the first (the hold), at most SNAPSHOTS of them, evenly picked."""
-    mids = [0.5 * (p["start_s"] + (p["end_s"] if p["end_s"] is not None else t_end)) for p in phases[1:]
-            if p["start_s"] is not None and p["start_s"] < t_end]
+    mids = [
+        0.5 * (p["start_s"] + (p["end_s"] if p["end_s"] is not None else t_end))
+        for p in phases[1:]
+        if p["start_s"] is not None and p["start_s"] < t_end
+    ]
     if len(mids) > SNAPSHOTS:
         mids = [mids[int(round(i))] for i in np.linspace(0, len(mids) - 1, SNAPSHOTS)]
     return mids
@@ -41,8 +44,11 @@ def requests(results) -> tuple[dict, str | None]:
         if r.spec.scenario == "bowing" and r.spec.gains != "a":
             continue
         t, q = r.trace["t"], r.trace["q"]
-        shots = [(float(t[i]), q[i]) for i in (int(np.searchsorted(t, ts)) for ts in
-                                                snapshot_times(r.summary["phases"], float(t[-1]))) if i < len(t)]
+        shots = [
+            (float(t[i]), q[i])
+            for i in (int(np.searchsorted(t, ts)) for ts in snapshot_times(r.summary["phases"], float(t[-1])))
+            if i < len(t)
+        ]
         if shots:
             out[FIGURES[r.spec.scenario]] = shots
             robot = r.spec.robot
@@ -78,7 +84,7 @@ def render_strips(shots: dict, out_dir: str, robot: str | None = None) -> list[s
         fig, axes = plt.subplots(1, len(items), figsize=(2.4 * len(items), 2.1), squeeze=False)
         for ax, (t, q) in zip(axes[0], items):
             qpos, _ = pinocchio_to_mujoco(np.asarray(q), np.zeros(len(q) - 1))
-            d.qpos[rq:rq + 7] = qpos[:7]
+            d.qpos[rq : rq + 7] = qpos[:7]
             d.qpos[qadr] = qpos[7:]
             mujoco.mj_forward(m, d)
             cam.lookat[:] = [d.qpos[rq], d.qpos[rq + 1], 0.75]
@@ -108,8 +114,13 @@ def robot_snapshots(results, out_dir) -> tuple[list[Path], str | None]:
     tried = []
     for backend in BACKENDS:
         env = {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
-        proc = subprocess.run([sys.executable, "-c", "from hrp_qp_control.report.renders import _child_main; _child_main()"],
-                              input=pickle.dumps((shots, str(out_dir), robot)), capture_output=True, env=env, check=False)
+        proc = subprocess.run(
+            [sys.executable, "-c", "from hrp_qp_control.report.renders import _child_main; _child_main()"],
+            input=pickle.dumps((shots, str(out_dir), robot)),
+            capture_output=True,
+            env=env,
+            check=False,
+        )
         if proc.returncode == 0:
             return [Path(p) for p in pickle.loads(proc.stdout)], None
         last = (proc.stderr.decode(errors="replace").strip().splitlines() or ["exit status %d" % proc.returncode])[-1]
