@@ -59,6 +59,7 @@ def test_help_lists_the_set_ups():
         assert name in text
 
 
+@pytest.mark.slow  # hrpqp processes simulating
 def test_tiny_grid_writes_json_and_plot(tmp_path):
     """Two set-ups x two modes x one lambda x one seed, 0.5 s each: cut short, no run completes
     lifting_feet, so none is stable; the files have every key and every run."""

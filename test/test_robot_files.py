@@ -92,6 +92,7 @@ def _one_line_exit_2(robot, *expected, cwd):
         assert text in err[0], err
 
 
+@pytest.mark.slow  # hrpqp processes simulating
 def test_refusals_are_one_line_exit_2(little, tmp_path):
     syntax = little.parent / "syntax.yaml"
     syntax.write_text("model: ../models/little.xml\nsoles: {left: {geom: left_sole}\n")
@@ -110,6 +111,7 @@ def test_refusals_are_one_line_exit_2(little, tmp_path):
                      cwd=tmp_path)
 
 
+@pytest.mark.slow  # hrpqp processes simulating
 def test_every_qp_failed_is_never_completed(tmp_path):
     from hrp_qp_control.resources import config_path
 
@@ -136,6 +138,7 @@ def test_a_robot_brought_from_scratch_stands_and_lifts_its_feet(little, tmp_path
     assert s["scenario_phase"] == "completed" and s["left_foot_rise_m"] > 0.04
 
 
+@pytest.mark.slow  # hrpqp processes simulating
 def test_a_scenario_needing_a_frame_the_robot_lacks_is_one_line_and_metrics_skip_it(little, tmp_path):
     no_chest = _variant(little, frames={k: v for k, v in yaml.safe_load(little.read_text())["frames"].items()
                                         if k != "chest"})

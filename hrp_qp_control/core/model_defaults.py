@@ -50,9 +50,9 @@ def box_sole_sites(m: mujoco.MjModel, sole: str, geom: str, where: str) -> tuple
         raise ConfigError(f"{where}geom '{geom}' is not a box: give center_site and vertex_sites for it")
     hx, hy, hz = m.geom_size[g]
     pos, quat = m.geom_pos[g].copy(), m.geom_quat[g].copy()
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, quat)
-    R = R.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, quat)
+    R = flat.reshape(3, 3)
     body = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g])
     centre = f"hrpqp_{sole}_center"
     sites = [(centre, pos + R @ [0, 0, -hz], quat)]
