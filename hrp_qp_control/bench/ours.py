@@ -42,6 +42,7 @@ class BenchSetup:
     mass_error: float = 0.10  # the paper's link-mass error of the controller's model
     seed: int = 0
     robot: str | None = None  # a packaged robot or a robot file; None: the config's
+    contact_model: str | None = None  # contacts.model; None: the config's
 
 
 class _Precomputed:
@@ -93,6 +94,8 @@ class Bench:
 
         cfg = ControllerConfig.load(setup.config)
         cfg.integral.mode = mode
+        if setup.contact_model is not None:
+            cfg.contacts.model = setup.contact_model
         robot = setup.robot or cfg.robot
         self.desc = RobotDescription.load(robot)
         self.ctrl = WholeBodyController(self.desc, cfg, build_controller_model(self.desc, setup.mass_error, setup.seed))
@@ -102,11 +105,14 @@ class Bench:
         self.loop = ClosedLoop(self.sim, self.ctrl)
         self.exact = ConfigurationMeasure(self.desc)  # tracking is scored on the exact model
         self.mode = mode
+        self.contact_model = cfg.contacts.model
+        self.refs: ScenarioReferences | None = None
 
     def start(self) -> ScenarioReferences:
         self.sim.reset()
         self.loop.start()
-        return ScenarioReferences(self.ctrl)
+        self.refs = ScenarioReferences(self.ctrl)
+        return self.refs
 
     def run(self, steps: int, on_tick=None) -> dict:
         """One repeat from the initial state: per-step wall times (s) of the step and of its phases,
