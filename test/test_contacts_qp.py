@@ -129,7 +129,7 @@ def test_first_tick_failure_falls_back_to_gravity_torques(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "the release ramp bounds each pyramid coefficient by the largest one at release; with the CoM "
+    "the pyramid model's release ramp bounds each coefficient by the largest one at release; with the CoM "
     "over the other sole (which this test set all along, but ClosedLoop.run's second reset dropped "
     "the reference until the fix) the left sole's 305 N hold until the last 7 of 40 ramp ticks, then "
     "fall by up to 71 N per tick (the test allows 11)"))

@@ -140,7 +140,10 @@ class WholeBodyController:
         self._task_error, self._task_rate_d, self._task_ff, self._task_drift = (np.zeros(m) for _ in range(4))
         # A posture task's A is a selection S: its part of A^T W^2 A is diagonal, kept out of the
         # dense product (unless another posture task already covers one of its joints).
-        m, dense_rows, diag_rows, diag_cols = 0, [], [], []
+        m = 0
+        dense_rows: list[int] = []
+        diag_rows: list[int] = []
+        diag_cols: list[int] = []
         for t in self.tasks.values():
             rows = slice(m, m + t.dim)
             t.bind(TaskRows(self._A_task[rows], self._task_error[rows], self._task_rate_d[rows],
@@ -222,6 +225,7 @@ class WholeBodyController:
             return PostureTask(tc.name, jm.q_idx, jm.v_idx, self.dyn.nv, **common)
         if tc.type == "com":
             return PositionTask(tc.name, None, mask=tc.mask, **common)
+        assert tc.frame is not None  # frame tasks have one (ControllerConfig checks it)
         target = self.desc.frames.get(tc.frame, tc.frame)
         try:
             fid = self.dyn.frame_id(target)
@@ -467,7 +471,7 @@ class WholeBodyController:
             else:  # the previous feasible solution, at this tick's state; L s is reset below
                 self.qp_failures += 1
                 self.held_ticks += 1
-                a, rho = (z.copy() for z in self._last_solution)
+                a, rho = (z.copy() for z in self._last_solution)  # type: ignore[union-attr]  # held: one exists
                 Ls = self._zeros_nv
             for c, cols in zip(self.soles.values(), self._rho_in_rho):
                 if not c.in_qp:  # bounded to [0, 0]: drop the solver's tolerance-sized residue

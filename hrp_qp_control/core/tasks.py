@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import RobotDynamics
-from .reference import Constant, Sample
+from .reference import Constant, Reference, Sample
 
 
 @dataclass
@@ -58,7 +58,7 @@ class Task:
             raise ValueError(f"task '{name}': mask needs {self.dim} entries, got {self.mask.size}")
         self.rows: TaskRows | None = None  # bound by the controller
         self._weight, self._kp, self._kv, self._active = float(weight), float(kp), float(kv), bool(active)
-        self.reference = None  # set by hold() or by the task layer
+        self.reference: Reference | None = None  # set by hold() or by the task layer
         self._tracked = np.flatnonzero(self.mask)
 
     # Weight, gains and activity live in the task's rows too (written on change, not every tick).
@@ -106,17 +106,25 @@ class Task:
 
     @property
     def error(self) -> np.ndarray:
-        return self.rows.error
+        return self.rows.error  # type: ignore[union-attr]  # bound at the controller's construction
 
     @property
     def error_norm(self) -> float:
         """Norm of the tracked (unmasked) part of the error."""
-        e = self.rows.error[self._tracked]
+        e = self.rows.error[self._tracked]  # type: ignore[union-attr]
         return float(np.sqrt(e @ e))
 
     def bind(self, rows: TaskRows) -> None:
         self.rows = rows
         self._write_rows()
+
+    def current_value(self, dyn: RobotDynamics) -> Sample:
+        """The tracked quantity at the state in `dyn`."""
+        raise NotImplementedError
+
+    def fill(self, dyn: RobotDynamics, t: float) -> None:
+        """Write this tick's rows (A, error, rate, feed-forward, drift) at time t."""
+        raise NotImplementedError
 
     def hold(self, dyn: RobotDynamics) -> None:
         """Track the current value with zero rate."""
