@@ -24,8 +24,9 @@ from ..core.integral import MODES
 from ..core.robot import ConfigError
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
-from .ours import Bench, BenchSetup
 from ..report.runs import robot_identity
+from .goal_flood import goal_flood
+from .ours import Bench, BenchSetup
 from .peer_robot import write_peer_robot_spec
 from .peers.runner import PEERS, PeerSeries
 
@@ -40,6 +41,7 @@ class BenchSettings:
     closed_loop_s: float | None = None  # simulated seconds of lifting_feet (None: the whole scenario)
     nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes
     roundtrip_samples: int = 2000
+    flood_goals: int = 10_000  # CoM goals of the goal flood (realtime, over DDS)
     repo_root: str = "."
     robot: str | None = None  # a packaged robot or a robot file; None: controller.yaml's
 
@@ -164,6 +166,8 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
         nodes = nodes_lockstep(settings.nodes_s, robot=settings.robot)
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
+        progress(f"goal flood ({settings.flood_goals} CoM goals, realtime)")
+        flood = goal_flood(settings.flood_goals)
 
     ours = dict(modes[HEADLINE_MODE], mode=HEADLINE_MODE)
     tsid, placo = peers["tsid"], peers["placo"]
@@ -195,6 +199,7 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
             "inprocess": inprocess,
             "nodes": nodes,
             "middleware_roundtrip": roundtrip,
+            "goal_flood": flood,
         },
         "settings": {"steps": settings.steps, "repeats": settings.repeats},
         "robot": robot_identity(settings.robot),
@@ -287,4 +292,12 @@ def format_table(r: dict) -> str:
     rt = cl["middleware_roundtrip"]
     lines.append(f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
                  f"[{rt['source']}, {rt['backend']}]")
+    fl = cl["goal_flood"]
+    if fl["goals_per_s"] is None:
+        lines.append(f"goal flood: not measured ({fl['reason']})")
+    else:
+        lines.append(f"goal flood (realtime, {fl['goals']} CoM goals, none lost): {fl['goals_per_s']:.0f} goals/s; "
+                     f"200 Hz loop skipped {fl['during']['skipped_ticks']} ticks, max cycle "
+                     f"{fl['during']['max_cycle_ms']:.2f} ms (before: {fl['before']['skipped_ticks']}, "
+                     f"{fl['before']['max_cycle_ms']:.2f} ms)")
     return "\n".join(lines)

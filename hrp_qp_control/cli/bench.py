@@ -15,7 +15,8 @@ from .json_output import write_json
 from .robot_option import add_robot_argument
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50}
+TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50,
+        "flood_goals": 500}
 
 
 def add_arguments(parser):
