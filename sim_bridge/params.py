@@ -14,11 +14,15 @@ from .param_defs import SIM_BRIDGE_PARAMS, default
 
 @dataclass(frozen=True)
 class ContactParams:
-    """Foot-floor contact approximating the paper's Table II penalty contact; see `contact_solref`."""
+    """Foot-floor contact: `model` mujoco_soft (MuJoCo's soft contact, see `contact_solref`) or
+    table2 (Table II's per-vertex penalty contact, sim_bridge/penalty_contact.py)."""
 
+    model: str = default("contact.model")  # mujoco_soft | table2
     stiffness: float = default("contact.stiffness")  # N/m per sole vertex (Table II)
     damping: float = default("contact.damping")  # N s/m per sole vertex (Table II)
-    friction: float = default("contact.friction")  # static coefficient (Table II); MuJoCo has a single coefficient
+    friction: float = default("contact.friction")  # static coefficient (Table II); mujoco_soft has this one only
+    kinetic_friction: float = default("contact.kinetic_friction")  # Table II; table2 only
+    stick_slip_velocity: float = default("contact.stick_slip_velocity")  # m/s, Table II's threshold; table2 only
     vertex_mass: float = default("contact.vertex_mass")  # kg carried per vertex; 0 -> robot mass / vertices
     impedance: float = default("contact.impedance")  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
     min_timeconst_steps: float = default("contact.min_timeconst_steps")  # spring time constant >= this many dt
@@ -79,6 +83,8 @@ def sim_params_from_dict(raw: dict) -> SimParams:
     v = SIM_BRIDGE_PARAMS.read(raw or {}, "sim_bridge: ")
     friction = FrictionParams(**_fields(FrictionParams, v, "actuator.friction."))
     actuator = ActuatorParams(friction=friction, **_fields(ActuatorParams, v, "actuator.", skip=("friction",)))
+    if not 0 < v["contact.kinetic_friction"] <= v["contact.friction"]:
+        raise ConfigError("sim_bridge: contact.kinetic_friction must be in (0, contact.friction]")
     return SimParams(robot=v["robot"], physics_dt=v["physics_dt"], integrator=v["integrator"], actuator=actuator,
                      contact=ContactParams(**_fields(ContactParams, v, "contact.")),
                      extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file})
