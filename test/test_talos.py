@@ -45,9 +45,10 @@ def test_talos_completes_the_paper_scenarios_in_passivity_mode(scenario):
 
 
 @pytest.mark.integration
-def test_talos_lifts_its_feet_through_the_three_nodes():
-    b = Bringup({"launch": HRPQP + ["launch", "--robot", "talos", "--scenario", "lifting_feet",
-                                    "--duration", "25"]}).start()
+@pytest.mark.parametrize("scenario,duration", [("bowing", "11.5"), ("lifting_feet", "25")])
+def test_talos_completes_the_scenarios_through_the_three_nodes(scenario, duration):
+    b = Bringup({"launch": HRPQP + ["launch", "--robot", "talos", "--scenario", scenario,
+                                    "--duration", duration]}).start()
     codes = b.run_to_end("launch", 600.0)
     out = b.log_lines("launch")
     assert codes == {"launch": 0}, b.log_text()
