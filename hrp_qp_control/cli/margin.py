@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from ..setups import SETUPS
+from .robot_option import add_robot_argument
 
 MODES = ("decoupled", "passivity")
 LAMBDAS = (10.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 200.0, 300.0, 400.0)
@@ -36,6 +37,7 @@ def add_arguments(parser):
     parser.add_argument("--plot", metavar="FILE", help="write the success-rate plot (PNG) there")
     parser.add_argument("--duration", type=float, default=None,
                         help="cap every run at this many simulated seconds (default: the scenario's length)")
+    add_robot_argument(parser)
     parser.add_argument("--from", dest="sources", nargs="+", metavar="JSON",
                         help="run nothing: combine these margin JSON files (e.g. one per set-up) into one result")
 
@@ -64,7 +66,7 @@ def run(args) -> int:
     if problem:
         print(f"hrpqp margin: {problem}", file=sys.stderr)
         return 2
-    specs = mg.margin_runs(args.setups, args.modes, sorted(set(args.lambdas)), args.seeds, args.duration)
+    specs = mg.margin_runs(args.setups, args.modes, sorted(set(args.lambdas)), args.seeds, args.duration, args.robot)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{executor.jobs} local worker(s)"
     print(f"hrpqp margin: {len(specs)} runs on {where}", file=sys.stderr)
 

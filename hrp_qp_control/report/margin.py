@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runs import SWEEP_KEYS, SWEEP_SCENARIO, RunSpec, sweep_outcome
+from .runs import SWEEP_KEYS, SWEEP_SCENARIO, RunSpec, robot_identity, sweep_outcome
 
 COMPARISON_KEYS = ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m")
 MARGIN_KEYS = (*SWEEP_KEYS, *COMPARISON_KEYS, "normal_force_gap_mean_N", "windup_ticks")
 
 
-def margin_runs(setups, modes, lambdas, seeds: int, duration: float | None = None) -> list[RunSpec]:
-    return [RunSpec(SWEEP_SCENARIO, m, seed=s, duration=duration, setup=u, integral_lambda=float(lam))
+def margin_runs(setups, modes, lambdas, seeds: int, duration: float | None = None,
+                robot: str | None = None) -> list[RunSpec]:
+    return [RunSpec(SWEEP_SCENARIO, m, seed=s, duration=duration, setup=u, integral_lambda=float(lam), robot=robot)
             for u in setups for m in modes for lam in lambdas for s in range(seeds)]
 
 
@@ -56,7 +57,8 @@ def _mean(values):
 
 
 def margin_result(specs, outcomes) -> dict:
-    meta = {"torque_scale": specs[0].torque_scale, "mass_error": specs[0].mass_error, "duration": specs[0].duration}
+    meta = {"torque_scale": specs[0].torque_scale, "mass_error": specs[0].mass_error, "duration": specs[0].duration,
+            "robot": robot_identity(specs[0].robot)}
     return _assemble(list(dict.fromkeys(s.setup for s in specs)), list(dict.fromkeys(s.mode for s in specs)),
                      sorted({s.integral_lambda for s in specs}), sorted({s.seed for s in specs}), meta, outcomes)
 
@@ -66,11 +68,11 @@ def combine(margins: list[dict]) -> dict:
     def union(key):
         return list(dict.fromkeys(v for m in margins for v in m[key]))
 
-    meta = {k: margins[0][k] for k in ("torque_scale", "mass_error", "duration")}
+    meta = {k: margins[0].get(k) for k in ("torque_scale", "mass_error", "duration", "robot")}
     for m in margins[1:]:
-        if any(m[k] != v for k, v in meta.items()):
+        if any(m.get(k) != v for k, v in meta.items()):
             raise ValueError(f"margins of different settings cannot be combined: {meta} vs "
-                             f"{ {k: m[k] for k in meta} }")
+                             f"{ {k: m.get(k) for k in meta} }")
     return _assemble(union("setups"), union("modes"), sorted(union("lambdas")), sorted(union("seeds")), meta,
                      [r for m in margins for r in m["runs"]])
 
