@@ -330,8 +330,7 @@ def shutdown():
         _context.request_shutdown()
         _context.close()
         _context = None
-        signals.ignore_from_now()
-
+    
 
 def context() -> Context:
     if _context is None:

@@ -74,7 +74,6 @@ def shutdown():
         executor.remove_node(node)
         node.destroy_node()
     rclpy.try_shutdown()
-    signals.ignore_from_now()
 
 
 def create_node(node_name: str, namespace: str | None = None) -> Node:

@@ -39,9 +39,10 @@ def install(on_signal) -> bool:
 
 
 def ignore_from_now() -> None:
-    """After shutdown: SIGINT/SIGTERM ignored. A late one (a second Ctrl-C) would otherwise kill the
-    process with -2 while it finishes: rclpy's shutdown and Python's finalization both put back the
-    default handlers (Python leaves SIG_IGN in place)."""
+    """At the end of a node process: SIGINT/SIGTERM ignored. A late one (a second Ctrl-C) would
+    otherwise kill it with -2 while it finishes: rclpy's shutdown and Python's finalization both put
+    back the default handlers (Python leaves SIG_IGN in place). Not for a process that goes on:
+    children inherit SIG_IGN."""
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, signal.SIG_IGN)

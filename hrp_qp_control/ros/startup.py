@@ -9,6 +9,7 @@ from typing import Callable
 
 import yaml
 
+from . import signals
 from .arguments import RuleError, check_rules
 from .node_params import NodeParam, declare_all, help_text, packaged_defaults, wants_help
 
@@ -68,4 +69,5 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
         run(ros, node, obj)
     finally:
         ros.shutdown()
+        signals.ignore_from_now()  # the process is ending: a late SIGINT must not make it exit -2
     return 0
