@@ -44,11 +44,22 @@ def ros2(env, *args, timeout=60.0) -> subprocess.CompletedProcess:
     return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=timeout)
 
 
+_envs: list[dict] = []  # of this test: `ros2 topic echo/pub/hz` start a daemon per domain, stopped after it
+
+
 def ros_env(discovery_range="LOCALHOST", **extra) -> dict:
     env = child_env(ROS_AUTOMATIC_DISCOVERY_RANGE=discovery_range, **extra)
     env.pop("CYCLONEDDS_URI", None)
     env.pop("HRP_ROS_BACKEND", None)
+    _envs.append(env)
     return env
+
+
+@pytest.fixture(autouse=True)
+def stop_ros2_daemons():
+    yield
+    while _envs:
+        ros2(_envs.pop(), "daemon", "stop")
 
 
 def start(argv, env, **kw) -> subprocess.Popen:
