@@ -1,4 +1,4 @@
-"""Against a real ROS 2 Jazzy (sourced; `make test-ros2` sources the tarball's): the `ros2` tools
+"""Against a real ROS 2 Jazzy (sourced; `make ros2` unpacks the tarball, which `make test` sources): the `ros2` tools
 as the client of our nodes on both backends, mixed graphs, the life cycle under signals, the type
 hashes, and the README's colcon quick start. Skipped, with one reason, where no Jazzy is sourced."""
 
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from hrp_qp_control.cli.launch import node_commands, stop_with_parent
+from hrp_qp_control.cli.launch import stop_with_parent
+from hrp_qp_control.ros.launch_support import child_env, node_commands, wait_for
 from hrp_qp_control.ros import dds_messages
-from hrp_qp_control.ros.launch_support import child_env, wait_for
 
 from launch_fixtures import Bringup
 
@@ -30,9 +30,9 @@ def _jazzy_missing() -> str | None:
     try:
         import rclpy  # noqa: F401
     except ImportError:
-        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make test-ros2` with the tarball)"
+        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make ros2` with the tarball, then `make test`)"
     if shutil.which("ros2") is None or os.environ.get("ROS_DISTRO") != "jazzy":
-        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make test-ros2` with the tarball)"
+        return "no ROS 2 Jazzy sourced (source its setup.bash, or `make ros2` with the tarball, then `make test`)"
     return None
 
 

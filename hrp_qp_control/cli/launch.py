@@ -15,36 +15,8 @@ import subprocess
 import sys
 import threading
 
-MODULES = {
-    "sim_bridge": "sim_bridge.bridge_node",
-    "controller": "hrp_qp_control.nodes.controller_node",
-    "task_manager": "hrp_qp_control.nodes.task_manager_node",
-}
-
-
-def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
-                  gain_set: str = "", extra: dict[str, list[str]] | None = None,
-                  python: str = sys.executable) -> dict[str, list[str]]:
-    """Command line of each node (name -> argv), as bringup.launch.py configures them.
-
-    `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
-    """
-    from ..resources import config_path
-
-    mode = "realtime" if realtime else "lockstep"
-    params = {
-        "sim_bridge": ["-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"],
-        "controller": ["-p", f"mode:={mode}", "-p", f"integral.mode:={integral_mode}"],
-        # an empty value is the params file's default; rcl refuses an empty `-p name:=`
-        "task_manager": [item for name, value in (("scenario", scenario), ("gain_set", gain_set)) if value
-                         for item in ("-p", f"{name}:={value}")],
-    }
-    files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
-    out = {}
-    for name, module in MODULES.items():
-        out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
-                     "-p", "use_sim_time:=true", *params[name], *(extra or {}).get(name, [])]
-    return out
+from ..ros.launch_support import node_commands
+from .robot_option import add_robot_argument
 
 
 def stop_with_parent() -> None:
@@ -67,6 +39,7 @@ def add_arguments(parser):
     parser.add_argument("--duration", type=float, default=0.0,
                         help="stop after this many simulated seconds (default: run until Ctrl-C)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    add_robot_argument(parser)
 
 
 def run(args) -> int:
@@ -81,7 +54,8 @@ def run(args) -> int:
     pumps = []
     try:
         extra = {"sim_bridge": ["-p", f"max_sim_time:={float(args.duration)}"]} if args.duration else None
-        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra).items():
+        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra,
+                                       robot=args.robot).items():
             # own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order
             proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                     start_new_session=True, preexec_fn=stop_with_parent)

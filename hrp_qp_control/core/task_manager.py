@@ -22,8 +22,8 @@ A lift still waiting after `release_timeout` is rejected.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -42,38 +42,11 @@ from .goals import (
     sole_vertex_offsets,
 )
 from .model import build_controller_model, joint_map
-from .reference import Constant, Sample
+from .reference import Constant, Reference, Sample
 from .robot import RobotDescription
 from .scenario import Scenario, ScenarioRun
+from .task_manager_params import TaskManagerParams
 from .trajectory import LSPB, PoseLSPB, through_waypoints
-
-
-@dataclass(frozen=True)
-class MotionLimits:
-    duration: float  # default duration of a move, s (stretched if the limits need longer)
-    vmax: float  # bound on the rate's norm (m/s, rad/s)
-    amax: float  # bound on the acceleration's norm (m/s^2, rad/s^2)
-
-
-def default_limits() -> dict[str, MotionLimits]:
-    return {
-        "com": MotionLimits(2.0, 0.2, 0.5),
-        "position": MotionLimits(2.0, 0.5, 1.0),
-        "orientation": MotionLimits(2.0, 1.0, 2.0),
-        "posture": MotionLimits(2.0, 1.0, 2.0),
-    }
-
-
-@dataclass
-class TaskManagerParams:
-    limits: dict[str, MotionLimits] = field(default_factory=default_limits)  # per task kind
-    com_margin: float = 0.02  # m, CoM distance inside the support polygon's edges
-    quaternion_tolerance: float = 1e-3  # | |q| - 1 | accepted (then normalised)
-    ground_height: float = 0.0  # m, world z of the floor
-    lift_threshold: float = 0.005  # m above the ground: a foot goal higher than this lifts the sole
-    touchdown_tolerance: float = 0.003  # m above the ground: the sole's lowest vertex has touched down
-    release_timeout: float = 10.0  # s a lift may wait for the CoM
-    release_delay: float = 0.2  # s from releasing a sole to starting its foot trajectory (controller's force ramp)
 
 
 @dataclass(frozen=True)
@@ -98,7 +71,7 @@ class TaskManagerStatus:
 
 @dataclass
 class _Queued:
-    goal: object
+    goal: Any  # a goal of core/goals.py
     data: dict
     on_reject: Callable[[str], None] | None
 
@@ -137,7 +110,7 @@ class TaskManager:
         self.pose_tasks = tuple(robot.frames)
         self.tasks = ("posture", "com", *self.pose_tasks)
         self.contacts = set(robot.soles)
-        self.references: dict[str, object] = {}
+        self.references: dict[str, Reference] = {}
         self.rejections = 0
         self.last_rejection: str | None = None
         self._on_reject = on_reject
@@ -146,7 +119,7 @@ class TaskManager:
         self._landing: dict[str, float] = {}  # foot task -> time its trajectory reaches the ground
         self._measured: Mapping[str, Sample] = {}
         self._support: tuple | None = None  # (vertices, {contacts: Support}) of the current measurement
-        self._scenario = None
+        self._scenario: ScenarioRun | None = None
         self.t = 0.0
 
     # ---- goals -------------------------------------------------------------------------------
@@ -176,8 +149,8 @@ class TaskManager:
         """
         if not isinstance(scenario, Scenario):
             scenario = Scenario.load(scenario, self.robot)
-        self._scenario = ScenarioRun(scenario, self.robot, gain_set)
-        return self._scenario
+        run = self._scenario = ScenarioRun(scenario, self.robot, gain_set)
+        return run
 
     @property
     def scenario(self):
@@ -268,6 +241,7 @@ class TaskManager:
             vertices = {}
             for sole, task in self.foot_of.items():
                 s = self._measured_value(task)
+                assert s.rot is not None  # a foot task's measurement is a pose
                 vertices[sole] = s.pos + self._offsets[sole] @ s.rot.T
             self._support = (vertices, {})
         vertices, by_contacts = self._support
@@ -353,7 +327,7 @@ class TaskManager:
 
     def _posture(self, d: dict):
         start = np.array(self._current("posture").pos, dtype=float)
-        rows = []
+        rows: list[np.ndarray] = []
         for row in d["positions"]:
             full = (rows[-1] if rows else start).copy()
             full[d["indices"]] = row
@@ -399,7 +373,7 @@ class TaskManager:
         else:
             self._start_foot(task, ref, lands)
 
-    def _foot_reference(self, q: _Queued, start: Sample, t0: float) -> tuple[object, bool]:
+    def _foot_reference(self, q: _Queued, start: Sample, t0: float) -> tuple[Reference, bool]:
         """The foot trajectory of a goal, and whether it ends on the ground."""
         d = q.data
         if isinstance(q.goal, PoseTrajectoryGoal):
@@ -431,6 +405,7 @@ class TaskManager:
                         )
                     continue
                 foot = self._measured_value(task)
+                ref: Reference
                 if pending.goal is None:
                     ref, lands = Constant(pos=foot.pos, rot=foot.rot), False
                 else:

@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import bisect
 import math
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
-from .reference import Sample
+from .reference import Reference, Sample
 
 _REL_TOL = 1e-9
 
@@ -93,8 +93,12 @@ class LSPBProfile:
             raise ValueError(
                 f"LSPB infeasible: moving {h:.4g} in {tf:.4g} s with {bounds} needs {more} {t_min:.4g} s"
             )
-        if tf <= t_min * (1 + _REL_TOL):
-            return cls.plan(h, None, vmax, amax)
+        if tf <= t_min * (1 + _REL_TOL) and math.isfinite(amax):
+            # Within rounding of the minimum: the time-optimal shape, but over exactly tf (the
+            # caller's segment must end where it asked; a replan at t_min ended up to 1e-9 of
+            # tf early and broke the next waypoint segment's continuity). Limits met to _REL_TOL.
+            v = vmax if math.isfinite(vmax) and h > vmax * vmax / amax else 2 * h / tf
+            return cls(h, tf, v, v * v / (v * tf - h))
         # Feasible cruise velocities: V in (h/tf, 2h/tf], V <= vmax, and a(V) = V^2/(V tf - h) <= amax,
         # a decreasing in V: the lowest V is the one that uses the full amax (Spong eq. for given a).
         v_hi = min(vmax, 2 * h / tf)
@@ -248,7 +252,7 @@ def check_waypoint_times(times) -> np.ndarray:
 
 
 def through_waypoints(
-    segment: Callable[[object, object, float, float], object], start, times, targets, t0: float = 0.0
+    segment: Callable[[Any, Any, float, float], Reference], start, times, targets, t0: float = 0.0
 ) -> Piecewise:
     """Chain `segment(a, b, duration, t_start)` from `start` through `targets[i]` reached at t0 + times[i]."""
     ts = check_waypoint_times(times)
