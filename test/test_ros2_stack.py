@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from hrp_qp_control.cli.launch import stop_with_parent
-from hrp_qp_control.ros.launch_support import child_env, node_commands, wait_for
 from hrp_qp_control.ros import dds_messages
+from hrp_qp_control.ros.launch_support import child_env, node_commands, wait_for
 
 from launch_fixtures import Bringup
 
@@ -36,8 +36,7 @@ def _jazzy_missing() -> str | None:
     return None
 
 
-pytestmark = [pytest.mark.integration,
-              pytest.mark.skipif(_jazzy_missing() is not None, reason=str(_jazzy_missing()))]
+pytestmark = [pytest.mark.integration, pytest.mark.skipif(_jazzy_missing() is not None, reason=str(_jazzy_missing()))]
 
 
 def ros2(env, *args, timeout=60.0) -> subprocess.CompletedProcess:
@@ -63,8 +62,9 @@ def stop_ros2_daemons():
 
 
 def start(argv, env, **kw) -> subprocess.Popen:
-    return subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            preexec_fn=stop_with_parent, **kw)
+    return subprocess.Popen(
+        argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, preexec_fn=stop_with_parent, **kw
+    )
 
 
 def node_list(env) -> set[str]:
@@ -76,8 +76,9 @@ def first_line_with(argv, env, text, timeout=60.0) -> str:
     """Run a never-ending command (`ros2 topic hz`) until a line with `text`; that line."""
     proc = start(argv, env)
     try:
-        return wait_for(lambda: next((l for l in iter(proc.stdout.readline, "") if text in l), "EOF"), timeout,
-                        what=text)
+        return wait_for(
+            lambda: next((l for l in iter(proc.stdout.readline, "") if text in l), "EOF"), timeout, what=text
+        )
     finally:
         proc.kill()
         proc.wait()
@@ -98,22 +99,40 @@ def test_type_hashes_match_the_installed_jazzy():
     compared = {}
     for name in dds_messages.message_names():
         pkg, _, msg = name.split("/")
-        found = next((p / "share" / pkg / "msg" / f"{msg}.json" for p in prefixes
-                      if (p / "share" / pkg / "msg" / f"{msg}.json").exists()), None)
+        found = next(
+            (
+                p / "share" / pkg / "msg" / f"{msg}.json"
+                for p in prefixes
+                if (p / "share" / pkg / "msg" / f"{msg}.json").exists()
+            ),
+            None,
+        )
         if found is not None:
             hashes = json.loads(found.read_text())["type_hashes"]
             compared[name] = next(h["hash_string"] for h in hashes if h["type_name"] == name)
     assert len(compared) > 100
-    for char_type in ("rmw_dds_common/msg/Gid", "rmw_dds_common/msg/ParticipantEntitiesInfo",
-                      "rmw_dds_common/msg/NodeEntitiesInfo", "std_msgs/msg/Char", "service_msgs/msg/ServiceEventInfo"):
+    for char_type in (
+        "rmw_dds_common/msg/Gid",
+        "rmw_dds_common/msg/ParticipantEntitiesInfo",
+        "rmw_dds_common/msg/NodeEntitiesInfo",
+        "std_msgs/msg/Char",
+        "service_msgs/msg/ServiceEventInfo",
+    ):
         assert char_type in compared
     wrong = {n: (dds_messages.type_hash(n), h) for n, h in compared.items() if dds_messages.type_hash(n) != h}
     assert not wrong
 
 
-@pytest.mark.parametrize("backend, discovery_range, ros_first", [
-    ("dds", "LOCALHOST", False), ("dds", "LOCALHOST", True), ("dds", "SUBNET", False), ("dds", "SUBNET", True),
-    ("rclpy", "LOCALHOST", False)])
+@pytest.mark.parametrize(
+    "backend, discovery_range, ros_first",
+    [
+        ("dds", "LOCALHOST", False),
+        ("dds", "LOCALHOST", True),
+        ("dds", "SUBNET", False),
+        ("dds", "SUBNET", True),
+        ("rclpy", "LOCALHOST", False),
+    ],
+)
 def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, ros_first):
     """Same domain and range, nothing else configured on the ROS side, whichever starts first."""
     env = ros_env(discovery_range)
@@ -130,8 +149,17 @@ def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, r
             odom = ros2(env, "topic", "echo", "--once", "/floating_base/odom", "nav_msgs/msg/Odometry")
             assert "child_frame_id: base_link" in odom.stdout, odom.stdout + odom.stderr
             assert "average rate:" in first_line_with(["ros2", "topic", "hz", "/clock"], env, "average rate:")
-            goal = ros2(env, "topic", "pub", "--once", "-w", "1", "/task_manager/scenario", "std_msgs/msg/String",
-                        "{data: no_such_scenario}")
+            goal = ros2(
+                env,
+                "topic",
+                "pub",
+                "--once",
+                "-w",
+                "1",
+                "/task_manager/scenario",
+                "std_msgs/msg/String",
+                "{data: no_such_scenario}",
+            )
             assert goal.returncode == 0, goal.stdout + goal.stderr
     finally:
         if echo is not None and echo.poll() is None:
@@ -165,8 +193,10 @@ def test_hrpqp_launch_stops_cleanly_on_sigterm(backend):
 
 def test_ros2_param_serves_the_rclpy_controller():
     env = ros_env(HRP_ROS_BACKEND="rclpy")
-    ctl = start([sys.executable, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args",
-                 "-p", "integral.mode:=decoupled"], env)
+    ctl = start(
+        [sys.executable, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args", "-p", "integral.mode:=decoupled"],
+        env,
+    )
     try:
         wait_for(lambda: "/controller" in node_list(env), 60.0, what="/controller")
         assert "integral.mode" in ros2(env, "param", "list", "/controller", "--no-daemon").stdout.split()
@@ -186,8 +216,10 @@ def test_mixed_graph_stands(sim_backend, mode):
     """The simulator on one backend, the controller and the task manager on the other."""
     other = {"dds": "rclpy", "rclpy": "dds"}[sim_backend]
     cmds = node_commands(realtime=mode == "realtime")
-    cmds = {name: ["env", f"HRP_ROS_BACKEND={sim_backend if name == 'sim_bridge' else other}", *argv]
-            for name, argv in cmds.items()}
+    cmds = {
+        name: ["env", f"HRP_ROS_BACKEND={sim_backend if name == 'sim_bridge' else other}", *argv]
+        for name, argv in cmds.items()
+    }
     b = Bringup(cmds).start()
     try:
         b.wait_sim_time(1.5, 120.0)
@@ -211,9 +243,22 @@ def colcon_ws(tmp_path_factory):
         if (REPO / rel).is_file():
             (ws / "src/hrp_qp_control" / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(REPO / rel, ws / "src/hrp_qp_control" / rel)
-    built = subprocess.run([sys.executable, "-m", "colcon", "build", "--packages-select", "hrp_qp_control",
-                            "--event-handlers", "console_direct-"], cwd=ws, capture_output=True, text=True,
-                           timeout=300)
+    built = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "colcon",
+            "build",
+            "--packages-select",
+            "hrp_qp_control",
+            "--event-handlers",
+            "console_direct-",
+        ],
+        cwd=ws,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert built.returncode == 0, built.stdout[-2000:] + built.stderr[-2000:]
     return ws
 
@@ -224,8 +269,13 @@ def in_ws(ws, command: str) -> list[str]:
 
 def test_ros2_run_and_ros2_launch_from_the_workspace(colcon_ws):
     env = ros_env()
-    helped = subprocess.run(in_ws(colcon_ws, "ros2 run hrp_qp_control controller --help"), env=env,
-                            capture_output=True, text=True, timeout=120)
+    helped = subprocess.run(
+        in_ws(colcon_ws, "ros2 run hrp_qp_control controller --help"),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert helped.returncode == 0 and "integral.mode" in helped.stdout, helped.stderr[-2000:]
     # Ctrl-C in the terminal of `ros2 launch`: SIGINT to the process group, each node gets it twice
     launch = start(in_ws(colcon_ws, "ros2 launch hrp_qp_control bringup.launch.py"), env, start_new_session=True)
