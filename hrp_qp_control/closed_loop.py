@@ -15,6 +15,7 @@ import numpy as np
 
 from .core.controller import WholeBodyController
 from .core.state import RobotState
+from .core.velocity import velocity_source
 
 
 @dataclass
@@ -54,8 +55,13 @@ class TickLog:
 
 
 class ClosedLoop:
-    def __init__(self, sim, controller: WholeBodyController):
+    """`velocity`: the controller's alpha, the simulator's `measured` one or `finite_difference`
+    of the measured configuration (core/velocity.py)."""
+
+    def __init__(self, sim, controller: WholeBodyController, velocity: str = "measured"):
         self.sim, self.ctrl = sim, controller
+        self.velocity_name = velocity
+        self.velocity = velocity_source(velocity, controller.dyn.model)
         ratio = controller.period / sim.physics_dt
         self.steps_per_tick = int(round(ratio))
         if self.steps_per_tick < 1 or abs(ratio - self.steps_per_tick) > 1e-9:
@@ -63,23 +69,27 @@ class ClosedLoop:
         self.log: TickLog | None = None
         self.tick = 0
         self._t0 = 0.0
+        self._started = False
 
     def robot_state(self) -> RobotState:
         s = self.sim.state()
         st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=self.tick)
         st.extras["sole_wrenches"] = s.sole_wrenches
-        return st
+        return self.velocity(st)
 
     def start(self) -> None:
-        """Controller holds the simulator's current state (call after any simulator reset)."""
+        """Controller holds the simulator's current state (call after any simulator reset). `run`
+        calls it if nothing did: references set between `start` and `run` are kept."""
+        self._started = True
         self.tick = 0
+        self.velocity = velocity_source(self.velocity_name, self.ctrl.dyn.model)
         state = self.robot_state()
         self._t0 = state.t  # controller time counts from here, across successive runs
         self.ctrl.reset(state)
 
     def run(self, duration: float, hook=None, progress=None, stop_on_fall: bool = True) -> dict:
         ctrl, sim = self.ctrl, self.sim
-        if self.tick == 0:
+        if not self._started:
             self.start()
         ticks = int(round(duration / ctrl.period))
         soles, tasks = tuple(ctrl.soles), tuple(ctrl.tasks)
@@ -129,7 +139,9 @@ class ClosedLoop:
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
         return {
             "fell": bool(fell),
-            "completed": bool(log.n == ticks and not fell),
+            # a run whose every QP failed held safe commands only: never a completed run
+            "completed": bool(log.n == ticks and not fell and not (log.n and not log.ok.any())),
+            "every_qp_failed": bool(log.n and not log.ok.any()),
             "duration_s": float(log.n * ctrl.period),
             "ticks": int(log.n),
             "mode": ctrl.mode,
@@ -144,4 +156,5 @@ class ClosedLoop:
             "com_final": log.com[-1].tolist() if log.n else None,
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),
+            "qp_status_last": ctrl.qp.status,
         }

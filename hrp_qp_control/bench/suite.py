@@ -25,10 +25,13 @@ import numpy as np
 from ..core.constraints import CONTACT_MODELS
 from ..core.controller import STEP_PHASES
 from ..core.integral import MODES
-from ..resources import model_path
+from ..core.robot import ConfigError
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
+from .goal_flood import goal_flood
 from .ours import Bench, BenchSetup
+from ..report.runs import robot_identity
+from .peer_robot import write_peer_robot_spec
 from .peers.runner import PEERS, PeerSeries
 from .worst_tick import measure_worst_tick
 
@@ -45,7 +48,9 @@ class BenchSettings:
     closed_loop_s: float | None = None  # simulated seconds of lifting_feet (None: the whole scenario)
     nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes
     roundtrip_samples: int = 2000
+    flood_goals: int = 10_000  # CoM goals of the goal flood (realtime, over DDS)
     repo_root: str = "."
+    robot: str | None = None  # a packaged robot or a robot file; None: controller.yaml's
 
 
 def _stats(per_repeat_s: list[np.ndarray]) -> dict:
@@ -71,12 +76,12 @@ def _mode_stats(runs: list[dict]) -> dict:
     return out
 
 
-def _setup(model: str) -> BenchSetup:
-    return BenchSetup(contact_model=model)
+def _setup(model: str, settings: BenchSettings) -> BenchSetup:
+    return BenchSetup(robot=settings.robot, contact_model=model)
 
 
 def measure_mode(mode: str, settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
-    bench = Bench(mode, _setup(model))
+    bench = Bench(mode, _setup(model, settings))
     return _mode_stats([bench.run(settings.steps) for _ in range(settings.repeats)])
 
 
@@ -90,8 +95,15 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
     """({contact model: headline mode's figures}, peers' results, paired ratios): for each repeat,
     ours with each contact model, then every peer, one after another on the same core, so that
     each repeat's ours/peer ratio sees one machine speed."""
-    benches = {model: Bench(HEADLINE_MODE, _setup(model)) for model in CONTACT_MODELS}
-    series = PeerSeries(settings.repo_root, model_path(), settings.steps) if settings.peers else None
+    benches = {model: Bench(HEADLINE_MODE, _setup(model, settings)) for model in CONTACT_MODELS}
+    desc = benches[HEADLINE_MODEL].desc
+    series, refused = None, None
+    if settings.peers:
+        try:  # the peers run on the same robot: its model, joint order, frames and soles
+            series = PeerSeries(settings.repo_root, desc.model_path, settings.steps,
+                                robot_spec=write_peer_robot_spec(desc))
+        except ConfigError as e:
+            refused = str(e)
     runs, peer_us = {model: [] for model in CONTACT_MODELS}, {name: [] for name in PEERS}
     for r in range(settings.repeats):
         progress(f"ours, {HEADLINE_MODE} mode, contact models {', '.join(CONTACT_MODELS)}"
@@ -103,7 +115,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
                 peer_us[name].append(report["median_us"])
     if series is None:
         peers = {name: None for name in PEERS}
-        peers["reasons"] = {name: "not run (no --peers)" for name in PEERS}
+        peers["reasons"] = {name: refused or "not run (no --peers)" for name in PEERS}
     else:
         peers = series.results()
     paired = {}
@@ -117,7 +129,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
 
 def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
     """Both floors at the states and QPs of the headline mode's run (untimed controller)."""
-    bench = Bench(HEADLINE_MODE, _setup(model))
+    bench = Bench(HEADLINE_MODE, _setup(model, settings))
     pin_runs, qp_runs, total_runs, unsolved = [], [], [], 0
     for _ in range(settings.repeats):
         probe = FloorProbe(bench.ctrl, settings.steps)
@@ -177,12 +189,14 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
     progress(f"worst tick: pathological episodes ({HEADLINE_MODE}, each contact model)")
     worst = {model: measure_worst_tick(HEADLINE_MODE, model, settings.steps) for model in CONTACT_MODELS}
     progress("in-process closed loop (lifting_feet)")
-    inprocess = inprocess_rtf(settings.closed_loop_s)
+    inprocess = inprocess_rtf(settings.closed_loop_s, robot=settings.robot)
     with _affinity(all_cores):
         progress(f"the three nodes over DDS (lifting_feet, {settings.nodes_s:g} s simulated, lockstep)")
-        nodes = nodes_lockstep(settings.nodes_s)
+        nodes = nodes_lockstep(settings.nodes_s, robot=settings.robot)
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
+        progress(f"goal flood ({settings.flood_goals} CoM goals, realtime)")
+        flood = goal_flood(settings.flood_goals)
 
     per_model = {model: dict(by_model[model], mode=HEADLINE_MODE, contact_model=model,
                              qp_size=floors[model]["qp_size"]) for model in CONTACT_MODELS}
@@ -226,8 +240,10 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
             "inprocess": inprocess,
             "nodes": nodes,
             "middleware_roundtrip": roundtrip,
+            "goal_flood": flood,
         },
         "settings": {"steps": settings.steps, "repeats": settings.repeats},
+        "robot": robot_identity(settings.robot),
     }
 
 
@@ -304,6 +320,9 @@ def format_table(r: dict) -> str:
     widths = [max(len(str(row_[i])) for row_ in rows) for i in range(5)]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row_, widths)).rstrip() for row_ in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    robot = r.get("robot")
+    if robot:
+        lines.insert(0, f"robot {robot['name']} ({robot['joints']} joints, {robot['mass_kg']:g} kg, {robot['file']})")
     lines.append("")
     for key, label in (("ratios", "ratios (wall medians)"), ("ratios_cpu", "ratios (cpu medians)")):
         lines.append(f"{label}: " + ", ".join(f"{k} {_fmt(v) if v is None else f'{v:.2f}'}" for k, v in r[key].items()))
@@ -330,4 +349,12 @@ def format_table(r: dict) -> str:
     rt = cl["middleware_roundtrip"]
     lines.append(f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
                  f"[{rt['source']}, {rt['backend']}]")
+    fl = cl["goal_flood"]
+    if fl["goals_per_s"] is None:
+        lines.append(f"goal flood: not measured ({fl['reason']})")
+    else:
+        lines.append(f"goal flood (realtime, {fl['goals']} CoM goals, none lost): {fl['goals_per_s']:.0f} goals/s; "
+                     f"200 Hz loop skipped {fl['during']['skipped_ticks']} ticks, max cycle "
+                     f"{fl['during']['max_cycle_ms']:.2f} ms (before: {fl['before']['skipped_ticks']}, "
+                     f"{fl['before']['max_cycle_ms']:.2f} ms)")
     return "\n".join(lines)

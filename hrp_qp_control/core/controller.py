@@ -21,6 +21,7 @@ QP is failing.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from .integral import IntegralTerm
 from .model import joint_map
 from .qp import DenseQP
 from .reference import Sample
-from .robot import ConfigError, RobotDescription
+from .robot import FRAME_ROLES, ConfigError, RobotDescription
 from .state import RobotState
 from .tasks import FRAME_TASK_TYPES, PostureTask, PositionTask, Task, TaskRows
 
@@ -79,7 +80,8 @@ class Command:
 
 class WholeBodyController:
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
-        cfg = config if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
+        # Its own copy: setters (gains, weights) must not reach the caller's config or other controllers.
+        cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
         self.desc, self.config = desc, cfg
         self.period = cfg.period
         model = model if model is not None else pin.buildModelFromMJCF(str(desc.model_path))
@@ -120,7 +122,11 @@ class WholeBodyController:
         # Tasks.
         self.tasks: dict[str, Task] = {}
         self._sole_task: dict[str, Task] = {}
+        self.skipped_tasks: dict[str, str] = {}  # task -> why: its frame is a role this robot does not map
         for name, tc in cfg.tasks.items():
+            if tc.frame in FRAME_ROLES and tc.frame not in desc.frames:
+                self.skipped_tasks[name] = f"robot {desc.name} maps no '{tc.frame}' frame"
+                continue
             self.tasks[name] = self._make_task(tc, jm)
             if tc.sole:
                 if tc.sole not in self.soles:

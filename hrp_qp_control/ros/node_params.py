@@ -11,10 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import yaml
-
+from ..core.errors import load_yaml
 from ..resources import config_path
-from .arguments import flatten, parameter_overrides, parse_ros_args, split_ros_args
+from .arguments import check_override, flatten, parameter_overrides, parse_ros_args, split_ros_args
 
 
 @dataclass(frozen=True)
@@ -25,8 +24,7 @@ class NodeParam:
 
 def packaged_defaults(file_name: str, section: str) -> dict:
     """Flat dotted defaults of `section: ros__parameters:` in the packaged params file."""
-    with open(config_path(file_name)) as f:
-        raw = yaml.safe_load(f) or {}
+    raw = load_yaml(config_path(file_name), "params file")
     return flatten((raw.get(section) or {}).get("ros__parameters") or {})
 
 
@@ -41,6 +39,8 @@ def declare_all(node, argv: list[str], file_defaults: dict, node_params: dict[st
     values = {}
     for name in list(names) + [k for k in extra if k not in names and k != "use_sim_time"]:
         default = names.get(name, extra.get(name))
+        if name in extra:
+            check_override(name, default, extra[name])  # before rclpy's own exception, the same line on both
         values[name] = node.get_parameter(name).value if node.has_parameter(name) else \
             node.declare_parameter(name, default).value
     return values
@@ -50,7 +50,9 @@ def wants_help(argv: list[str]) -> bool:
     return any(a in ("-h", "--help") for a in split_ros_args(argv)[1][1:])
 
 
-def help_text(exe: str, summary: str, file_name: str, section: str, node_params: dict[str, NodeParam]) -> str:
+def help_text(exe: str, summary: str, file_name: str, section: str, node_params: dict[str, NodeParam],
+              descriptions: dict[str, str] | None = None) -> str:
+    """`descriptions`: dotted name -> one line, for the params file's parameters that have one."""
     lines = [f"usage: {exe} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NS] ...]",
              "", summary, "", "node parameters:"]
     width = max([len(k) for k in node_params] + [12])
@@ -59,5 +61,6 @@ def help_text(exe: str, summary: str, file_name: str, section: str, node_params:
     lines.append(f"  {'use_sim_time':<{width}}  follow /clock (default False)")
     lines += ["", f"parameters of config/{file_name} ({section}: ros__parameters), dotted names:"]
     for name, value in packaged_defaults(file_name, section).items():
-        lines.append(f"  {name:<{width}}  default {value!r}")
+        text = (descriptions or {}).get(name)
+        lines.append(f"  {name:<{width}}  " + (f"{text} (default {value!r})" if text else f"default {value!r}"))
     return "\n".join(lines)

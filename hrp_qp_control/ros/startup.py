@@ -9,6 +9,7 @@ from typing import Callable
 
 import yaml
 
+from .arguments import RuleError, check_rules
 from .node_params import NodeParam, declare_all, help_text, packaged_defaults, wants_help
 
 
@@ -28,7 +29,7 @@ def create_node(ros, name: str):
 
 def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
              node_params: dict[str, NodeParam], build: Callable, run: Callable,
-             argv: list[str] | None = None) -> int:
+             argv: list[str] | None = None, descriptions: dict[str, str] | None = None) -> int:
     """A node executable's whole life; its exit code.
 
     `--help` prints `summary`, the module `doc` after its first paragraph and every parameter,
@@ -39,14 +40,20 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
     """
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
-        print(help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params))
+        print(help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params,
+                        descriptions))
         return 0
     from hrp_qp_control import ros
     from hrp_qp_control.core.robot import ConfigError
 
     try:
+        check_rules(argv)  # the same line on both backends (rcl would add its own ERROR line first)
+    except RuleError as e:
+        fatal(name, str(e))
+        return 2
+    try:
         ros.init(argv)  # the first use of the ROS layer: where the backend is loaded
-    except ros.BackendError as e:
+    except (ros.BackendError, ValueError) as e:  # ValueError: a --ros-args item the backend refuses
         fatal(name, str(e))
         return 2
     try:
@@ -56,10 +63,10 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
         try:
             values = declare_all(node, argv, packaged_defaults(params_file, section), node_params)
             obj = build(ros, node, values)
-        except (ConfigError, ValueError, TypeError) as e:
+        except (ConfigError, ValueError, TypeError, *ros.CONFIG_ERRORS) as e:
             node.get_logger().fatal(f"configuration: {e}")
             return 2
-        run(ros, node, obj)
+        code = run(ros, node, obj)  # None: a normal stop; a node may end with 2 (a fatal mismatch)
     finally:
         ros.shutdown()
-    return 0
+    return int(code or 0)
