@@ -2,8 +2,6 @@
 from vertex forces (inside) and the faces' limits (tight), and in closed loop the QP's sole
 wrenches within the cone while the tasks ask for more, and a release ramp to a zero wrench."""
 
-import copy
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -29,8 +27,7 @@ def vertex_wrench(forces):
 
 
 @settings(max_examples=200, deadline=None)
-@given(fz=st.lists(st.floats(0, 1e3), min_size=4, max_size=4),
-       t=st.lists(st.floats(-1, 1), min_size=8, max_size=8))
+@given(fz=st.lists(st.floats(0, 1e3), min_size=4, max_size=4), t=st.lists(st.floats(-1, 1), min_size=8, max_size=8))
 def test_any_vertex_forces_in_the_friction_pyramid_give_a_wrench_in_the_cone(fz, t):
     m = MU / np.sqrt(2.0)
     fz = np.array(fz)
@@ -59,9 +56,19 @@ def test_the_cone_is_tight_where_the_vertex_forces_end():
                 w[2], w[k] = fz, sign * scale * limit
                 assert ((C @ about_origin(w)).max() <= 0) == admitted, (k, sign, scale)
     # the yaw torque at a vertex-force extreme: all tangential forces around the centre
-    m_forces = [np.array([-np.sign(v[1] - 0.5 * (VERTICES[:, 1].min() + VERTICES[:, 1].max())),
-                          np.sign(v[0] - 0.5 * (VERTICES[:, 0].min() + VERTICES[:, 0].max())), 0.0]) * m * 25.0
-                + np.array([0, 0, 25.0]) for v in VERTICES]
+    m_forces = [
+        np.array(
+            [
+                -np.sign(v[1] - 0.5 * (VERTICES[:, 1].min() + VERTICES[:, 1].max())),
+                np.sign(v[0] - 0.5 * (VERTICES[:, 0].min() + VERTICES[:, 0].max())),
+                0.0,
+            ]
+        )
+        * m
+        * 25.0
+        + np.array([0, 0, 25.0])
+        for v in VERTICES
+    ]
     w = vertex_wrench(np.array(m_forces))
     assert (C @ w).max() == pytest.approx(0.0, abs=1e-9)
 
@@ -146,6 +153,6 @@ def test_released_sole_wrench_ramps_to_zero(desc):
     ramp = int(round(cfg.contacts.release_duration / cfg.period))
     f_start = w[k0 - 1, 2]
     assert f_start > 20.0
-    assert np.all(-np.diff(w[k0 - 1:k0 + ramp + 1, 2]) <= 1.5 * f_start / ramp)  # a ramp, no jump
-    assert np.all(w[k0 + ramp:] == 0.0)  # the whole wrench, yaw torque included
+    assert np.all(-np.diff(w[k0 - 1 : k0 + ramp + 1, 2]) <= 1.5 * f_start / ramp)  # a ramp, no jump
+    assert np.all(w[k0 + ramp :] == 0.0)  # the whole wrench, yaw torque included
     assert not sim.fallen()

@@ -61,11 +61,17 @@ def measure_worst_tick(mode: str, contact_model: str, steps: int) -> dict:
 
         run = bench.run(steps, on_tick=on_tick)
         step_us = run["step_s"] * 1e6
-        out[name] = {"max_us": float(step_us.max()), "p99_us": float(np.percentile(step_us, 99)),
-                     "cpu_max_us": float(run["cpu_s"].max()) * 1e6,  # preemption by other processes left out
-                     "episode_max_us": float(step_us[episode.start:episode.start + EPISODE_TICKS].max(initial=0.0)),
-                     "qp_failures": run["qp_failures"], "fell": run["fell"], "steps": run["steps"],
-                     "max_qp_iterations": max(iters), "max_qp_outer_iterations": max(outer)}
+        out[name] = {
+            "max_us": float(step_us.max()),
+            "p99_us": float(np.percentile(step_us, 99)),
+            "cpu_max_us": float(run["cpu_s"].max()) * 1e6,  # preemption by other processes left out
+            "episode_max_us": float(step_us[episode.start : episode.start + EPISODE_TICKS].max(initial=0.0)),
+            "qp_failures": run["qp_failures"],
+            "fell": run["fell"],
+            "steps": run["steps"],
+            "max_qp_iterations": max(iters),
+            "max_qp_outer_iterations": max(outer),
+        }
     out["max_tick_us"] = max(e["max_us"] for e in out.values())
     out["cpu_max_tick_us"] = max(e["cpu_max_us"] for e in out.values() if isinstance(e, dict))
     out["contact_model"] = contact_model
