@@ -135,12 +135,15 @@ def test_ours_and_the_peers_are_interleaved_and_their_ratios_paired_by_repeat(tm
     _counting_peer(tmp_path, "tsid", log)  # placo has no venv here
     monkeypatch.setattr(suite, "Bench", lambda mode, setup: _FakeBench(log))
     settings = suite.BenchSettings(steps=5, repeats=3, peers=True, repo_root=str(tmp_path))
-    ours, peers, paired = suite.measure_headline_and_peers(settings, progress=lambda msg: None)
-    assert log.read_text().split() == ["ours", "tsid"] * 3
-    assert ours["median_us"] == pytest.approx(2000.0) and peers["tsid"]["median_us"] == 200.0
-    assert paired["ours_over_tsid"]["per_repeat"] == pytest.approx([10.0, 10.0, 10.0])  # 1000/100, 2000/200, ...
-    assert paired["ours_over_tsid"]["median"] == pytest.approx(10.0)
-    assert paired["ours_over_placo"] is None and "make bench-peers" in peers["reasons"]["placo"]
+    by_model, peers, paired = suite.measure_headline_and_peers(settings, progress=lambda msg: None)
+    assert log.read_text().split() == ["ours", "ours", "tsid"] * 3  # both contact models, then the peer
+    assert set(by_model) == {"pyramid", "wrench"}
+    assert by_model["wrench"]["median_us"] == pytest.approx(2000.0) and peers["tsid"]["median_us"] == 200.0
+    for tag in ("ours", "ours_pyramid"):
+        assert paired[f"{tag}_over_tsid"]["per_repeat"] == pytest.approx([10.0, 10.0, 10.0])  # 1000/100, 2000/200, ...
+        assert paired[f"{tag}_over_tsid"]["median"] == pytest.approx(10.0)
+        assert paired[f"{tag}_over_placo"] is None
+    assert "make bench-peers" in peers["reasons"]["placo"]
 
 
 def test_a_failing_peer_gives_none_with_its_error(tmp_path):
