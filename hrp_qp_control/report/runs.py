@@ -72,12 +72,13 @@ class RunSpec:
         return "_".join(parts)
 
 
-def paper_runs(quick: bool = False, duration: float | None = None, robot: str | None = None) -> list[RunSpec]:
+def paper_runs(quick: bool = False, duration: float | None = None, robot: str | None = None,
+               setup: str = "current") -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration, robot=robot) for g in GAIN_SETS
+    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration, robot=robot, setup=setup) for g in GAIN_SETS
                                for m in MODES]
-    return bowing + [RunSpec("lifting_feet", m, duration=duration, robot=robot) for m in MODES]
+    return bowing + [RunSpec("lifting_feet", m, duration=duration, robot=robot, setup=setup) for m in MODES]
 
 
 @dataclass
@@ -211,6 +212,7 @@ def _trace(loop, recorder, desc) -> dict:
 
     out = {
         "t": log.t.copy(),
+        "q": log.q.copy(),  # the true configurations, for the renders of Figs. 4-5
         "chest_pitch_desired_deg": pitch(recorder.desired_rot("chest")),
         "chest_pitch_deg": pitch(actual["chest"][1]),
         "com_desired": recorder.desired_pos("com"),
