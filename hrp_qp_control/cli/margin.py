@@ -20,7 +20,6 @@ LAMBDAS = (10.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 200.0, 300.0, 400.0)
 
 
 def add_arguments(parser):
-    from .robot_option import add_robot_argument
     from .sweep import CONNECT_TIMEOUT
 
     setups = "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values())
