@@ -28,9 +28,9 @@ from ..core.integral import MODES
 from ..core.robot import ConfigError
 from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
 from .floors import FloorProbe
+from ..report.runs import robot_identity
 from .goal_flood import goal_flood
 from .ours import Bench, BenchSetup
-from ..report.runs import robot_identity
 from .peer_robot import write_peer_robot_spec
 from .peers.runner import PEERS, PeerSeries
 from .worst_tick import measure_worst_tick

@@ -13,13 +13,13 @@ import sys
 from pathlib import Path
 
 from ..setups import SETUPS
+from .robot_option import add_robot_argument
 
 MODES = ("decoupled", "passivity")
 LAMBDAS = (10.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 200.0, 300.0, 400.0)
 
 
 def add_arguments(parser):
-    from .robot_option import add_robot_argument
     from .sweep import CONNECT_TIMEOUT
 
     setups = "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values())

@@ -128,7 +128,7 @@ def flatten(values: dict, prefix: str = "") -> dict:
 
 
 def _error(message: str) -> Exception:
-    from .robot import ConfigError  # here: robot.py loads MuJoCo, a node's --help needs none
+    from .errors import ConfigError  # light: a node's --help loads no MuJoCo
 
     return ConfigError(message)
 

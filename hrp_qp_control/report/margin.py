@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runs import SWEEP_KEYS, SWEEP_SCENARIO, RunSpec, sweep_outcome
+from .runs import SWEEP_KEYS, SWEEP_SCENARIO, RunSpec, robot_identity, sweep_outcome
 
 COMPARISON_KEYS = ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m")
 MARGIN_KEYS = (*SWEEP_KEYS, *COMPARISON_KEYS, "normal_force_gap_mean_N", "windup_ticks")
@@ -67,7 +67,7 @@ def margin_result(specs, outcomes) -> dict:
         "torque_scale": specs[0].torque_scale,
         "mass_error": specs[0].mass_error,
         "duration": specs[0].duration,
-        "robot": specs[0].robot,
+        "robot": robot_identity(specs[0].robot),
     }
     return _assemble(
         list(dict.fromkeys(s.setup for s in specs)),
