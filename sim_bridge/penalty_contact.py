@@ -25,6 +25,14 @@ import numpy as np
 from hrp_qp_control.core.robot import ConfigError, RobotDescription
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (n, 3) arrays: np.cross's axis handling costs more than the product at
+    n = 8, and this runs at every physics step."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+
 class PenaltyContact:
     def __init__(self, m: mujoco.MjModel, desc: RobotDescription, params, sole_geoms: dict[str, int]):
         self.p = params
@@ -76,7 +84,7 @@ class PenaltyContact:
         p = self.p
         pos = d.site_xpos[self.sites]
         cvel = d.cvel[self.bodies]  # [omega, v] of each body at its tree's subtree centre of mass
-        vel = cvel[:, 3:] + np.cross(cvel[:, :3], pos - d.subtree_com[self.roots])
+        vel = cvel[:, 3:] + _cross(cvel[:, :3], pos - d.subtree_com[self.roots])
         depth = self.floor_z - pos[:, 2]
         fn = np.where(depth > 0.0, p.stiffness * depth - p.damping * vel[:, 2], 0.0)
         np.maximum(fn, 0.0, out=fn)  # a penalty contact pushes, never pulls
@@ -87,7 +95,7 @@ class PenaltyContact:
         self.force[:, :2] = -scale[:, None] * slip_v
         self.force[:, 2] = fn
         self.depth = depth
-        torque = np.cross(pos - d.xipos[self.bodies], self.force)
+        torque = _cross(pos - d.xipos[self.bodies], self.force)
         d.xfrc_applied[self.bodies] = 0.0
         np.add.at(d.xfrc_applied, self.bodies, np.hstack([self.force, torque]))
 
