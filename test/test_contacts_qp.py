@@ -128,11 +128,6 @@ def test_first_tick_failure_falls_back_to_gravity_torques(tmp_path):
     assert np.abs(g).max() > 1.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the pyramid model's release ramp bounds each coefficient by the largest one at release; with the CoM "
-    "over the other sole (which this test set all along, but ClosedLoop.run's second reset dropped "
-    "the reference until the fix) the left sole's 305 N hold until the last 7 of 40 ramp ticks, then "
-    "fall by up to 71 N per tick (the test allows 11)"))
 def test_released_sole_force_ramps_to_zero(desc, config):
     cfg = copy.deepcopy(config)
     sim, ctrl, loop = standing(desc, cfg)

@@ -9,7 +9,8 @@ sign used here (as in mc_rtc's Tasks TorqueFbTermMotionConstr), pinned by test_i
 When the QP is not made aware of the integral term (the decoupled baseline), L s is left out.
 
 Contact models (`contacts.model`), the columns rho of x for one sole and D's block J^T G:
-  pyramid  the paper's: 4 generators at each sole vertex, rho >= 0 (16 per rectangular sole)
+  pyramid  the paper's: 4 generators at each sole vertex, rho >= 0 (16 per rectangular sole), and
+           one row bounding the sole's normal force (the sum of the generators' normal parts)
   wrench   one 6D wrench [f; tau] per sole, sole frame, about its centre (G = I, as TSID's Contact6d
            or PlaCo's planar contact): fz >= 0 and the 16 rows of the rectangle's contact wrench
            cone (friction, centre of pressure, yaw torque; `wrench_inequalities`).
@@ -85,21 +86,24 @@ class ContactSurface:
         self.frame_id = frame_id
         self.model = model
         self.vertices = np.asarray(vertices, dtype=float)  # in the sole frame
-        # G_local: rho -> sole wrench; inequalities: rows C with C rho <= 0 (beside rho's bounds)
+        # G_local: rho -> sole wrench; inequalities: rows C with C rho <= inequality_upper (beside
+        # rho's bounds). The pyramid's one row is its normal force fz = G_local[FZ] rho, bounded by
+        # fz_max: always there (inactive at +inf) so that the QP keeps its shape when a sole releases.
         if model == "pyramid":
             self.G_local = pyramid_wrench_map(vertices, mu)
-            self.inequalities = np.zeros((0, self.G_local.shape[1]))
+            self.inequalities = self.G_local[FZ:FZ + 1].copy()
         else:
             self.G_local = np.eye(6)
             self.inequalities = wrench_inequalities(vertices, mu)
+        self.inequality_upper = np.zeros(self.inequalities.shape[0])
         self.n_rho = self.G_local.shape[1]
         self.kp = np.asarray(kp, dtype=float)
         self.kv = np.asarray(kv, dtype=float)
         self.state = "active"
         self.p_d = np.zeros(3)
         self.R_d = np.eye(3)
-        self.rho_max = np.inf  # bound on each generator coefficient, or on fz (ramps on release)
-        self._ramp_start = (0.0, 0.0, 1.0)  # (t0, rho bound at t0, duration)
+        self.fz_max = np.inf  # bound on the sole's normal force (ramps to zero on release)
+        self._ramp_start = (0.0, 0.0, 1.0)  # (t0, fz bound at t0, duration)
         self.error = np.zeros(6)
 
     @property
@@ -117,20 +121,20 @@ class ContactSurface:
     def activate(self, dyn: RobotDynamics) -> None:
         self.anchor(dyn)
         self.state = "active"
-        self.rho_max = np.inf
+        self.fz_max = np.inf
 
     def start_release(self, t: float, rho_now: np.ndarray, duration: float) -> None:
+        """Ramp the normal-force bound from the sole's normal force in rho_now to zero over duration."""
         self.state = "releasing"
-        now = rho_now.max() if self.model == "pyramid" else rho_now[FZ]
-        start = max(float(now), 0.0)
+        start = max(float(self.wrench(rho_now)[FZ]), 0.0)
         self._ramp_start = (t, start, max(duration, 1e-9))
-        self.rho_max = start
+        self.fz_max = start
 
     def advance_release(self, t: float) -> bool:
-        """Lower the force bound linearly in time; True once it reached zero (contact gone)."""
+        """Lower the normal-force bound linearly in time; True once it reached zero (contact gone)."""
         t0, start, duration = self._ramp_start
         frac = max(0.0, 1.0 - (t - t0) / duration)
-        self.rho_max = start * frac
+        self.fz_max = start * frac
         if frac == 0.0:
             self.state = "released"
         return frac == 0.0
@@ -146,15 +150,20 @@ class ContactSurface:
         return rho.copy() if self.model == "wrench" else self.G_local @ rho
 
     def bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
-        """rho's box: pyramid 0 <= rho <= rho_max; wrench 0 <= fz <= rho_max, the rest bounded by
-        the inequalities; all zero once released."""
+        """rho's box and the inequalities' upper side: pyramid 0 <= rho, fz = G_local[FZ] rho <= fz_max
+        (no cap per coefficient: every generator's normal part is 1/sqrt(1 + mu^2) > 0, so rho >= 0
+        and the fz bound bound each one); wrench 0 <= fz <= fz_max, the rest bounded by the cone's
+        rows (<= 0); all zero once released (the pyramid's fz row then at +inf: the box holds rho)."""
         if not self.in_qp:
             lo[:] = hi[:] = 0.0
+            if self.model == "pyramid":
+                self.inequality_upper[0] = np.inf
         elif self.model == "pyramid":
-            lo[:], hi[:] = 0.0, self.rho_max
+            lo[:], hi[:] = 0.0, np.inf
+            self.inequality_upper[0] = self.fz_max
         else:
             lo[:], hi[:] = -np.inf, np.inf
-            lo[FZ], hi[FZ] = 0.0, self.rho_max
+            lo[FZ], hi[FZ] = 0.0, self.fz_max
 
     def fill(self, dyn: RobotDynamics, J: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
         """Rows of eq. (29): J alpha_dot_r = Kp e - Kv v - Jdot alpha (caller adds -J M^-1 L s), v = J alpha."""

@@ -185,15 +185,17 @@ class WholeBodyController:
         self._A_eq = np.zeros((nb + 6 * len(self.soles), self.nx))
         self._b_eq = np.zeros(nb + 6 * len(self.soles))
         # Inequalities: torque limits (33) on the first nj rows, then each sole's contact-model
-        # rows (constant in the sole frame: written once), C rho <= 0.
+        # rows (constant in the sole frame: written once), C rho <= the sole's inequality_upper.
         n_in = nj + sum(c.inequalities.shape[0] for c in self.soles.values())
         self._C_in = np.zeros((n_in, self.nx))
         self._l_in = np.full(n_in, -np.inf)
         self._u_in = np.zeros(n_in)
+        self._in_rows: dict[str, slice] = {}
         row = nj
         for name, c in self.soles.items():
             k = c.inequalities.shape[0]
             self._C_in[row:row + k, self._rho_cols[name]] = c.inequalities
+            self._in_rows[name] = slice(row, row + k)
             row += k
         self._l_box = np.full(self.nx, -np.inf)
         self._u_box = np.full(self.nx, np.inf)
@@ -408,6 +410,7 @@ class WholeBodyController:
             cols = self._rho_cols[name]
             D[:, cols.start - nv:cols.stop - nv] = c.force_map(dyn)
             c.bounds(self._l_box[cols], self._u_box[cols])
+            self._u_in[self._in_rows[name]] = c.inequality_upper
             if c.in_qp:
                 J = dyn.jacobian(c.frame_id)
                 c.fill(dyn, J, A_eq[row:row + 6, :nv], b_eq[row:row + 6])  # the rho columns stay 0
