@@ -19,8 +19,14 @@ class Wave:
 
     def sample(self, t):
         s, c, w, z = np.sin(self.w * t), np.cos(self.w * t), self.w, None if self.rot is None else np.zeros(3)
-        return hqc.Sample(pos=self.p0 + self.a * s + self.b * (1 - c), vel=w * (self.a * c + self.b * s),
-                          acc=w * w * (self.b * c - self.a * s), rot=self.rot, omega=z, domega=z)
+        return hqc.Sample(
+            pos=self.p0 + self.a * s + self.b * (1 - c),
+            vel=w * (self.a * c + self.b * s),
+            acc=w * w * (self.b * c - self.a * s),
+            rot=self.rot,
+            omega=z,
+            domega=z,
+        )
 
 
 robot = hqc.RobotDescription.load()
@@ -32,5 +38,7 @@ ctrl.set_reference("com", Wave(ctrl.current_value("com"), a=(0.0, 0.03, 0.0)))  
 ctrl.set_reference("right_hand", Wave(ctrl.current_value("right_hand"), a=(0.0, 0.05, 0.0), b=(0.0, 0.0, 0.05)))
 summary = loop.run(float(sys.argv[1]) if len(sys.argv) > 1 else 8.0)
 err = loop.log.task_errors[:, list(loop.log.task_names).index("right_hand")]
-print(f"fell: {summary['fell']}, QP failures: {summary['qp_failures']}, "
-      f"right hand error: rms {np.sqrt(np.nanmean(err ** 2)) * 1e3:.1f} mm, max {np.nanmax(err) * 1e3:.1f} mm")
+print(
+    f"fell: {summary['fell']}, QP failures: {summary['qp_failures']}, "
+    f"right hand error: rms {np.sqrt(np.nanmean(err**2)) * 1e3:.1f} mm, max {np.nanmax(err) * 1e3:.1f} mm"
+)

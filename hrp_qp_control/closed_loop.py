@@ -40,17 +40,40 @@ class TickLog:
     @classmethod
     def allocate(cls, ticks, nq, nv, nj, sole_names, task_names):
         z = np.zeros
-        return cls(t=z(ticks), q=z((ticks, nq)), v=z((ticks, nv)), tau=z((ticks, nj)),
-                   tau_unclipped=z((ticks, nj)), wrench_expected=z((ticks, len(sole_names), 6)),
-                   wrench_measured=z((ticks, len(sole_names), 6)),
-                   task_errors=np.full((ticks, len(task_names)), np.nan), com=z((ticks, 3)),
-                   cycle_s=z(ticks), ok=np.zeros(ticks, dtype=bool),
-                   sole_names=tuple(sole_names), task_names=tuple(task_names))
+        return cls(
+            t=z(ticks),
+            q=z((ticks, nq)),
+            v=z((ticks, nv)),
+            tau=z((ticks, nj)),
+            tau_unclipped=z((ticks, nj)),
+            wrench_expected=z((ticks, len(sole_names), 6)),
+            wrench_measured=z((ticks, len(sole_names), 6)),
+            task_errors=np.full((ticks, len(task_names)), np.nan),
+            com=z((ticks, 3)),
+            cycle_s=z(ticks),
+            ok=np.zeros(ticks, dtype=bool),
+            sole_names=tuple(sole_names),
+            task_names=tuple(task_names),
+        )
 
     def trimmed(self) -> "TickLog":
         n = self.n
-        cut = {k: getattr(self, k)[:n] for k in ("t", "q", "v", "tau", "tau_unclipped", "wrench_expected",
-                                                  "wrench_measured", "task_errors", "com", "cycle_s", "ok")}
+        cut = {
+            k: getattr(self, k)[:n]
+            for k in (
+                "t",
+                "q",
+                "v",
+                "tau",
+                "tau_unclipped",
+                "wrench_expected",
+                "wrench_measured",
+                "task_errors",
+                "com",
+                "cycle_s",
+                "ok",
+            )
+        }
         return TickLog(**cut, sole_names=self.sole_names, task_names=self.task_names, n=n)
 
 
@@ -65,7 +88,9 @@ class ClosedLoop:
         ratio = controller.period / sim.physics_dt
         self.steps_per_tick = int(round(ratio))
         if self.steps_per_tick < 1 or abs(ratio - self.steps_per_tick) > 1e-9:
-            raise ValueError(f"controller period {controller.period} is not a multiple of the physics dt {sim.physics_dt}")
+            raise ValueError(
+                f"controller period {controller.period} is not a multiple of the physics dt {sim.physics_dt}"
+            )
         self.log: TickLog | None = None
         self.tick = 0
         self._t0 = 0.0
@@ -134,8 +159,9 @@ class ClosedLoop:
         log, ctrl = self.log, self.ctrl
         cyc = log.cycle_s * 1e3
         err = log.task_errors
-        final_err = {name: float(err[-1, i]) for i, name in enumerate(log.task_names)
-                     if log.n and np.isfinite(err[-1, i])}
+        final_err = {
+            name: float(err[-1, i]) for i, name in enumerate(log.task_names) if log.n and np.isfinite(err[-1, i])
+        }
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
         return {
             "fell": bool(fell),
@@ -151,8 +177,9 @@ class ClosedLoop:
             "cycle_ms_p99": float(np.percentile(cyc, 99)) if log.n else float("nan"),
             "cycle_ms_max": float(cyc.max()) if log.n else float("nan"),
             "final_task_errors": final_err,
-            "normal_force_gap_mean_N": {s: float(normal_gap[:, i].mean()) if log.n else float("nan")
-                                        for i, s in enumerate(log.sole_names)},
+            "normal_force_gap_mean_N": {
+                s: float(normal_gap[:, i].mean()) if log.n else float("nan") for i, s in enumerate(log.sole_names)
+            },
             "com_final": log.com[-1].tolist() if log.n else None,
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),

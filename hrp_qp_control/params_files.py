@@ -1,6 +1,6 @@
 """The params files generated from their parameters' definitions (core/param_schema.py).
 
-    python -m hrp_qp_control.params_files    # rewrite them in the source tree's config/
+python -m hrp_qp_control.params_files    # rewrite them in the source tree's config/
 """
 
 from __future__ import annotations

@@ -37,9 +37,7 @@ def share_dir() -> Path:
     for c in _candidates():
         if (c / "config").is_dir() and (c / "models").is_dir():
             return c
-    raise FileNotFoundError(
-        f"cannot find the {PACKAGE} share directory (config/, models/); set HRP_QP_SHARE"
-    )
+    raise FileNotFoundError(f"cannot find the {PACKAGE} share directory (config/, models/); set HRP_QP_SHARE")
 
 
 def resolve(path: str | os.PathLike) -> Path:
@@ -90,8 +88,9 @@ def robot_file(robot: str | os.PathLike) -> Path:
         p = share_dir() / "config" / "robots" / f"{text}.yaml"
         if p.exists():
             return p
-        raise ConfigError(f"robot '{text}' is not a packaged robot ({', '.join(packaged_robots())}) "
-                          "and not a robot file path")
+        raise ConfigError(
+            f"robot '{text}' is not a packaged robot ({', '.join(packaged_robots())}) and not a robot file path"
+        )
     p = config_file(Path(text).expanduser())
     if not p.exists():
         raise ConfigError(f"robot file not found: {text}")

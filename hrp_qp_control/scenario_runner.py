@@ -18,8 +18,9 @@ SLACK_S = 1.0  # simulated beyond the nominal end, room for contact switches tha
 
 
 class ScenarioHook:
-    def __init__(self, loop: ClosedLoop, scenario: str, gain_set: str | None = None,
-                 params: TaskManagerParams | None = None):
+    def __init__(
+        self, loop: ClosedLoop, scenario: str, gain_set: str | None = None, params: TaskManagerParams | None = None
+    ):
         self.loop = loop
         self.robot = loop.ctrl.desc
         self.manager = TaskManager(loop.ctrl, self.robot, params)
@@ -62,22 +63,28 @@ class ScenarioHook:
         t = log.t
         have = lambda task, i: (desired[task], actual[task][i]) if task in self.tracked else (None, None)
         if run.name == "bowing" and "chest" in self.tracked:
-            summary.update(bowing_metrics(
-                t,
-                [pitch_deg(R) for R in desired["chest"]],
-                [pitch_deg(R) for R in actual["chest"][1]],
-            ))
+            summary.update(
+                bowing_metrics(
+                    t,
+                    [pitch_deg(R) for R in desired["chest"]],
+                    [pitch_deg(R) for R in actual["chest"][1]],
+                )
+            )
         elif run.name == "lifting_feet":
             settle = run.phase_times[0][2] if run.phase_times and run.phase_times[0][2] is not None else t[-1]
-            summary.update(lifting_feet_metrics(
-                t,
-                desired["com"], actual["com"][0],
-                *have("right_hand", 0),
-                *have("left_foot", 0),
-                np.array(["left" not in c for c in self._contacts[:n]]),
-                log.wrench_expected[:, :, 2], log.wrench_measured[:, :, 2],  # sole-frame normal forces
-                settle_time=settle,
-            ))
+            summary.update(
+                lifting_feet_metrics(
+                    t,
+                    desired["com"],
+                    actual["com"][0],
+                    *have("right_hand", 0),
+                    *have("left_foot", 0),
+                    np.array(["left" not in c for c in self._contacts[:n]]),
+                    log.wrench_expected[:, :, 2],
+                    log.wrench_measured[:, :, 2],  # sole-frame normal forces
+                    settle_time=settle,
+                )
+            )
             if "left_foot" in self.tracked:
                 summary["left_foot_rise_m"] = float(actual["left_foot"][0][:, 2].max() - actual["left_foot"][0][0, 2])
         summary["skipped_tasks"] = dict(self.loop.ctrl.skipped_tasks)

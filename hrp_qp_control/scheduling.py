@@ -25,8 +25,10 @@ import os
 from contextlib import contextmanager
 
 PRIORITY_RANGE = (1, 99)
-PRIORITY_HELP = ("realtime: SCHED_FIFO priority of the node's threads (1-99; 0: normal scheduling); "
-                 "without the privilege, a warning and normal scheduling")
+PRIORITY_HELP = (
+    "realtime: SCHED_FIFO priority of the node's threads (1-99; 0: normal scheduling); "
+    "without the privilege, a warning and normal scheduling"
+)
 
 
 def freeze_startup_objects() -> None:
@@ -61,8 +63,10 @@ def use_realtime_priority(priority: int) -> str | None:
         try:
             os.sched_setscheduler(tid, os.SCHED_FIFO, param)
         except PermissionError:
-            return ("no permission for SCHED_FIFO (needs CAP_SYS_NICE or an rtprio limit, e.g. "
-                    "'@realtime - rtprio 99' in /etc/security/limits.conf)")
+            return (
+                "no permission for SCHED_FIFO (needs CAP_SYS_NICE or an rtprio limit, e.g. "
+                "'@realtime - rtprio 99' in /etc/security/limits.conf)"
+            )
         except ProcessLookupError:  # the thread ended meanwhile
             pass
     return None

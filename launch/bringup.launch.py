@@ -24,28 +24,62 @@ def generate_launch_description():
     integral_mode = LaunchConfiguration("mode")
     use_sim_time = ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)
     robot = LaunchConfiguration("robot")
-    sim_mode = PythonExpression(["'realtime' if '", LaunchConfiguration("realtime"), "'.lower() == 'true' else 'lockstep'"])
+    sim_mode = PythonExpression(
+        ["'realtime' if '", LaunchConfiguration("realtime"), "'.lower() == 'true' else 'lockstep'"]
+    )
 
     def config(name):
         return PathJoinSubstitution([FindPackageShare(PACKAGE), "config", name])
 
     def node(executable, params_file, overrides):
         same_robot = {"robot": ParameterValue(robot, value_type=str)}  # one robot for the three nodes
-        return Node(package=PACKAGE, executable=executable, name=executable, output="screen", emulate_tty=True,
-                    parameters=[config(params_file), {"use_sim_time": use_sim_time, **same_robot, **overrides}])
+        return Node(
+            package=PACKAGE,
+            executable=executable,
+            name=executable,
+            output="screen",
+            emulate_tty=True,
+            parameters=[config(params_file), {"use_sim_time": use_sim_time, **same_robot, **overrides}],
+        )
 
-    return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="", description="scenario of config/scenarios ('' = hold)"),
-        DeclareLaunchArgument("gain_set", default_value="", description="the scenario's gain set (bowing: a | b)"),
-        DeclareLaunchArgument("mode", default_value="passivity", description="integral mode: none | decoupled | passivity"),
-        DeclareLaunchArgument("realtime", default_value="false", description="wall-clock simulation instead of lockstep"),
-        DeclareLaunchArgument("robot", default_value="hrp5p_like",
-                              description="a packaged robot (hrp5p_like, talos) or a robot file, for all three nodes"),
-        DeclareLaunchArgument("use_sim_time", default_value="true", description="nodes follow the simulator's /clock"),
-        node("sim_bridge", "sim_bridge.yaml", {"mode": ParameterValue(sim_mode, value_type=str),
-                                               "wait_for_subscribers": 2}),
-        node("controller", "controller.yaml", {"mode": ParameterValue(sim_mode, value_type=str),
-                                               "integral.mode": ParameterValue(integral_mode, value_type=str)}),
-        node("task_manager", "task_manager.yaml", {"scenario": ParameterValue(scenario, value_type=str),
-                                                   "gain_set": ParameterValue(gain_set, value_type=str)}),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument("scenario", default_value="", description="scenario of config/scenarios ('' = hold)"),
+            DeclareLaunchArgument("gain_set", default_value="", description="the scenario's gain set (bowing: a | b)"),
+            DeclareLaunchArgument(
+                "mode", default_value="passivity", description="integral mode: none | decoupled | passivity"
+            ),
+            DeclareLaunchArgument(
+                "realtime", default_value="false", description="wall-clock simulation instead of lockstep"
+            ),
+            DeclareLaunchArgument(
+                "robot",
+                default_value="hrp5p_like",
+                description="a packaged robot (hrp5p_like, talos) or a robot file, for all three nodes",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time", default_value="true", description="nodes follow the simulator's /clock"
+            ),
+            node(
+                "sim_bridge",
+                "sim_bridge.yaml",
+                {"mode": ParameterValue(sim_mode, value_type=str), "wait_for_subscribers": 2},
+            ),
+            node(
+                "controller",
+                "controller.yaml",
+                {
+                    "mode": ParameterValue(sim_mode, value_type=str),
+                    "integral.mode": ParameterValue(integral_mode, value_type=str),
+                },
+            ),
+            node(
+                "task_manager",
+                "task_manager.yaml",
+                {
+                    "scenario": ParameterValue(scenario, value_type=str),
+                    "gain_set": ParameterValue(gain_set, value_type=str),
+                },
+            ),
+        ]
+    )

@@ -83,8 +83,9 @@ class SimBridge:
         self.validation, self.rejects = validation, validation.Rejects()
         self.command_names = validation.JointNames(self.desc.joint_names)
         self.torque_limits = np.asarray(self.desc.torque_limits, dtype=float)
-        self.safe_hold = SafeHold(self.torque_limits, float(self.cfg["stale_full_torque_error"]),
-                                  float(self.cfg["stale_damping_time"]))
+        self.safe_hold = SafeHold(
+            self.torque_limits, float(self.cfg["stale_full_torque_error"]), float(self.cfg["stale_damping_time"])
+        )
 
         msg = ros.msgs.get
         self.JointState, self.Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
@@ -92,8 +93,9 @@ class SimBridge:
         stream = ros.qos_of(st.STATE_STREAM_QOS)
         self.pub_joints = node.create_publisher(self.JointState, st.JOINT_STATES, stream)
         self.pub_odom = node.create_publisher(self.Odometry, st.ODOM, stream)
-        self.pub_wrench = {s: node.create_publisher(self.Wrench, st.foot_wrench_topic(s), stream)
-                           for s in self.desc.soles}
+        self.pub_wrench = {
+            s: node.create_publisher(self.Wrench, st.foot_wrench_topic(s), stream) for s in self.desc.soles
+        }
         self.pub_clock = node.create_publisher(self.Clock, st.CLOCK, ros.QOS_CLOCK)
         try:
             TF, self.Transform = msg("tf2_msgs/msg/TFMessage"), msg("geometry_msgs/msg/TransformStamped")
@@ -122,13 +124,16 @@ class SimBridge:
     def _on_command(self, msg):
         v = self.validation
         try:
-            stamp, tau = v.joint_command(msg, self.command_names, self.torque_limits,
-                                         float(self.cfg["effort_limit_factor"]))
+            stamp, tau = v.joint_command(
+                msg, self.command_names, self.torque_limits, float(self.cfg["effort_limit_factor"])
+            )
         except v.Invalid as e:
             self.bad_commands += 1
             self.rejects.add("/joint_commands", e)
-            self.log.error(f"/joint_commands rejected ({self.bad_commands} so far): {e}; the previous command stays",
-                           throttle_duration_sec=1.0)
+            self.log.error(
+                f"/joint_commands rejected ({self.bad_commands} so far): {e}; the previous command stays",
+                throttle_duration_sec=1.0,
+            )
             return
         now = time.perf_counter()
         sent = self._sent.pop(stamp, None)
@@ -160,14 +165,18 @@ class SimBridge:
     # -- running ------------------------------------------------------------------------------
     def wait_for_peers(self) -> bool:
         want = int(self.cfg["wait_for_subscribers"])
-        ready = lambda: (self.pub_joints.get_subscription_count() >= want
-                         and self.pub_odom.get_subscription_count() >= want
-                         and self.sub_cmd.get_publisher_count() >= 1)
+        ready = lambda: (
+            self.pub_joints.get_subscription_count() >= want
+            and self.pub_odom.get_subscription_count() >= want
+            and self.sub_cmd.get_publisher_count() >= 1
+        )
         while self.ros.ok():
             if self.ros.spin_until(self.node, ready, 5.0):
                 return True
-            self.log.info(f"waiting for {want} state subscriber(s) and a /joint_commands publisher "
-                          f"({self.pub_joints.get_subscription_count()} and {self.sub_cmd.get_publisher_count()} so far)")
+            self.log.info(
+                f"waiting for {want} state subscriber(s) and a /joint_commands publisher "
+                f"({self.pub_joints.get_subscription_count()} and {self.sub_cmd.get_publisher_count()} so far)"
+            )
         return False
 
     def done(self) -> bool:
@@ -177,8 +186,10 @@ class SimBridge:
     def run(self) -> None:
         if not self.wait_for_peers():
             return
-        self.log.info(f"running ({self.mode}): {self.desc.summary()}, control period {self.period_ns / 1e6:g} ms, "
-                      f"{self.steps} physics steps per period")
+        self.log.info(
+            f"running ({self.mode}): {self.desc.summary()}, control period {self.period_ns / 1e6:g} ms, "
+            f"{self.steps} physics steps per period"
+        )
         self.wall0 = time.perf_counter()
         self.sim0 = self.sim.mj_data.time
         (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)()
@@ -192,8 +203,10 @@ class SimBridge:
                 if not self.ros.ok():
                     break
                 self.timeouts += 1
-                self.log.warn(f"lockstep: no command for the state at t = {stamp / 1e9:.3f} s within {timeout:g} s "
-                              f"(timeout {self.timeouts}); holding the tick and publishing the state again")
+                self.log.warn(
+                    f"lockstep: no command for the state at t = {stamp / 1e9:.3f} s within {timeout:g} s "
+                    f"(timeout {self.timeouts}); holding the tick and publishing the state again"
+                )
                 continue
             self.sim.step(self.command_tau, self.steps)
             self._after_tick()
@@ -212,18 +225,22 @@ class SimBridge:
                 fresh = self.command_stamp is not None and now_ns - self.command_stamp <= stale_ns
                 if fresh:
                     if stale:
-                        self.log.info(f"realtime: fresh command again at t = {now_ns / 1e9:.3f} s",
-                                      throttle_duration_sec=1.0)
+                        self.log.info(
+                            f"realtime: fresh command again at t = {now_ns / 1e9:.3f} s", throttle_duration_sec=1.0
+                        )
                     tau = self.command_tau
                 else:
                     s = self.sim.state()
                     if not stale:
                         self.stale_episodes += 1
                         self.safe_hold.engage(s.q[7:], self.command_tau)
-                        self.log.warn(f"realtime: command stale at t = {now_ns / 1e9:.3f} s (older than "
-                                      f"{int(self.cfg['stale_periods'])} periods; episode {self.stale_episodes}, "
-                                      "logged at most once a second); safe hold of this posture on the last "
-                                      "command until a fresh one arrives", throttle_duration_sec=1.0)
+                        self.log.warn(
+                            f"realtime: command stale at t = {now_ns / 1e9:.3f} s (older than "
+                            f"{int(self.cfg['stale_periods'])} periods; episode {self.stale_episodes}, "
+                            "logged at most once a second); safe hold of this posture on the last "
+                            "command until a fresh one arrives",
+                            throttle_duration_sec=1.0,
+                        )
                     tau = self.safe_hold(s.q[7:], s.v[6:])
                 stale = not fresh
                 self.sim.step(tau, 1)
@@ -232,8 +249,11 @@ class SimBridge:
                 if late > self.period_ns / 1e9 / rate:
                     # more than a period behind the wall clock: re-anchor instead of bursting to catch up
                     self.overruns += 1
-                    self.log.warn(f"realtime: {late * 1e3:.1f} ms behind the wall clock at t = {now_ns / 1e9:.3f} s; "
-                                  "dropping the lag", throttle_duration_sec=5.0)
+                    self.log.warn(
+                        f"realtime: {late * 1e3:.1f} ms behind the wall clock at t = {now_ns / 1e9:.3f} s; "
+                        "dropping the lag",
+                        throttle_duration_sec=5.0,
+                    )
                     next_wall = time.perf_counter()
                 # commands arriving meanwhile take effect at the next physics step (zero-order hold)
                 self.ros.spin_until(self.node, lambda: False, max(0.0, next_wall - time.perf_counter()))
@@ -252,13 +272,18 @@ class SimBridge:
         sim_s = self.sim.mj_data.time - self.sim0
         rt = np.array(self.round_trips) * 1e3
         late = int(np.count_nonzero(rt > self.period_ns / 1e6 / float(self.cfg["rate_factor"])))
-        trip = (f"round trip state -> command median {np.median(rt):.3f} ms p99 {np.percentile(rt, 99):.3f} ms "
-                f"max {rt.max():.3f} ms, {late} beyond the period ({rt.size} ticks)" if rt.size
-                else "no command round trips")
-        return (f"stopped at t = {self.sim.mj_data.time:.3f} s after {self.tick} ticks ({self.mode}), "
-                f"wall {wall:.2f} s, real-time factor {sim_s / wall if wall > 0 else 0.0:.3f}, "
-                f"command timeouts {self.timeouts}, stale episodes {self.stale_episodes}, overruns {self.overruns}, "
-                f"bad commands {self.bad_commands}, fell {self.fell}; {trip}")
+        trip = (
+            f"round trip state -> command median {np.median(rt):.3f} ms p99 {np.percentile(rt, 99):.3f} ms "
+            f"max {rt.max():.3f} ms, {late} beyond the period ({rt.size} ticks)"
+            if rt.size
+            else "no command round trips"
+        )
+        return (
+            f"stopped at t = {self.sim.mj_data.time:.3f} s after {self.tick} ticks ({self.mode}), "
+            f"wall {wall:.2f} s, real-time factor {sim_s / wall if wall > 0 else 0.0:.3f}, "
+            f"command timeouts {self.timeouts}, stale episodes {self.stale_episodes}, overruns {self.overruns}, "
+            f"bad commands {self.bad_commands}, fell {self.fell}; {trip}"
+        )
 
     def _open_viewer(self):
         import os
@@ -277,16 +302,27 @@ def main(argv: list[str] | None = None) -> int:
     def run(ros, node, bridge):
         # the viewer's rendering thread must not run at a real-time priority
         try:
-            with node_loop(node.get_logger().warn, bridge.mode == "realtime" and bridge.viewer is None,
-                           bridge.thread_priority):
+            with node_loop(
+                node.get_logger().warn, bridge.mode == "realtime" and bridge.viewer is None, bridge.thread_priority
+            ):
                 bridge.run()
         finally:
             node.get_logger().info(bridge.summary())
             if bridge.viewer is not None:
                 bridge.viewer.close()
 
-    return run_node("sim_bridge", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, SimBridge, run, argv,
-                    descriptions={p.name: p.help() for p in SIM_BRIDGE_PARAMS.params})
+    return run_node(
+        "sim_bridge",
+        SUMMARY,
+        __doc__,
+        PARAMS_FILE,
+        SECTION,
+        NODE_PARAMS,
+        SimBridge,
+        run,
+        argv,
+        descriptions={p.name: p.help() for p in SIM_BRIDGE_PARAMS.params},
+    )
 
 
 if __name__ == "__main__":

@@ -12,68 +12,125 @@ CONTACT_MODELS = ("mujoco_soft", "table2")  # MuJoCo's soft contact; Table II's 
 SIM_BRIDGE_PARAMS = Schema(
     node="sim_bridge",
     header="Simulator parameters (ROS 2 params-file shape; the sim_bridge node passes ros__parameters on).\n"
-           "Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).\n"
-           "Generated from SIM_BRIDGE_PARAMS (sim_bridge/param_defs.py): edit there, then run\n"
-           "python -m hrp_qp_control.params_files",
-    notes={"actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
-           "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref"},
+    "Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).\n"
+    "Generated from SIM_BRIDGE_PARAMS (sim_bridge/param_defs.py): edit there, then run\n"
+    "python -m hrp_qp_control.params_files",
+    notes={
+        "actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
+        "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref",
+    },
     params=(
         Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
         Param("physics_dt", 0.001, "physics time step", "s", positive=True),
-        Param("integrator", "discrete", "MuJoCo integrator (see README)",
-              choices=("discrete", "implicitfast", "implicit")),
-        Param("actuator.torque_scale", 0.9, "unknown torque scale between command and motor (paper IV-A)",
-              positive=True),
+        Param(
+            "integrator", "discrete", "MuJoCo integrator (see README)", choices=("discrete", "implicitfast", "implicit")
+        ),
+        Param(
+            "actuator.torque_scale", 0.9, "unknown torque scale between command and motor (paper IV-A)", positive=True
+        ),
         Param("actuator.enable_torque_scale", True, "apply the torque scale"),
         Param("actuator.enable_saturation", True, "clip the command at the MJCF's torque limits"),
         Param("actuator.friction.breakaway_torque", 0.05, "Stribeck breakaway friction torque", "N m", low=0.0),
         Param("actuator.friction.breakaway_velocity", 0.2, "Stribeck breakaway velocity", "rad/s", positive=True),
         Param("actuator.friction.coulomb_torque", 0.04, "Coulomb friction torque", "N m", low=0.0),
-        Param("actuator.friction.viscous_coefficient", 0.0005, "viscous friction coefficient", "N m / (rad/s)",
-              low=0.0),
+        Param(
+            "actuator.friction.viscous_coefficient", 0.0005, "viscous friction coefficient", "N m / (rad/s)", low=0.0
+        ),
         Param("actuator.friction.enable_stribeck", True, "apply the Stribeck term"),
         Param("actuator.friction.enable_coulomb", True, "apply the Coulomb term"),
         Param("actuator.friction.enable_viscous", True, "apply the viscous term"),
-        Param("contact.model", "mujoco_soft", "mujoco_soft: MuJoCo's soft contact (contact_solref); table2: Table II's "
-                                              "per-vertex penalty contact (sim_bridge/penalty_contact.py)",
-              choices=CONTACT_MODELS),
+        Param(
+            "contact.model",
+            "mujoco_soft",
+            "mujoco_soft: MuJoCo's soft contact (contact_solref); table2: Table II's "
+            "per-vertex penalty contact (sim_bridge/penalty_contact.py)",
+            choices=CONTACT_MODELS,
+        ),
         Param("contact.stiffness", 1.0e7, "Table II stiffness per sole vertex", "N/m", positive=True),
-        Param("contact.damping", 1.0e3, "Table II damping per sole vertex (raised to min_damping_ratio: Table II's "
-                                        "rings)", "N s/m", low=0.0),
-        Param("contact.friction", 0.4, "Table II static friction coefficient (mujoco_soft has this one only)", positive=True),
+        Param(
+            "contact.damping",
+            1.0e3,
+            "Table II damping per sole vertex (raised to min_damping_ratio: Table II's rings)",
+            "N s/m",
+            low=0.0,
+        ),
+        Param(
+            "contact.friction",
+            0.4,
+            "Table II static friction coefficient (mujoco_soft has this one only)",
+            positive=True,
+        ),
         Param("contact.kinetic_friction", 0.3, "Table II kinetic friction coefficient (table2 only)", positive=True),
-        Param("contact.stick_slip_velocity", 0.001, "Table II stick-slip velocity threshold (table2 only)", "m/s",
-              positive=True),
-        Param("contact.vertex_mass", 0.0, "mass per sole vertex; 0 = robot mass / number of sole vertices", "kg",
-              low=0.0),
-        Param("contact.impedance", 0.01, "MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles "
-                                         "chatter)", positive=True, below=1.0),
-        Param("contact.min_timeconst_steps", 1.0, "stiffness cap: time constant >= this many physics steps",
-              positive=True),
+        Param(
+            "contact.stick_slip_velocity",
+            0.001,
+            "Table II stick-slip velocity threshold (table2 only)",
+            "m/s",
+            positive=True,
+        ),
+        Param(
+            "contact.vertex_mass", 0.0, "mass per sole vertex; 0 = robot mass / number of sole vertices", "kg", low=0.0
+        ),
+        Param(
+            "contact.impedance",
+            0.01,
+            "MuJoCo solimp dmin = dmax; small = penalty contact (0.99: hard, the soles chatter)",
+            positive=True,
+            below=1.0,
+        ),
+        Param(
+            "contact.min_timeconst_steps", 1.0, "stiffness cap: time constant >= this many physics steps", positive=True
+        ),
         Param("contact.min_damping_ratio", 1.0, "damping at least this ratio of critical (1 = critical)", low=0.0),
         Param("contact.condim", 3, "MuJoCo contact dimensionality", choices=(1, 3, 4, 6)),
         # the node's own (command line only)
         Param("mode", "lockstep", "lockstep | realtime", choices=("lockstep", "realtime"), in_file=False),
-        Param("control_period", 0.005, "between published states (the controller period)", "s", positive=True,
-              in_file=False),
-        Param("command_timeout", 1.0, "lockstep: wall s to wait for a tick's command before logging a timeout "
-                                      "(the tick is held and its state published again)", "s", positive=True,
-              in_file=False),
-        Param("wait_for_subscribers", 1, "/joint_states readers to wait for before the first tick", low=0,
-              in_file=False),
+        Param(
+            "control_period",
+            0.005,
+            "between published states (the controller period)",
+            "s",
+            positive=True,
+            in_file=False,
+        ),
+        Param(
+            "command_timeout",
+            1.0,
+            "lockstep: wall s to wait for a tick's command before logging a timeout "
+            "(the tick is held and its state published again)",
+            "s",
+            positive=True,
+            in_file=False,
+        ),
+        Param(
+            "wait_for_subscribers", 1, "/joint_states readers to wait for before the first tick", low=0, in_file=False
+        ),
         Param("rate_factor", 1.0, "realtime: sim seconds per wall second", positive=True, in_file=False),
-        Param("stale_periods", 4, "realtime: a command answering a state older than this many periods is stale",
-              low=1, in_file=False),
-        Param("stale_full_torque_error", 0.1, "realtime safe hold: posture error that gives a joint its full torque",
-              "rad", positive=True, in_file=False),
-        Param("stale_damping_time", 0.01, "realtime safe hold: damping gain / stiffness", "s", low=0.0,
-              in_file=False),
-        Param("effort_limit_factor", 2.0, "reject commands with an effort beyond this times the joint's torque limit",
-              positive=True, in_file=False),
-        Param("thread_priority", 40, PRIORITY_HELP + " (below the controller's; not with the viewer)",
-              in_file=False),
-        Param("max_sim_time", 0.0, "stop (exit 0) at this sim time; 0: run until SIGINT", "s", low=0.0,
-              in_file=False),
+        Param(
+            "stale_periods",
+            4,
+            "realtime: a command answering a state older than this many periods is stale",
+            low=1,
+            in_file=False,
+        ),
+        Param(
+            "stale_full_torque_error",
+            0.1,
+            "realtime safe hold: posture error that gives a joint its full torque",
+            "rad",
+            positive=True,
+            in_file=False,
+        ),
+        Param("stale_damping_time", 0.01, "realtime safe hold: damping gain / stiffness", "s", low=0.0, in_file=False),
+        Param(
+            "effort_limit_factor",
+            2.0,
+            "reject commands with an effort beyond this times the joint's torque limit",
+            positive=True,
+            in_file=False,
+        ),
+        Param("thread_priority", 40, PRIORITY_HELP + " (below the controller's; not with the viewer)", in_file=False),
+        Param("max_sim_time", 0.0, "stop (exit 0) at this sim time; 0: run until SIGINT", "s", low=0.0, in_file=False),
         Param("viewer", False, "open the MuJoCo viewer (needs a display)", in_file=False),
     ),
 )

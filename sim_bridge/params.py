@@ -85,9 +85,14 @@ def sim_params_from_dict(raw: dict) -> SimParams:
     actuator = ActuatorParams(friction=friction, **_fields(ActuatorParams, v, "actuator.", skip=("friction",)))
     if not 0 < v["contact.kinetic_friction"] <= v["contact.friction"]:
         raise ConfigError("sim_bridge: contact.kinetic_friction must be in (0, contact.friction]")
-    return SimParams(robot=v["robot"], physics_dt=v["physics_dt"], integrator=v["integrator"], actuator=actuator,
-                     contact=ContactParams(**_fields(ContactParams, v, "contact.")),
-                     extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file})
+    return SimParams(
+        robot=v["robot"],
+        physics_dt=v["physics_dt"],
+        integrator=v["integrator"],
+        actuator=actuator,
+        contact=ContactParams(**_fields(ContactParams, v, "contact.")),
+        extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file},
+    )
 
 
 def load_sim_params(path: str = "sim_bridge.yaml") -> SimParams:

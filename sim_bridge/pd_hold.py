@@ -16,8 +16,15 @@ from hrp_qp_control.core.model import JointMap
 
 
 class JointPDHold:
-    def __init__(self, model: pin.Model, jmap: JointMap, q_ref: np.ndarray, torque_limits: np.ndarray,
-                 full_torque_error: float = 0.1, damping_time: float = 0.01):
+    def __init__(
+        self,
+        model: pin.Model,
+        jmap: JointMap,
+        q_ref: np.ndarray,
+        torque_limits: np.ndarray,
+        full_torque_error: float = 0.1,
+        damping_time: float = 0.01,
+    ):
         """q_ref: joint positions in description order."""
         self.model, self.data = model, model.createData()
         self.q_idx, self.v_idx = jmap.q_idx, jmap.v_idx

@@ -34,9 +34,14 @@ INTEGRATORS = {
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (np.cross costs more than the rest of the read-out)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
 
 
 @dataclass
@@ -76,9 +81,7 @@ class Simulator:
         self._base_damping = m.dof_damping[self._dadr].copy()
 
         self.actuator = ActuatorModel(params.actuator, desc.gear_ratios, desc.torque_limits)
-        self._sole_geom = {
-            s.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, s.geom) for s in desc.soles.values()
-        }
+        self._sole_geom = {s.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, s.geom) for s in desc.soles.values()}
         self._sole_site = {
             s.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s.center_site) for s in desc.soles.values()
         }
@@ -86,8 +89,9 @@ class Simulator:
         self._sole_of_geom[list(self._sole_geom.values())] = np.arange(len(self._sole_geom))
         self.contact_solref, self.contact_solimp = self._apply_contact(params.contact)
         # table2: the soles leave MuJoCo's collision; their forces are applied between mj_step1 and 2
-        self.penalty = (PenaltyContact(m, desc, params.contact, self._sole_geom)
-                        if params.contact.model == "table2" else None)
+        self.penalty = (
+            PenaltyContact(m, desc, params.contact, self._sole_geom) if params.contact.model == "table2" else None
+        )
 
         self._tau_applied = np.zeros(desc.nj)  # actuator joint torque of the last physics step
         self._qdot, self._damping = np.zeros(desc.nj), np.zeros(desc.nj)

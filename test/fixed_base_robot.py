@@ -33,21 +33,32 @@ class FixedBaseRobot:
                 spec.delete(g)
         path = directory / "fixed_base.xml"
         path.write_text(spec.to_xml())
-        self.desc = RobotDescription.from_dict({
-            "model": str(path), "floating_base_body": full.floating_base_body, "soles": {},
-            "frames": dict(full.frames), "gear_ratios": {"default": 100},
-        })
+        self.desc = RobotDescription.from_dict(
+            {
+                "model": str(path),
+                "floating_base_body": full.floating_base_body,
+                "soles": {},
+                "frames": dict(full.frames),
+                "gear_ratios": {"default": 100},
+            }
+        )
         self.m = mujoco.MjModel.from_xml_path(str(path))
         self.d = mujoco.MjData(self.m)
-        self.dofs = np.array([self.m.jnt_dofadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                              for j in self.desc.joint_names])
-        self.qadr = np.array([self.m.jnt_qposadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                              for j in self.desc.joint_names])
+        self.dofs = np.array(
+            [self.m.jnt_dofadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in self.desc.joint_names]
+        )
+        self.qadr = np.array(
+            [self.m.jnt_qposadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, j)] for j in self.desc.joint_names]
+        )
         self.tick = 0
         full_m = mujoco.MjModel.from_xml_path(str(full.model_path))
         key = full_m.key_qpos[mujoco.mj_name2id(full_m, mujoco.mjtObj.mjOBJ_KEY, full.initial_keyframe)]
-        self.halfsit = np.array([key[full_m.jnt_qposadr[mujoco.mj_name2id(full_m, mujoco.mjtObj.mjOBJ_JOINT, j)]]
-                                 for j in self.desc.joint_names])
+        self.halfsit = np.array(
+            [
+                key[full_m.jnt_qposadr[mujoco.mj_name2id(full_m, mujoco.mjtObj.mjOBJ_JOINT, j)]]
+                for j in self.desc.joint_names
+            ]
+        )
 
     def random_state(self, rng, spread=0.2, speed=0.5):
         """Half-sitting plus noise, kept 0.1 rad inside the joint ranges (no MuJoCo limit forces)."""
@@ -61,8 +72,9 @@ class FixedBaseRobot:
         mujoco.mj_forward(self.m, self.d)
 
     def state(self) -> RobotState:
-        return RobotState(t=float(self.d.time), q=self.d.qpos[self.qadr].copy(),
-                          v=self.d.qvel[self.dofs].copy(), stamp=self.tick)
+        return RobotState(
+            t=float(self.d.time), q=self.d.qpos[self.qadr].copy(), v=self.d.qvel[self.dofs].copy(), stamp=self.tick
+        )
 
     def apply(self, tau, steps=5):
         """Ideal actuators: the joint torque is the command."""

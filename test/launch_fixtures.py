@@ -61,8 +61,14 @@ class Bringup:
     def start(self) -> "Bringup":
         self._start_observer()
         for name, argv in self.commands.items():
-            proc = subprocess.Popen(argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                    preexec_fn=stop_with_parent)  # no orphans if the test run is killed
+            proc = subprocess.Popen(
+                argv,
+                env=self.env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                preexec_fn=stop_with_parent,
+            )  # no orphans if the test run is killed
             self.procs[name] = proc
             self.logs[name] = []
             t = threading.Thread(target=self._pump, args=(proc, self.logs[name]), daemon=True)
@@ -119,25 +125,53 @@ class Bringup:
         seen, msg = self.seen, ros.msgs.get
         stream = ros.qos_of(st.STATE_STREAM_QOS)
         stamp = lambda m: time_to_ns(m.header.stamp)
-        node.create_subscription(msg("nav_msgs/msg/Odometry"), st.ODOM, lambda m: seen.odom.__setitem__(
-            stamp(m), (xyz(m.pose.pose.position), quat_xyzw(m.pose.pose.orientation))), stream)
-        node.create_subscription(msg("geometry_msgs/msg/PointStamped"), st.COM,
-                                 lambda m: seen.com.__setitem__(stamp(m), xyz(m.point)), stream)
+        node.create_subscription(
+            msg("nav_msgs/msg/Odometry"),
+            st.ODOM,
+            lambda m: seen.odom.__setitem__(stamp(m), (xyz(m.pose.pose.position), quat_xyzw(m.pose.pose.orientation))),
+            stream,
+        )
+        node.create_subscription(
+            msg("geometry_msgs/msg/PointStamped"),
+            st.COM,
+            lambda m: seen.com.__setitem__(stamp(m), xyz(m.point)),
+            stream,
+        )
         for sole in ("left", "right"):
             seen.wrenches[sole] = {}
-            node.create_subscription(msg("geometry_msgs/msg/WrenchStamped"), st.foot_wrench_topic(sole),
-                                     lambda m, s=sole: seen.wrenches[s].__setitem__(stamp(m), st.wrench_of(m)), stream)
+            node.create_subscription(
+                msg("geometry_msgs/msg/WrenchStamped"),
+                st.foot_wrench_topic(sole),
+                lambda m, s=sole: seen.wrenches[s].__setitem__(stamp(m), st.wrench_of(m)),
+                stream,
+            )
         if self.record_commands:
-            node.create_subscription(msg("sensor_msgs/msg/JointState"), st.JOINT_COMMANDS,
-                                     lambda m: seen.commands.__setitem__(stamp(m), as_array(m.effort)), stream)
+            node.create_subscription(
+                msg("sensor_msgs/msg/JointState"),
+                st.JOINT_COMMANDS,
+                lambda m: seen.commands.__setitem__(stamp(m), as_array(m.effort)),
+                stream,
+            )
         if self.record_joints:
-            node.create_subscription(msg("sensor_msgs/msg/JointState"), st.JOINT_STATES, lambda m: seen.joints.__setitem__(
-                stamp(m), (tuple(m.name), as_array(m.position))), stream)
+            node.create_subscription(
+                msg("sensor_msgs/msg/JointState"),
+                st.JOINT_STATES,
+                lambda m: seen.joints.__setitem__(stamp(m), (tuple(m.name), as_array(m.position))),
+                stream,
+            )
         status_qos = ros.qos_of(ros.QosSpec(reliable=True, depth=1, transient_local=True))
-        node.create_subscription(msg("diagnostic_msgs/msg/DiagnosticStatus"), "/task_manager/status",
-                                 lambda m: seen.status.append({v.key: v.value for v in m.values}), status_qos)
-        node.create_subscription(msg("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics", lambda m: seen.diagnostics.append(
-            {v.key: v.value for s in m.status for v in s.values}), ros.QOS_STATE)
+        node.create_subscription(
+            msg("diagnostic_msgs/msg/DiagnosticStatus"),
+            "/task_manager/status",
+            lambda m: seen.status.append({v.key: v.value for v in m.values}),
+            status_qos,
+        )
+        node.create_subscription(
+            msg("diagnostic_msgs/msg/DiagnosticArray"),
+            "/diagnostics",
+            lambda m: seen.diagnostics.append({v.key: v.value for s in m.status for v in s.values}),
+            ros.QOS_STATE,
+        )
 
     def _stop_observer(self):
         if self.ros is not None:
@@ -173,15 +207,17 @@ class Bringup:
         cls = self.ros.msgs.get(ros_type)
         msg = cls()
         fill(msg)
-        publish_once(self.ros, self.node, cls, topic, msg, self.ros.qos_of(self.ros.QosSpec(reliable=True, depth=10)),
-                     timeout)
+        publish_once(
+            self.ros, self.node, cls, topic, msg, self.ros.qos_of(self.ros.QosSpec(reliable=True, depth=10)), timeout
+        )
 
     def last_status(self) -> dict:
         return self.seen.last_status()
 
     def wait_status(self, predicate, timeout: float, what: str) -> dict:
-        return self.wait_until(lambda: next((s for s in reversed(self.seen.status) if predicate(s)), None),
-                               timeout, what)
+        return self.wait_until(
+            lambda: next((s for s in reversed(self.seen.status) if predicate(s)), None), timeout, what
+        )
 
     # -- measurements -------------------------------------------------------------------------------
     def base_heights(self, t_from: float = 0.0) -> np.ndarray:

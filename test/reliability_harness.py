@@ -14,8 +14,11 @@ from hrp_qp_control.ros.launch_support import unique_domain_id
 class InProcess:
     def __init__(self, *ros_args: str):
         """`ros_args`: --ros-args items for every node, e.g. "-p", "use_sim_time:=true"."""
-        self.env = {"ROS_DOMAIN_ID": str(unique_domain_id()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                    "HRP_ROS_BACKEND": "dds"}
+        self.env = {
+            "ROS_DOMAIN_ID": str(unique_domain_id()),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+            "HRP_ROS_BACKEND": "dds",
+        }
         self._saved = {k: os.environ.get(k) for k in self.env}
         os.environ.update(self.env)
         from hrp_qp_control import ros
@@ -48,9 +51,11 @@ class InProcess:
         publish = ctrl._publish
 
         def record(jmsg, emsg, cmsg):
-            ctrl.published.append((jmsg.header.stamp.sec * 1_000_000_000 + jmsg.header.stamp.nanosec,
-                                   np.array(jmsg.effort, dtype=float)))
+            ctrl.published.append(
+                (jmsg.header.stamp.sec * 1_000_000_000 + jmsg.header.stamp.nanosec, np.array(jmsg.effort, dtype=float))
+            )
             publish(jmsg, emsg, cmsg)
+
         ctrl._publish = record
         return ctrl
 

@@ -6,8 +6,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-LEG = [("hip_yaw", "0 0 1", "-0.6 0.6"), ("hip_roll", "1 0 0", "-0.5 0.5"), ("hip_pitch", "0 1 0", "-2.0 0.7"),
-       ("knee", "0 1 0", "0 2.4"), ("ankle_pitch", "0 1 0", "-1.2 0.8"), ("ankle_roll", "1 0 0", "-0.5 0.5")]
+LEG = [
+    ("hip_yaw", "0 0 1", "-0.6 0.6"),
+    ("hip_roll", "1 0 0", "-0.5 0.5"),
+    ("hip_pitch", "0 1 0", "-2.0 0.7"),
+    ("knee", "0 1 0", "0 2.4"),
+    ("ankle_pitch", "0 1 0", "-1.2 0.8"),
+    ("ankle_roll", "1 0 0", "-0.5 0.5"),
+]
 
 
 SMALL = '<inertial pos="0 0 0" mass="0.3" diaginertia="0.0003 0.0003 0.0003"/>'
@@ -60,12 +66,17 @@ def _arm(side: str, y: float) -> str:
 def write_small_humanoid(folder: Path) -> Path:
     """models/little.xml and robots/little.yaml under `folder` (the robot file names the model by a path
     relative to its own folder); the robot file's path."""
-    joints = [f"{s}_{n}" for s in ("left", "right") for n, _, _ in LEG] + ["waist_pitch", "waist_yaw"] + [
-        f"{s}_{n}" for s in ("left", "right") for n in ("shoulder_pitch", "shoulder_roll", "elbow")]
+    joints = (
+        [f"{s}_{n}" for s in ("left", "right") for n, _, _ in LEG]
+        + ["waist_pitch", "waist_yaw"]
+        + [f"{s}_{n}" for s in ("left", "right") for n in ("shoulder_pitch", "shoulder_roll", "elbow")]
+    )
     limit = {"knee": 300, "hip_pitch": 250, "ankle_pitch": 200, "waist_pitch": 250}
     motors = "\n    ".join(
         f'<motor name="{j}" joint="{j}" ctrlrange="-{next((v for k, v in limit.items() if j.endswith(k)), 150)} '
-        f'{next((v for k, v in limit.items() if j.endswith(k)), 150)}"/>' for j in joints)
+        f'{next((v for k, v in limit.items() if j.endswith(k)), 150)}"/>'
+        for j in joints
+    )
     xml = f"""<mujoco model="little">
   <compiler angle="radian" autolimits="true"/>
   <default>

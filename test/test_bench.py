@@ -20,8 +20,12 @@ def bench_run(tmp_path_factory):
     """(the JSON report, the bytes of the --plot figure) of one tiny run."""
     d = tmp_path_factory.mktemp("bench")
     out, plot = d / "bench.json", d / "bench.png"
-    done = subprocess.run([sys.executable, "-c", ENTRY, "bench", "--tiny", "--json", str(out), "--plot", str(plot)],
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", ENTRY, "bench", "--tiny", "--json", str(out), "--plot", str(plot)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "ours passivity, wrench (headline)" in done.stdout  # the table
     return json.loads(out.read_text()), plot.read_bytes()
@@ -38,8 +42,14 @@ def test_the_plot_is_a_png_with_every_controller(bench_run):
     report, png = bench_run
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
     labels = [label for label, _, _ in _rows(report)]
-    assert labels == ["ours, none, wrench", "ours, decoupled, wrench", "ours, passivity, wrench",
-                      "ours, passivity, pyramid", "floor, wrench: pinocchio + cold QP", "floor, pyramid: pinocchio + cold QP"]
+    assert labels == [
+        "ours, none, wrench",
+        "ours, decoupled, wrench",
+        "ours, passivity, wrench",
+        "ours, passivity, pyramid",
+        "floor, wrench: pinocchio + cold QP",
+        "floor, pyramid: pinocchio + cold QP",
+    ]
 
 
 def test_report_has_the_issue_shape(report):
@@ -51,8 +61,9 @@ def test_report_has_the_issue_shape(report):
     assert {"median_us", "p99_us", "pinocchio", "qp_cold"} <= set(report["floor"])
     assert report["floor"]["contact_model"] == "wrench" and report["floor_pyramid"]["contact_model"] == "pyramid"
     peer_ratios = {f"{tag}_over_{p}" for tag in ("ours", "ours_pyramid") for p in ("tsid", "placo")}
-    assert set(report["ratios"]) == peer_ratios | {f"{tag}_{what}" for tag in ("ours", "ours_pyramid")
-                                                   for what in ("over_floor", "overhead_over_pinocchio")}
+    assert set(report["ratios"]) == peer_ratios | {
+        f"{tag}_{what}" for tag in ("ours", "ours_pyramid") for what in ("over_floor", "overhead_over_pinocchio")
+    }
     assert report["ratios_paired"] == dict.fromkeys(peer_ratios)
     assert report["max_tick_us"] == report["worst_tick"]["wrench"]["max_tick_us"]
     for worst in report["worst_tick"].values():
@@ -72,9 +83,15 @@ def test_every_reported_figure_is_finite_and_positive(report):
     assert not bad
     # not measured without --peers, and only those
     missing = {path for path, x in found if x is None}
-    assert missing == ({f"{key}.{tag}_over_{peer}" for key in ("ratios", "ratios_paired")
-                        for tag in ("ours", "ours_pyramid") for peer in ("tsid", "placo")}
-                       | {f"ratios_cpu.ours_over_{peer}" for peer in ("tsid", "placo")})
+    assert missing == (
+        {
+            f"{key}.{tag}_over_{peer}"
+            for key in ("ratios", "ratios_paired")
+            for tag in ("ours", "ours_pyramid")
+            for peer in ("tsid", "placo")
+        }
+        | {f"ratios_cpu.ours_over_{peer}" for peer in ("tsid", "placo")}
+    )
 
 
 def test_the_tiny_runs_control_the_robot(report):

@@ -43,8 +43,11 @@ def test_a_robot_the_peers_cannot_run_on_is_one_line(tmp_path):
     raw = yaml.safe_load(robot.read_text())
     raw["frames"]["left_hand"] = "left_forearm"  # a body: the peers' hand tasks are on sites
     desc = RobotDescription.from_dict(raw, source=robot)
-    with pytest.raises(ConfigError, match=r"bench peers: robot little .*: the peers need frames.left_hand to be an "
-                                          r"MJCF site \(it is 'left_forearm'\)"):
+    with pytest.raises(
+        ConfigError,
+        match=r"bench peers: robot little .*: the peers need frames.left_hand to be an "
+        r"MJCF site \(it is 'left_forearm'\)",
+    ):
         peer_robot_spec(desc)
 
 
@@ -56,8 +59,10 @@ def test_the_peer_is_given_the_robot_spec(tmp_path):
     exe = bin_dir / "python"
     argv_file = tmp_path / "argv.json"
     rep = {"median_us": 1.0, "p99_us": 2.0, "steps": 1, "com_rms_m": 0.0, "hands_rms_m": 0.0, "fell": False}
-    exe.write_text(f"#!{sys.executable}\nimport json, sys\njson.dump(sys.argv, open({str(argv_file)!r}, 'w'))\n"
-                   f"rep = {rep!r}\nprint(json.dumps(dict(rep, name='tsid', version='x', repeats=[rep])))\n")
+    exe.write_text(
+        f"#!{sys.executable}\nimport json, sys\njson.dump(sys.argv, open({str(argv_file)!r}, 'w'))\n"
+        f"rep = {rep!r}\nprint(json.dumps(dict(rep, name='tsid', version='x', repeats=[rep])))\n"
+    )
     exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
     report, reason = runner.run_peer(tmp_path, "tsid", desc.model_path, 1, 1, robot_spec=spec_file)
     assert reason is None, reason

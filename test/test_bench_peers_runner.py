@@ -126,8 +126,16 @@ class _FakeBench:
         with open(self.log, "a") as f:
             f.write("ours\n")
         self.n += 1
-        return {"step_s": np.full(steps, 1e-3 * self.n), "cpu_s": np.full(steps, 1e-3),
-                "phase_s": np.zeros((steps, len(suite.STEP_PHASES))), "steps": steps, "fell": False, "qp_failures": 0, "com_rms_m": 0.0, "hands_rms_m": 0.0}
+        return {
+            "step_s": np.full(steps, 1e-3 * self.n),
+            "cpu_s": np.full(steps, 1e-3),
+            "phase_s": np.zeros((steps, len(suite.STEP_PHASES))),
+            "steps": steps,
+            "fell": False,
+            "qp_failures": 0,
+            "com_rms_m": 0.0,
+            "hands_rms_m": 0.0,
+        }
 
 
 def test_ours_and_the_peers_are_interleaved_and_their_ratios_paired_by_repeat(tmp_path, monkeypatch):
@@ -204,7 +212,9 @@ def test_reference_derivatives_match_central_differences(scenario, t):
 
 def test_references_are_c2_continuous_across_the_onset(scenario):
     eps = 1e-9
-    for before, after in zip(_signals(scenario.references, sc.ONSET - eps), _signals(scenario.references, sc.ONSET + eps)):
+    for before, after in zip(
+        _signals(scenario.references, sc.ONSET - eps), _signals(scenario.references, sc.ONSET + eps)
+    ):
         for x, y in zip(before, after):
             np.testing.assert_allclose(x, y, atol=1e-6)
 
@@ -247,10 +257,14 @@ def test_state_conversion_matches_pinocchio_kinematics(scenario):
     pin.updateFramePlacements(model, data)
     np.testing.assert_allclose(pin.centerOfMass(model, data, q), scenario.com(), atol=1e-10)
     hand = model.getFrameId(sc.RobotSpec().hand_sites["left"])
-    np.testing.assert_allclose(data.oMf[hand].translation, scenario.site_pos(sc.RobotSpec().hand_sites["left"]), atol=1e-10)
+    np.testing.assert_allclose(
+        data.oMf[hand].translation, scenario.site_pos(sc.RobotSpec().hand_sites["left"]), atol=1e-10
+    )
     # Hand linear velocity in the world: pinocchio from v, MuJoCo from qvel.
     vel = np.zeros(6)
-    mujoco.mj_objectVelocity(scenario.model, d, mujoco.mjtObj.mjOBJ_SITE, scenario.site_ids[sc.RobotSpec().hand_sites["left"]], vel, 0)
+    mujoco.mj_objectVelocity(
+        scenario.model, d, mujoco.mjtObj.mjOBJ_SITE, scenario.site_ids[sc.RobotSpec().hand_sites["left"]], vel, 0
+    )
     pin_vel = pin.getFrameVelocity(model, data, hand, pin.LOCAL_WORLD_ALIGNED)
     np.testing.assert_allclose(pin_vel.linear, vel[3:], atol=1e-9)
 

@@ -26,24 +26,32 @@ def hrpqp(args, env):
 
 def uncounting_task_manager(argv):
     """A latched status and a CoM goal subscriber; each goal changes the status's phase, never its counts."""
+
     def build(ros, node):
         Status = ros.msgs.get("diagnostic_msgs/msg/DiagnosticStatus")
         KeyValue = ros.msgs.get("diagnostic_msgs/msg/KeyValue")
-        pub = node.create_publisher(Status, "/task_manager/status",
-                                    ros.qos_of(ros.QosSpec(reliable=True, depth=1, transient_local=True)))
+        pub = node.create_publisher(
+            Status, "/task_manager/status", ros.qos_of(ros.QosSpec(reliable=True, depth=1, transient_local=True))
+        )
 
         def status(phase):
             values = {"phase": phase, "rejections": "0", "last_rejection": "", "accepted_goals": "0"}
-            pub.publish(Status(name="task_manager", message=phase,
-                               values=[KeyValue(key=k, value=v) for k, v in values.items()]))
+            pub.publish(
+                Status(name="task_manager", message=phase, values=[KeyValue(key=k, value=v) for k, v in values.items()])
+            )
 
         def goal(_):
             status("moving")
             print("goal", flush=True)
 
         status("idle")
-        node.create_subscription(ros.msgs.get("geometry_msgs/msg/PointStamped"), "/task_manager/com_goal", goal,
-                                 ros.qos_of(ros.QosSpec(reliable=True, depth=10)))
+        node.create_subscription(
+            ros.msgs.get("geometry_msgs/msg/PointStamped"),
+            "/task_manager/com_goal",
+            goal,
+            ros.qos_of(ros.QosSpec(reliable=True, depth=10)),
+        )
+
     return serve(argv, "task_manager", build)
 
 
@@ -69,12 +77,18 @@ def test_accepted_scenario(task_manager):
     assert (out.returncode, out.stdout, out.stderr) == (0, "/task_manager/scenario: accepted\n", "")
 
 
-@pytest.mark.parametrize("args, reason", [
-    (["posture", "NOPE=0.3"], "/task_manager/posture_goal: rejected: posture goal: unknown joint(s) ['NOPE']"),
-    (["scenario", "nosuch"], "/task_manager/scenario: rejected: scenario 'nosuch': scenario file not found"),
-    (["scenario", "lifting_feet", "--gains", "b"],
-     "/task_manager/scenario: rejected: scenario 'lifting_feet:b': scenario lifting_feet has no gain sets"),
-], ids=["unknown joint", "unknown scenario", "gain set of a scenario without"])
+@pytest.mark.parametrize(
+    "args, reason",
+    [
+        (["posture", "NOPE=0.3"], "/task_manager/posture_goal: rejected: posture goal: unknown joint(s) ['NOPE']"),
+        (["scenario", "nosuch"], "/task_manager/scenario: rejected: scenario 'nosuch': scenario file not found"),
+        (
+            ["scenario", "lifting_feet", "--gains", "b"],
+            "/task_manager/scenario: rejected: scenario 'lifting_feet:b': scenario lifting_feet has no gain sets",
+        ),
+    ],
+    ids=["unknown joint", "unknown scenario", "gain set of a scenario without"],
+)
 def test_rejected_goal_prints_the_reason_and_exits_1(task_manager, args, reason):
     out = hrpqp(["goal", *args, "--timeout", "5"], task_manager.env)
     assert out.returncode == 1, out.stderr
@@ -87,8 +101,10 @@ def test_a_status_that_does_not_count_the_goal_is_no_answer():
         out = hrpqp(["goal", "com", "0", "0", "0.8", "--timeout", "2"], env)
         assert fake.stdout.readline() == "goal\n"  # the status did change, by its phase
     assert out.returncode == 1 and out.stdout == ""
-    assert out.stderr == ("hrpqp goal: published on /task_manager/com_goal, but no /task_manager/status counted it "
-                          "(accepted or rejected) within 2 s\n")
+    assert out.stderr == (
+        "hrpqp goal: published on /task_manager/com_goal, but no /task_manager/status counted it "
+        "(accepted or rejected) within 2 s\n"
+    )
 
 
 def test_no_task_manager():

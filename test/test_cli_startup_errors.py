@@ -30,8 +30,10 @@ def without_rclpy(tmp_path):
 
 def run_all(commands: dict, env) -> dict:
     """name -> (exit code, stdout, stderr) of the commands, run at the same time."""
-    procs = {name: subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for name, argv in commands.items()}
+    procs = {
+        name: subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for name, argv in commands.items()
+    }
     outputs = {name: p.communicate(timeout=60) for name, p in procs.items()}
     return {name: (procs[name].returncode, *outputs[name]) for name in procs}
 
@@ -44,15 +46,24 @@ def test_every_node_without_its_backend(without_rclpy):
 
 
 def test_a_backend_name_that_does_not_exist(without_rclpy):
-    done = run_all({"controller": [sys.executable, "-m", MODULES["controller"]]},
-                   dict(without_rclpy, HRP_ROS_BACKEND="zenoh"))
-    assert done["controller"] == (2, "", "[FATAL] [controller]: configuration: HRP_ROS_BACKEND must be 'rclpy' "
-                                         "or 'dds', not 'zenoh'\n")
+    done = run_all(
+        {"controller": [sys.executable, "-m", MODULES["controller"]]}, dict(without_rclpy, HRP_ROS_BACKEND="zenoh")
+    )
+    assert done["controller"] == (
+        2,
+        "",
+        "[FATAL] [controller]: configuration: HRP_ROS_BACKEND must be 'rclpy' or 'dds', not 'zenoh'\n",
+    )
 
 
 def test_hrpqp_commands_without_their_backend(without_rclpy):
-    done = run_all({"goal": HRPQP + ["goal", "com", "0", "0", "0.8"],
-                    "topic": HRPQP + ["topic", "echo", "/clock", "--type", "rosgraph_msgs/Clock"]}, without_rclpy)
+    done = run_all(
+        {
+            "goal": HRPQP + ["goal", "com", "0", "0", "0.8"],
+            "topic": HRPQP + ["topic", "echo", "/clock", "--type", "rosgraph_msgs/Clock"],
+        },
+        without_rclpy,
+    )
     for command, (code, out, err) in done.items():
         assert (code, out) == (2, ""), (command, err)
         assert err.startswith(f"hrpqp {command}: {NO_RCLPY}: ") and err.count("\n") == 1, err
@@ -63,14 +74,18 @@ def test_sweep_on_a_scheduler_that_does_not_answer():
     with socket.socket() as bound:  # bound, never listening: every connection is refused
         bound.bind(("127.0.0.1", 0))
         address = f"tcp://127.0.0.1:{bound.getsockname()[1]}"
-        out = subprocess.run(HRPQP + ["sweep", "--scheduler", address, "--seeds", "1"], capture_output=True,
-                             text=True, timeout=60)
+        out = subprocess.run(
+            HRPQP + ["sweep", "--scheduler", address, "--seeds", "1"], capture_output=True, text=True, timeout=60
+        )
     assert (out.returncode, out.stdout) == (2, "")
-    assert out.stderr == (f"hrpqp sweep: cannot connect to the Dask scheduler {address}: Timed out trying to "
-                          f"connect to {address} after {CONNECT_TIMEOUT} s\n")
+    assert out.stderr == (
+        f"hrpqp sweep: cannot connect to the Dask scheduler {address}: Timed out trying to "
+        f"connect to {address} after {CONNECT_TIMEOUT} s\n"
+    )
 
 
 def test_a_gain_set_for_a_scenario_without_gain_sets(capsys):
     assert hrpqp(["simulate", "lifting_feet", "--gains", "b", "--no-progress"]) == 2
-    assert capsys.readouterr().err == ("hrpqp simulate: scenario lifting_feet has no gain sets: run it without "
-                                       "one (gain set 'b' asked for)\n")
+    assert capsys.readouterr().err == (
+        "hrpqp simulate: scenario lifting_feet has no gain sets: run it without one (gain set 'b' asked for)\n"
+    )

@@ -32,6 +32,7 @@ def clock_publisher(argv):
             pub.publish(msg)
 
         node.create_timer(0.02, tick)
+
     return serve(argv, "clock_publisher", build)
 
 
@@ -48,19 +49,31 @@ def publisher(env):
 
 @pytest.mark.parametrize("spelling", ["rosgraph_msgs/Clock", "rosgraph_msgs/msg/Clock"])
 def test_echo_takes_both_spellings(publisher, env, spelling):
-    out = subprocess.run(HRPQP + ["topic", "echo", "/clock", "--once", "--type", spelling], env=env,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        HRPQP + ["topic", "echo", "/clock", "--once", "--type", spelling],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     assert yaml.safe_load(out.stdout.split("---\n")[0]) == {"clock": {"sec": 7, "nanosec": 5}}
 
 
 @pytest.mark.parametrize("spelling", ["rosgraph_msgs/Clok", "nosuch_msgs/msg/Clock", "Clock", "a/b/c/d"])
 def test_unknown_type_is_one_line_and_exit_2(env, spelling):
-    out = subprocess.run(HRPQP + ["topic", "echo", "/clock", "--once", "--type", spelling], env=env,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        HRPQP + ["topic", "echo", "/clock", "--once", "--type", spelling],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert (out.returncode, out.stdout) == (2, "")
-    assert out.stderr == (f"hrpqp topic echo: unknown message type {spelling!r} (pkg/msg/Type or pkg/Type, "
-                          "e.g. sensor_msgs/msg/JointState)\n")
+    assert out.stderr == (
+        f"hrpqp topic echo: unknown message type {spelling!r} (pkg/msg/Type or pkg/Type, "
+        "e.g. sensor_msgs/msg/JointState)\n"
+    )
 
 
 if __name__ == "__main__":

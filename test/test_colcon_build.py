@@ -33,7 +33,10 @@ def workspace(tmp_path_factory):
     colcon = Path(sys.executable).with_name("colcon")
     result = subprocess.run(
         [str(colcon), "build", "--base-paths", "src", "--event-handlers", "console_direct-"],
-        cwd=ws, capture_output=True, text=True, timeout=300,
+        cwd=ws,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     return ws
@@ -65,7 +68,8 @@ def test_installed_package_finds_its_share_directory(workspace):
     code = "from hrp_qp_control.resources import share_dir; print(share_dir())"
     env = dict(os.environ, PYTHONPATH=str(site))
     env.pop("HRP_QP_SHARE", None)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         cwd=workspace, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=workspace, timeout=60
+    )
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()) == (workspace / "install/hrp_qp_control/share/hrp_qp_control").resolve()

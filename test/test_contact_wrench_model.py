@@ -2,7 +2,6 @@
 from vertex forces (inside) and the faces' limits (tight), and in closed loop the QP's sole
 wrenches within the cone while the tasks ask for more, and a release ramp to a zero wrench."""
 
-
 import numpy as np
 import pytest
 from hypothesis import given, settings

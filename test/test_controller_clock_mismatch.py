@@ -2,7 +2,6 @@
 its first states are hours old by its ROS time, none is ever fresh; it says why, in the log, and
 commands nothing (in process, DDS backend)."""
 
-
 from reliability_harness import Loop
 
 

@@ -52,19 +52,22 @@ def test_only_ros_parameter_types(raw):
         assert isinstance(v, (bool, int, float, str)), key
 
 
-@pytest.mark.parametrize("path,value,named", [
-    (("tasks", "com", "weight"), "heavy", "tasks.com.weight"),
-    (("tasks", "com", "mask"), [1.0, 1.0], "tasks.com.mask"),
-    (("tasks", "chest", "type"), "spline", "tasks.chest.type"),
-    (("tasks", "chest", "wieght"), 1.0, "tasks.chest.wieght"),
-    (("integral", "mode"), "integral", "integral.mode"),
-    (("integral", "passivity", "lambda"), -1.0, "integral.passivity.lambda"),
-    (("integral", "decoupled", "aware"), "yes", "integral.decoupled.aware"),
-    (("contacts", "kp"), [1.0, 2.0, 3.0], "contacts.kp"),
-    (("qp", "regularization"), 0.0, "qp.regularization"),
-    (("period",), "fast", "period"),
-    (("unknown_section",), 1, "unknown_section"),
-])
+@pytest.mark.parametrize(
+    "path,value,named",
+    [
+        (("tasks", "com", "weight"), "heavy", "tasks.com.weight"),
+        (("tasks", "com", "mask"), [1.0, 1.0], "tasks.com.mask"),
+        (("tasks", "chest", "type"), "spline", "tasks.chest.type"),
+        (("tasks", "chest", "wieght"), 1.0, "tasks.chest.wieght"),
+        (("integral", "mode"), "integral", "integral.mode"),
+        (("integral", "passivity", "lambda"), -1.0, "integral.passivity.lambda"),
+        (("integral", "decoupled", "aware"), "yes", "integral.decoupled.aware"),
+        (("contacts", "kp"), [1.0, 2.0, 3.0], "contacts.kp"),
+        (("qp", "regularization"), 0.0, "qp.regularization"),
+        (("period",), "fast", "period"),
+        (("unknown_section",), 1, "unknown_section"),
+    ],
+)
 def test_bad_values_name_their_key(raw, path, value, named):
     bad = copy.deepcopy(raw)
     node = bad["controller"]["ros__parameters"]

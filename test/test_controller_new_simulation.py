@@ -4,7 +4,6 @@ command): what was pending from the old timeline goes at the new one's first sta
 manager sends for the new timeline after that state (even before the timer steps it) is kept, and
 the controller resets onto the new state."""
 
-
 from hrp_qp_control.ros import state_topics as st
 
 from reliability_harness import Loop

@@ -52,8 +52,11 @@ def test_paper_figures_from_synthetic_runs(tmp_path):
             results.append(RunResult(RunSpec("bowing", mode, g), {}, 0.0, synthetic_trace(phase=i + (g == "b"))))
     paths = figures.paper_figures(results, tmp_path)
     assert sorted(p.name for p in paths) == [
-        "fig3_chest_pitch.png", "fig6_com_base_height.png", "fig7_right_hand.png",
-        "fig8_left_foot.png", "fig9_left_normal_force.png",
+        "fig3_chest_pitch.png",
+        "fig6_com_base_height.png",
+        "fig7_right_hand.png",
+        "fig8_left_foot.png",
+        "fig9_left_normal_force.png",
     ]
     for p in paths:
         assert_image(p)
@@ -66,10 +69,16 @@ def test_only_the_figures_of_the_scenarios_that_ran(tmp_path):
 
 
 def test_sweep_success_plot_per_mode(tmp_path):
-    specs = [RunSpec("lifting_feet", m, seed=s, torque_scale=ts)
-             for m in ("decoupled", "passivity") for ts in (0.8, 1.0) for s in range(4)]
-    outcomes = [{"mode": s.mode, "seed": s.seed, "torque_scale": s.torque_scale,
-                 "success": s.mode == "passivity" or s.seed < 1} for s in specs]
+    specs = [
+        RunSpec("lifting_feet", m, seed=s, torque_scale=ts)
+        for m in ("decoupled", "passivity")
+        for ts in (0.8, 1.0)
+        for s in range(4)
+    ]
+    outcomes = [
+        {"mode": s.mode, "seed": s.seed, "torque_scale": s.torque_scale, "success": s.mode == "passivity" or s.seed < 1}
+        for s in specs
+    ]
     sweep = sweep_result(specs, outcomes)
     assert sweep["success_rate"]["decoupled"] == {"0.8": 0.25, "1": 0.25, "all": 0.25}
     assert sweep["success_rate"]["passivity"]["all"] == 1.0

@@ -19,13 +19,23 @@ from reliability_harness import InProcess, Loop, callbacks
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 CASES = 700  # per fuzzing test (7 of them, 1-2 messages per case)
-FUZZ = settings(max_examples=CASES, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+FUZZ = settings(
+    max_examples=CASES,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
-odd_floats = S.one_of(S.floats(allow_nan=True, allow_infinity=True),
-                      S.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.0]))
-odd_text = S.one_of(S.text(max_size=40), S.sampled_from(["", "world", "map", "base_link", "\u202e", "a" * 300,
-                                                          "../../etc/passwd", "bowing", "lifting_feet:z"]))
+odd_floats = S.one_of(
+    S.floats(allow_nan=True, allow_infinity=True),
+    S.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 0.0]),
+)
+odd_text = S.one_of(
+    S.text(max_size=40),
+    S.sampled_from(
+        ["", "world", "map", "base_link", "\u202e", "a" * 300, "../../etc/passwd", "bowing", "lifting_feet:z"]
+    ),
+)
 
 
 def sizes(n):
@@ -60,7 +70,7 @@ def _stamp(msg, sec, nanosec):
     msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
 
 
-stamps = S.tuples(S.integers(-2**31, 2**31 - 1), S.integers(0, 2**32 - 1))
+stamps = S.tuples(S.integers(-(2**31), 2**31 - 1), S.integers(0, 2**32 - 1))
 
 
 @S.composite
@@ -79,7 +89,9 @@ def hostile_joint_states(draw, names, spoil=True):
         fields[f] = list(fields[f]) + [0.0] * (n - len(fields[f])) if len(fields[f]) < n else list(fields[f])
         fields[f][draw(S.integers(0, n - 1))] = draw(S.sampled_from([math.nan, math.inf, -math.inf]))
     elif problem == "size":
-        fields[draw(S.sampled_from(["position", "velocity"]))] = [0.0] * draw(S.sampled_from([0, 1, n - 1, n + 1, 1000]))
+        fields[draw(S.sampled_from(["position", "velocity"]))] = [0.0] * draw(
+            S.sampled_from([0, 1, n - 1, n + 1, 1000])
+        )
     elif problem == "unknown":
         name[draw(S.integers(0, n - 1))] = draw(odd_text.filter(lambda t: t not in names))
     elif problem == "duplicate":
@@ -146,6 +158,7 @@ def test_controller_state_callbacks_reject_and_count_every_hostile_state(nodes):
         cb[st.ODOM](m)
         assert ctrl.safety.rejects.total == before + 2
         assert ctrl.callback_errors == 0, ctrl.last_error
+
     run()
     assert not ctrl.safety.watch.trusted and ctrl.safety.safe_commands > 0
     # every published answer was a finite, torque-limited safe command
@@ -159,13 +172,22 @@ def trajectories(draw, names_strategy, n_values):
     pts = []
     for _ in range(draw(S.sampled_from([0, 1, 2, 3, 50]))):
         k = draw(S.sampled_from([0, len(names), n_values, 1000]))
-        pts.append(([draw(odd_floats)] * k, [draw(odd_floats)] * draw(S.sampled_from([0, k])),
-                    draw(S.integers(-2**31, 2**31 - 1)), draw(S.integers(0, 2**32 - 1))))
+        pts.append(
+            (
+                [draw(odd_floats)] * k,
+                [draw(odd_floats)] * draw(S.sampled_from([0, k])),
+                draw(S.integers(-(2**31), 2**31 - 1)),
+                draw(S.integers(0, 2**32 - 1)),
+            )
+        )
     return names, pts, draw(stamps)
 
 
 def _joint_trajectory(ros, names, pts, stamp):
-    Traj, Point = ros.msgs.get("trajectory_msgs/msg/JointTrajectory"), ros.msgs.get("trajectory_msgs/msg/JointTrajectoryPoint")
+    Traj, Point = (
+        ros.msgs.get("trajectory_msgs/msg/JointTrajectory"),
+        ros.msgs.get("trajectory_msgs/msg/JointTrajectoryPoint"),
+    )
     m = Traj(joint_names=list(names))
     m.points = []
     for pos, vel, sec, nsec in pts:
@@ -181,14 +203,23 @@ def multi_dof(draw, task_names):
     names = draw(S.one_of(S.lists(odd_text, max_size=3), S.sampled_from(task_names).map(lambda t: [t])))
     pts = []
     for _ in range(draw(S.sampled_from([0, 1, 2, 3, 20]))):
-        pts.append(([draw(odd_floats) for _ in range(7)], draw(S.sampled_from([0, 1, 2])),
-                    draw(S.sampled_from([0, 1, 2])), (draw(S.integers(-2**31, 2**31 - 1)), draw(S.integers(0, 2**32 - 1)))))
+        pts.append(
+            (
+                [draw(odd_floats) for _ in range(7)],
+                draw(S.sampled_from([0, 1, 2])),
+                draw(S.sampled_from([0, 1, 2])),
+                (draw(S.integers(-(2**31), 2**31 - 1)), draw(S.integers(0, 2**32 - 1))),
+            )
+        )
     return names, pts, draw(odd_text), draw(stamps)
 
 
 def _multi_dof(ros, names, pts, frame, stamp):
     g = ros.msgs.get
-    Traj, Point = g("trajectory_msgs/msg/MultiDOFJointTrajectory"), g("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint")
+    Traj, Point = (
+        g("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+        g("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
+    )
     Transform, Twist = g("geometry_msgs/msg/Transform"), g("geometry_msgs/msg/Twist")
     m = Traj(joint_names=list(names))
     m.header.frame_id = frame
@@ -218,8 +249,9 @@ def test_controller_reference_callbacks(nodes):
     h, ctrl, _, _, loop = nodes
     cb = callbacks(ctrl)
     names = list(loop.desc.joint_names)
-    name_lists = S.one_of(S.permutations(names).map(list), S.lists(odd_text, max_size=40),
-                          S.just(names[:-1]), S.just(names + names[:1]))
+    name_lists = S.one_of(
+        S.permutations(names).map(list), S.lists(odd_text, max_size=40), S.just(names[:-1]), S.just(names + names[:1])
+    )
 
     @FUZZ
     @given(posture=trajectories(name_lists, len(names)), cart=multi_dof(list(ctrl.ctrl.tasks)))
@@ -228,20 +260,39 @@ def test_controller_reference_callbacks(nodes):
         assert (rejected, scheduled) in ((1, 0), (0, 1))
         rejected, scheduled = _counted(ctrl, lambda: cb[rt.CARTESIAN_REFERENCE](_multi_dof(h.ros, *cart)))
         assert (rejected, scheduled) in ((1, 0), (0, 1))
+
     run()
     ctrl._pending.clear()
 
 
 @S.composite
 def settings_messages(draw):
-    kinds = S.sampled_from(["contact/left", "contact/nope", "gains/com", "weight/chest", "sync/task_manager",
-                            "gains/", "x/y", ""])
+    kinds = S.sampled_from(
+        ["contact/left", "contact/nope", "gains/com", "weight/chest", "sync/task_manager", "gains/", "x/y", ""]
+    )
     statuses = []
     for _ in range(draw(S.integers(0, 4))):
-        keys = draw(S.lists(S.sampled_from(["active", "kp", "kv", "weight", "stamp_ns", "final_until_ns",
-                                            "cartesian_references", "posture_references"]) | odd_text, max_size=5))
-        values = [(k, draw(S.sampled_from(["true", "false", "nan", "inf", "-1", "1e308", "12", ""]) | odd_text))
-                  for k in keys]
+        keys = draw(
+            S.lists(
+                S.sampled_from(
+                    [
+                        "active",
+                        "kp",
+                        "kv",
+                        "weight",
+                        "stamp_ns",
+                        "final_until_ns",
+                        "cartesian_references",
+                        "posture_references",
+                    ]
+                )
+                | odd_text,
+                max_size=5,
+            )
+        )
+        values = [
+            (k, draw(S.sampled_from(["true", "false", "nan", "inf", "-1", "1e308", "12", ""]) | odd_text)) for k in keys
+        ]
         statuses.append((draw(kinds | odd_text), values))
     return statuses, draw(stamps)
 
@@ -250,8 +301,11 @@ def test_controller_settings_callback(nodes):
     h, ctrl, _, _, _ = nodes
     cb = callbacks(ctrl)
     g = h.ros.msgs.get
-    Array, Status, KeyValue = (g("diagnostic_msgs/msg/DiagnosticArray"), g("diagnostic_msgs/msg/DiagnosticStatus"),
-                               g("diagnostic_msgs/msg/KeyValue"))
+    Array, Status, KeyValue = (
+        g("diagnostic_msgs/msg/DiagnosticArray"),
+        g("diagnostic_msgs/msg/DiagnosticStatus"),
+        g("diagnostic_msgs/msg/KeyValue"),
+    )
 
     @FUZZ
     @given(content=settings_messages())
@@ -266,6 +320,7 @@ def test_controller_settings_callback(nodes):
             valid = False
         rejected, _ = _counted(ctrl, lambda: cb[rt.TASK_SETTINGS](m))
         assert rejected == (0 if valid else 1)
+
     run()
     ctrl._pending.clear()
 
@@ -285,13 +340,17 @@ def test_sim_bridge_command_callback_rejects_and_counts(nodes):
             fields = {"effort": list(np.asarray(loop.desc.torque_limits) * 0.5)}
         else:
             # the effort array carries the hostile contents of a command
-            fields = {"effort": fields["velocity"] if len(fields["velocity"]) != len(names) or
-                      not np.all(np.isfinite(fields["velocity"])) else [math.nan] * len(names)}
+            fields = {
+                "effort": fields["velocity"]
+                if len(fields["velocity"]) != len(names) or not np.all(np.isfinite(fields["velocity"]))
+                else [math.nan] * len(names)
+            }
         cb[st.JOINT_COMMANDS](_joint_state(h.ros, name, fields, stamp))
         if valid:
             assert sim.bad_commands == before and np.array_equal(sim.command_tau, fields["effort"])
         else:
             assert sim.bad_commands == before + 1 and sim.command_tau is tau_before  # the previous one stays
+
     run()
     assert sim.rejects.total == sim.bad_commands
 
@@ -354,8 +413,11 @@ def test_task_manager_goal_callbacks_count_every_goal(tm_nodes):
         assert _goal_counts(tm) == before + 1, (topic, tm.status())
         # a rejection's reason is the validation's, not a bug's exception caught by the last-resort guard
         last = tm.status()["last_rejection"]
-        assert not any(f"{e}:" in last for e in ("TypeError", "IndexError", "KeyError", "AttributeError",
-                                                  "OverflowError", "ZeroDivisionError")), last
+        assert not any(
+            f"{e}:" in last
+            for e in ("TypeError", "IndexError", "KeyError", "AttributeError", "OverflowError", "ZeroDivisionError")
+        ), last
+
     run()
 
 
@@ -370,6 +432,7 @@ def test_task_manager_state_callbacks_skip_and_count_hostile_states(tm_nodes):
         before, goals = tm.state_rejects.total, _goal_counts(tm)
         cb[st.JOINT_STATES](_joint_state(h.ros, *joint))
         assert tm.state_rejects.total == before + 1 and _goal_counts(tm) == goals
+
     run()
 
 

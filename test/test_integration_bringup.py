@@ -32,14 +32,17 @@ def _com_goal(b, xyz, frame="world"):
     def fill(m):
         m.header.frame_id = frame
         m.point.x, m.point.y, m.point.z = (float(v) for v in xyz)
+
     b.publish("geometry_msgs/msg/PointStamped", "/task_manager/com_goal", fill)
 
 
 def _reach(b, goal_xy, t_from, timeout):
     """Wait until the measured CoM is within tolerance of goal_xy (after sim time t_from)."""
+
     def reached():
         stamps = [s for s in b.seen.com if s * 1e-9 >= t_from]
         return stamps and np.linalg.norm(b.seen.com[max(stamps)][:2] - goal_xy) < COM_TOLERANCE
+
     b.wait_until(reached, timeout, f"CoM at {goal_xy}")
 
 
@@ -75,6 +78,7 @@ def _pose_goal(task, xyz, quat):
         p, q = m.pose.position, m.pose.orientation
         p.x, p.y, p.z = xyz
         q.x, q.y, q.z, q.w = quat
+
     return "geometry_msgs/msg/PoseStamped", f"/task_manager/{task}/pose_goal", fill
 
 
@@ -98,11 +102,13 @@ def _send_bad(b, kind, value, joint):
     if kind == "pose":
         return b.publish(*_pose_goal("chest", (0.0, 0.0, 1.2), value))
     if kind == "posture":
+
         def fill(m):
             m.joint_names = [joint]
             point = msg("trajectory_msgs/msg/JointTrajectoryPoint")(positions=[value])
             point.time_from_start.sec = 2
             m.points = [point]
+
         return b.publish("trajectory_msgs/msg/JointTrajectory", "/task_manager/posture_goal", fill)
 
     def fill(m):
@@ -117,6 +123,7 @@ def _send_bad(b, kind, value, joint):
             p.time_from_start.sec, p.time_from_start.nanosec = int(t), int(round((t % 1) * 1e9))
             points.append(p)
         m.points = points
+
     b.publish("trajectory_msgs/msg/MultiDOFJointTrajectory", "/task_manager/left_hand/trajectory", fill)
 
 

@@ -15,8 +15,10 @@ PERIOD_NS = 5_000_000
 
 
 def _run():
-    b = Bringup(node_commands(scenario="lifting_feet",
-                              extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}), commands_topic=True).start()
+    b = Bringup(
+        node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
+        commands_topic=True,
+    ).start()
     codes = b.run_to_end("sim_bridge", 120.0)  # the simulator stops by itself at SIM_TIME (exit 0)
     assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()
     summary = [l for l in b.log_lines("controller") if "stopped after" in l][-1]

@@ -15,8 +15,11 @@ from launch_fixtures import Bringup
 
 pytestmark = pytest.mark.integration
 # the installed console script, as a user runs it
-HRPQP = [str(Path(sys.executable).with_name("hrpqp")) if Path(sys.executable).with_name("hrpqp").exists()
-         else shutil.which("hrpqp")]
+HRPQP = [
+    str(Path(sys.executable).with_name("hrpqp"))
+    if Path(sys.executable).with_name("hrpqp").exists()
+    else shutil.which("hrpqp")
+]
 
 
 def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
@@ -27,8 +30,13 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
         com0 = b.com_at_latest()
         goal = com0 + np.array([0.03, -0.03, 0.0])
         t_sent = b.seen.latest_time()
-        sent = subprocess.run(HRPQP + ["goal", "com", *map(str, goal), "--duration", "1.5"], env=b.env,
-                              capture_output=True, text=True, timeout=60)
+        sent = subprocess.run(
+            HRPQP + ["goal", "com", *map(str, goal), "--duration", "1.5"],
+            env=b.env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert sent.returncode == 0, sent.stderr
         assert "/task_manager/com/trajectory" in sent.stdout
         b.wait_status(lambda s: s.get("accepted_goals") == "1", 30.0, "the goal accepted")
@@ -36,10 +44,13 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
         def reached():
             late = [s for s in b.seen.com if s * 1e-9 >= t_sent + 1.7]
             return late and np.linalg.norm(b.seen.com[max(late)][:2] - goal[:2]) < 0.01
+
         b.wait_until(reached, 60.0, "the CoM at the goal")
         # a pose goal keeping the hand's current orientation (read from the state), a bad scenario name
-        for argv, code, status in ((["pose", "left_hand", "0.35", "0.35", "1.0"], 0, lambda s: s.get("accepted_goals") == "2"),
-                                   (["scenario", "no_such_scenario"], 1, lambda s: s.get("rejections") == "1")):
+        for argv, code, status in (
+            (["pose", "left_hand", "0.35", "0.35", "1.0"], 0, lambda s: s.get("accepted_goals") == "2"),
+            (["scenario", "no_such_scenario"], 1, lambda s: s.get("rejections") == "1"),
+        ):
             sent = subprocess.run(HRPQP + ["goal", *argv], env=b.env, capture_output=True, text=True, timeout=60)
             assert sent.returncode == code, sent.stderr
             b.wait_status(status, 30.0, f"hrpqp goal {' '.join(argv)} handled")
@@ -54,7 +65,9 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
     assert "[launch] exit codes: sim_bridge 0, controller 0, task_manager 0" in out
     assert not any("leaked" in line for line in out)  # nanobind's report of objects never finalised at exit
     # the launcher streams each node's log with its name as prefix
-    assert any(line.startswith("[controller] ") for line in out) and any(line.startswith("[sim_bridge] ") for line in out)
+    assert any(line.startswith("[controller] ") for line in out) and any(
+        line.startswith("[sim_bridge] ") for line in out
+    )
 
 
 def test_hrpqp_launch_exits_nonzero_and_stops_all_when_a_node_fails(tmp_path):
@@ -67,7 +80,16 @@ def test_hrpqp_launch_exits_nonzero_and_stops_all_when_a_node_fails(tmp_path):
     cfg = share / "config" / "controller.yaml"
     cfg.write_text(cfg.read_text().replace("regularization: 1.0e-4", "regularization: -1.0", 1))
     # run elsewhere than the checkout: relative config paths resolve against the working directory first
-    out = subprocess.run(HRPQP + ["launch"], env=child_env(HRP_QP_SHARE=str(share)), cwd=tmp_path,
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        HRPQP + ["launch"],
+        env=child_env(HRP_QP_SHARE=str(share)),
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 1
-    assert "qp.regularization" in out.stdout and "[launch] exit codes: sim_bridge 0, controller 2, task_manager 0" in out.stdout
+    assert (
+        "qp.regularization" in out.stdout
+        and "[launch] exit codes: sim_bridge 0, controller 2, task_manager 0" in out.stdout
+    )

@@ -25,8 +25,12 @@ def _lift_height() -> float:
 def test_lifting_feet_passivity_through_the_nodes():
     robot = RobotDescription.load()
     # the observer reads /joint_states too: the simulator waits for it as a third state subscriber
-    b = Bringup(node_commands(scenario="lifting_feet", integral_mode="passivity",
-                              extra={"sim_bridge": ["-p", "wait_for_subscribers:=3"]}), joints=True).start()
+    b = Bringup(
+        node_commands(
+            scenario="lifting_feet", integral_mode="passivity", extra={"sim_bridge": ["-p", "wait_for_subscribers:=3"]}
+        ),
+        joints=True,
+    ).start()
     try:
         single = b.wait_status(lambda s: s.get("active_contacts") == "right", 240.0, "the left sole released")
         assert single["phase"].endswith("lift_left")
@@ -35,12 +39,16 @@ def test_lifting_feet_passivity_through_the_nodes():
             m.header.frame_id = "world"
             m.pose.position.x, m.pose.position.y, m.pose.position.z = 0.0, -0.1, 0.2
             m.pose.orientation.w = 1.0
+
         b.publish("geometry_msgs/msg/PoseStamped", "/task_manager/right_foot/pose_goal", lift_right)
         rejected = b.wait_status(lambda s: s.get("rejections") == "1", 30.0, "rejection of lifting the only support")
         assert "only support" in rejected["last_rejection"]
 
-        done = b.wait_status(lambda s: s.get("phase") in ("completed",) or s.get("phase", "").startswith("aborted"),
-                             300.0, "the scenario's end")
+        done = b.wait_status(
+            lambda s: s.get("phase") in ("completed",) or s.get("phase", "").startswith("aborted"),
+            300.0,
+            "the scenario's end",
+        )
         assert done["phase"] == "completed", done
         assert done["active_contacts"] == "left,right"
         codes = b.stop()

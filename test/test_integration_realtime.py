@@ -16,8 +16,11 @@ pytestmark = pytest.mark.integration
 def test_realtime_controller_derates_lambda_for_the_measured_delay():
     b = Bringup(node_commands(realtime=True)).start()
     try:
-        diag = b.wait_until(lambda: next((d for d in reversed(b.seen.diagnostics)
-                                          if d.get("lambda_derated", "no") != "no"), None), 120.0, "a derating")
+        diag = b.wait_until(
+            lambda: next((d for d in reversed(b.seen.diagnostics) if d.get("lambda_derated", "no") != "no"), None),
+            120.0,
+            "a derating",
+        )
     finally:
         codes = b.stop()
     assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()

@@ -17,8 +17,16 @@ SKIPPED_TICK = 5
 
 
 def _sim(*params):
-    argv = [sys.executable, "-m", "sim_bridge.bridge_node", "--ros-args", "--params-file",
-            str(config_path("sim_bridge.yaml")), "-p", "use_sim_time:=true"]
+    argv = [
+        sys.executable,
+        "-m",
+        "sim_bridge.bridge_node",
+        "--ros-args",
+        "--params-file",
+        str(config_path("sim_bridge.yaml")),
+        "-p",
+        "use_sim_time:=true",
+    ]
     for p in params:
         argv += ["-p", p]
     return Bringup({"sim_bridge": argv}).start()

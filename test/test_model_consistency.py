@@ -130,8 +130,9 @@ def test_height_with_legs_extended(models):
         if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
             half = np.abs(R[2]) @ size
         else:
-            half = abs(R[2, 2]) * size[1] + (size[0] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else
-                                             size[0] * np.hypot(R[2, 0], R[2, 1]))
+            half = abs(R[2, 2]) * size[1] + (
+                size[0] if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE else size[0] * np.hypot(R[2, 0], R[2, 1])
+            )
         top = max(top, d.geom_xpos[g][2] + half)
     soles = [m.geom(s.geom).id for s in desc.soles.values()]
     bottom = min(d.geom_xpos[g][2] - np.abs(d.geom_xmat[g].reshape(3, 3)[2]) @ m.geom_size[g] for g in soles)

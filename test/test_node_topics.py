@@ -19,11 +19,18 @@ from hrp_qp_control.ros import state_topics as st
 
 T_NS = 5_000_000
 get = dds_messages.get
-MULTI = (get("trajectory_msgs/msg/MultiDOFJointTrajectory"), get("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
-         get("geometry_msgs/msg/Transform"), get("geometry_msgs/msg/Twist"))
+MULTI = (
+    get("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+    get("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
+    get("geometry_msgs/msg/Transform"),
+    get("geometry_msgs/msg/Twist"),
+)
 JT = (get("trajectory_msgs/msg/JointTrajectory"), get("trajectory_msgs/msg/JointTrajectoryPoint"))
-DIAG = (get("diagnostic_msgs/msg/DiagnosticArray"), get("diagnostic_msgs/msg/DiagnosticStatus"),
-        get("diagnostic_msgs/msg/KeyValue"))
+DIAG = (
+    get("diagnostic_msgs/msg/DiagnosticArray"),
+    get("diagnostic_msgs/msg/DiagnosticStatus"),
+    get("diagnostic_msgs/msg/KeyValue"),
+)
 
 
 def wire(msg):
@@ -35,8 +42,16 @@ def test_pose_reference_round_trip_matches_the_trajectory_on_the_grid():
     rng = np.random.default_rng(3)
     R0, R1 = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
     t0_ns = 1_234 * T_NS
-    ref = PoseLSPB((np.zeros(3), R0), (np.array([0.1, -0.2, 0.05]), R1), 1.0, t0=t0_ns * 1e-9,
-                   vmax=1.0, amax=4.0, wmax=4.0, dwmax=20.0)
+    ref = PoseLSPB(
+        (np.zeros(3), R0),
+        (np.array([0.1, -0.2, 0.05]), R1),
+        1.0,
+        t0=t0_ns * 1e-9,
+        vmax=1.0,
+        amax=4.0,
+        wmax=4.0,
+        dwmax=20.0,
+    )
     task, got = rt.decode_cartesian_reference(wire(rt.cartesian_reference_msg(MULTI, "chest", ref, t0_ns, T_NS)), T_NS)
     assert task == "chest" and len(got) == 201
     for k in range(0, 201, 7):
@@ -87,9 +102,11 @@ def test_reference_on_another_grid_or_malformed_is_refused():
 
 
 def test_settings_round_trip_and_bad_settings():
-    sent = [rt.Setting("contact", "left", 10 * T_NS, (("active", False),)),
-            rt.Setting("gains", "chest", 3 * T_NS, (("kp", 100.0), ("kv", 20.0))),
-            rt.Setting("weight", "com", 0, (("weight", 1000.0),))]
+    sent = [
+        rt.Setting("contact", "left", 10 * T_NS, (("active", False),)),
+        rt.Setting("gains", "chest", 3 * T_NS, (("kp", 100.0), ("kv", 20.0))),
+        rt.Setting("weight", "com", 0, (("weight", 1000.0),)),
+    ]
     sync = rt.Sync(final_until_ns=12 * T_NS - 1, cartesian_references=4, posture_references=1)
     got, got_sync = rt.decode_settings(wire(rt.settings_msg(DIAG, sent, 10 * T_NS, sync)))
     assert sorted(got, key=lambda s: s.key) == sorted(sent, key=lambda s: s.key)
@@ -105,8 +122,9 @@ def test_settings_round_trip_and_bad_settings():
 
 def test_state_messages_round_trip_and_pairing():
     names = ["j0", "j1", "j2"]
-    js = st.fill_joint_state(get("sensor_msgs/msg/JointState")(), 42 * T_NS, names, [0.1, 0.2, 0.3],
-                             [1.0, 2.0, 3.0], [5.0, 6.0, 7.0])
+    js = st.fill_joint_state(
+        get("sensor_msgs/msg/JointState")(), 42 * T_NS, names, [0.1, 0.2, 0.3], [1.0, 2.0, 3.0], [5.0, 6.0, 7.0]
+    )
     quat = np.array([0.1, -0.2, 0.3, 0.9])
     quat /= np.linalg.norm(quat)
     od = st.fill_odometry(get("nav_msgs/msg/Odometry")(), 42 * T_NS, [1.0, 2.0, 0.8], quat, [0.1, 0, 0], [0, 0, 0.2])
@@ -172,16 +190,19 @@ def test_tolerated_lambda_keeps_the_delayed_error_recursion_stable(delay):
     assert not _decays(200.0, 1, T, ticks=2000)
 
 
-@pytest.mark.parametrize("module", ["sim_bridge.bridge_node", "hrp_qp_control.nodes.controller_node",
-                                    "hrp_qp_control.nodes.task_manager_node"])
+@pytest.mark.parametrize(
+    "module",
+    ["sim_bridge.bridge_node", "hrp_qp_control.nodes.controller_node", "hrp_qp_control.nodes.task_manager_node"],
+)
 def test_nodes_answer_help_with_their_parameters(module):
     out = subprocess.run([sys.executable, "-m", module, "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "--ros-args" in out.stdout and "use_sim_time" in out.stdout
-    expected = {"sim_bridge.bridge_node": ["mode", "command_timeout", "actuator.torque_scale"],
-                "hrp_qp_control.nodes.controller_node": ["integral.mode", "mass_error", "tasks.com.weight"],
-                "hrp_qp_control.nodes.task_manager_node": ["reference_lead", "limits.com.max_velocity",
-                                                           "support.com_margin"]}[module]
+    expected = {
+        "sim_bridge.bridge_node": ["mode", "command_timeout", "actuator.torque_scale"],
+        "hrp_qp_control.nodes.controller_node": ["integral.mode", "mass_error", "tasks.com.weight"],
+        "hrp_qp_control.nodes.task_manager_node": ["reference_lead", "limits.com.max_velocity", "support.com_margin"],
+    }[module]
     for name in expected:
         assert name in out.stdout
 
@@ -189,7 +210,12 @@ def test_nodes_answer_help_with_their_parameters(module):
 def test_node_refuses_a_bad_parameter_with_exit_code_2():
     from hrp_qp_control.ros.launch_support import child_env
 
-    out = subprocess.run([sys.executable, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args",
-                          "-p", "integral.mode:=bogus"], env=child_env(), capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args", "-p", "integral.mode:=bogus"],
+        env=child_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 2
     assert "integral.mode" in out.stderr and "bogus" in out.stderr

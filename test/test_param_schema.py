@@ -22,7 +22,8 @@ def test_the_params_file_is_the_one_generated_from_the_definitions(file_name):
     schema = schemas()[file_name]
     text = (REPO / "config" / file_name).read_text()
     assert text == schema.params_file(), (
-        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params_files")
+        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params_files"
+    )
     values = flatten(yaml.safe_load(text)[schema.node]["ros__parameters"])
     defaults = schema.defaults(in_file=True)
     assert values == defaults and all(type(values[k]) is type(v) for k, v in defaults.items())
@@ -34,15 +35,18 @@ def test_the_core_dataclass_takes_its_defaults_from_the_definitions():
     assert p.com_margin == 0.05 and p.limits["com"].vmax == 0.1 and p.limits["com"].amax == 0.5
 
 
-@pytest.mark.parametrize("values,named", [
-    ({"support.com_margn": 0.05}, "support.com_margn: unknown parameter"),
-    ({"limits.com.duration": 0.0}, "limits.com.duration: must be > 0, got 0.0"),
-    ({"support.release_delay": -0.1}, "support.release_delay: must be >= 0, got -0.1"),
-    ({"quaternion_tolerance": "small"}, "quaternion_tolerance: must be a number, got 'small'"),
-    ({"wait_for_controller": 1}, "wait_for_controller: must be true or false, got 1"),
-    ({"scenario": 3}, "scenario: must be a string, got 3"),
-    ({"reference_lead": float("nan")}, "reference_lead: must be finite"),
-])
+@pytest.mark.parametrize(
+    "values,named",
+    [
+        ({"support.com_margn": 0.05}, "support.com_margn: unknown parameter"),
+        ({"limits.com.duration": 0.0}, "limits.com.duration: must be > 0, got 0.0"),
+        ({"support.release_delay": -0.1}, "support.release_delay: must be >= 0, got -0.1"),
+        ({"quaternion_tolerance": "small"}, "quaternion_tolerance: must be a number, got 'small'"),
+        ({"wait_for_controller": 1}, "wait_for_controller: must be true or false, got 1"),
+        ({"scenario": 3}, "scenario: must be a string, got 3"),
+        ({"reference_lead": float("nan")}, "reference_lead: must be finite"),
+    ],
+)
 def test_bad_values_name_their_parameter(values, named):
     with pytest.raises(ConfigError, match="^" + named.replace(".", r"\.").replace("(", r"\(")):
         TaskManagerParams.from_values(values)
@@ -51,21 +55,32 @@ def test_bad_values_name_their_parameter(values, named):
 def test_choices_and_integers():
     s = Schema("n", "", (Param("mode", "a", "a mode", choices=("a", "b")), Param("count", 3, "a count", low=1)))
     assert s.read({"mode": "b", "count": 2.0}) == {"mode": "b", "count": 2}
-    for values, named in (({"mode": "c"}, "mode: must be one of"), ({"count": 2.5}, "count: must be an integer"),
-                          ({"count": 0}, "count: must be >= 1")):
+    for values, named in (
+        ({"mode": "c"}, "mode: must be one of"),
+        ({"count": 2.5}, "count: must be an integer"),
+        ({"count": 0}, "count: must be >= 1"),
+    ):
         with pytest.raises(ConfigError, match=named):
             s.read(values)
 
 
-@pytest.mark.parametrize("value", [1e-07, 1e22, 1.0e7, 5e-5, 0.1, -2.5, 0.0, 7, True, False, "", "a: b", "robots/x.yaml", "1.0"])
+@pytest.mark.parametrize(
+    "value", [1e-07, 1e22, 1.0e7, 5e-5, 0.1, -2.5, 0.0, 7, True, False, "", "a: b", "robots/x.yaml", "1.0"]
+)
 def test_written_values_read_back_as_the_same_value_and_type(value):
     back = yaml.safe_load(f"k: {_scalar(value)}")["k"]
     assert back == value and type(back) is type(value)
 
 
 def test_help_shows_every_description_with_unit_and_bounds():
-    text = help_text("task_manager", "", "task_manager.yaml", "task_manager", {},
-                     {p.name: p.help() for p in TASK_MANAGER_PARAMS.params})
+    text = help_text(
+        "task_manager",
+        "",
+        "task_manager.yaml",
+        "task_manager",
+        {},
+        {p.name: p.help() for p in TASK_MANAGER_PARAMS.params},
+    )
     for p in TASK_MANAGER_PARAMS.params:
         assert not p.in_file or p.help() in text, p.name
     assert "[m/s^2, > 0]" in text and "[s, >= 0]" in text

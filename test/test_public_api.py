@@ -29,8 +29,9 @@ def test_a_config_built_in_code_equals_the_params_files():
     built = hqc.ControllerConfig.load()
     for name in list(built.tasks):
         t = built.remove_task(name)
-        built.add_task(t.name, t.type, weight=t.weight, kp=t.kp, kv=t.kv, frame=t.frame, mask=t.mask,
-                       active=t.active, sole=t.sole)
+        built.add_task(
+            t.name, t.type, weight=t.weight, kp=t.kp, kv=t.kv, frame=t.frame, mask=t.mask, active=t.active, sole=t.sole
+        )
     for sole in list(built.contacts.soles):
         built.remove_contact(sole)
         built.add_contact(sole)
@@ -40,14 +41,17 @@ def test_a_config_built_in_code_equals_the_params_files():
     assert (empty.integral, empty.qp, empty.period) == (packaged.integral, packaged.qp, packaged.period)
 
 
-@pytest.mark.parametrize("kwargs,named", [
-    (dict(type="pose", weight=1.0, kp=1.0, kv=1.0), "tasks.hand.frame: missing"),
-    (dict(type="com", weight=1.0, kp=1.0, kv=1.0, mask=[1.0, 1.0]), "tasks.hand.mask"),
-    (dict(type="com", weight=1.0, kp=1.0, kv=1.0, frame="chest"), "tasks.hand.frame: unknown key"),
-    (dict(type="spline", weight=1.0, kp=1.0, kv=1.0), "tasks.hand.type"),
-    (dict(type="com", weight=-1.0, kp=1.0, kv=1.0), "tasks.hand.weight"),
-    (dict(type="position", weight=1.0, kp=1.0, kv=1.0, frame="chest", sole="left"), "tasks.hand.sole"),
-])
+@pytest.mark.parametrize(
+    "kwargs,named",
+    [
+        (dict(type="pose", weight=1.0, kp=1.0, kv=1.0), "tasks.hand.frame: missing"),
+        (dict(type="com", weight=1.0, kp=1.0, kv=1.0, mask=[1.0, 1.0]), "tasks.hand.mask"),
+        (dict(type="com", weight=1.0, kp=1.0, kv=1.0, frame="chest"), "tasks.hand.frame: unknown key"),
+        (dict(type="spline", weight=1.0, kp=1.0, kv=1.0), "tasks.hand.type"),
+        (dict(type="com", weight=-1.0, kp=1.0, kv=1.0), "tasks.hand.weight"),
+        (dict(type="position", weight=1.0, kp=1.0, kv=1.0, frame="chest", sole="left"), "tasks.hand.sole"),
+    ],
+)
 def test_add_task_checks_as_the_params_file_does(kwargs, named):
     cfg = hqc.ControllerConfig.defaults()
     with pytest.raises(hqc.ConfigError, match=named.replace(".", r"\.")):
@@ -114,7 +118,13 @@ def test_the_closed_loop_keeps_references_set_between_start_and_run(desc):
 @pytest.mark.slow
 def test_the_example_runs_headless(tmp_path):
     env = {"PATH": os.environ.get("PATH", ""), "HOME": str(tmp_path)}  # no display, no ROS environment
-    done = subprocess.run([sys.executable, str(REPO / "examples" / "sway_and_circle.py"), "2.0"],
-                          capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    done = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "sway_and_circle.py"), "2.0"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "fell: False, QP failures: 0" in done.stdout

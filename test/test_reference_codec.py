@@ -21,8 +21,12 @@ from hrp_qp_control.ros.conversions import as_array, quat_xyzw, set_quat_xyzw, s
 
 T_NS = 5_000_000
 get = dds_messages.get
-MULTI = (get("trajectory_msgs/msg/MultiDOFJointTrajectory"), get("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
-         get("geometry_msgs/msg/Transform"), get("geometry_msgs/msg/Twist"))
+MULTI = (
+    get("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+    get("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
+    get("geometry_msgs/msg/Transform"),
+    get("geometry_msgs/msg/Twist"),
+)
 JT = (get("trajectory_msgs/msg/JointTrajectory"), get("trajectory_msgs/msg/JointTrajectoryPoint"))
 
 
@@ -80,12 +84,14 @@ def per_point_cartesian_decode(msg):
         x, y, z, w = q / np.linalg.norm(q)
         return quat_wxyz_to_rot(w, x, y, z)
 
-    return dict(pos=np.array([xyz(p.transforms[0].translation) for p in pts]),
-                rot=np.array([rotation(quat_xyzw(p.transforms[0].rotation)) for p in pts]),
-                vel=np.array([xyz(p.velocities[0].linear) for p in pts]),
-                omega=np.array([xyz(p.velocities[0].angular) for p in pts]),
-                acc=np.array([xyz(p.accelerations[0].linear) for p in pts]),
-                domega=np.array([xyz(p.accelerations[0].angular) for p in pts]))
+    return dict(
+        pos=np.array([xyz(p.transforms[0].translation) for p in pts]),
+        rot=np.array([rotation(quat_xyzw(p.transforms[0].rotation)) for p in pts]),
+        vel=np.array([xyz(p.velocities[0].linear) for p in pts]),
+        omega=np.array([xyz(p.velocities[0].angular) for p in pts]),
+        acc=np.array([xyz(p.accelerations[0].linear) for p in pts]),
+        domega=np.array([xyz(p.accelerations[0].angular) for p in pts]),
+    )
 
 
 # --- tests ------------------------------------------------------------------------------------
@@ -176,4 +182,4 @@ def test_a_truncated_message_is_an_error_not_fewer_points():
             MULTI[0].deserialize(data[:cut])
     multi = MULTI[1](transforms=[MULTI[2]() for _ in range(4)])  # a sequence of 4 transforms cut after 2
     with pytest.raises(struct.error, match="beyond the end"):
-        MULTI[1].deserialize(multi.serialize()[:4 + 4 + 2 * 56])
+        MULTI[1].deserialize(multi.serialize()[: 4 + 4 + 2 * 56])

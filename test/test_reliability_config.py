@@ -13,8 +13,11 @@ from hrp_qp_control.resources import config_path
 from hrp_qp_control.ros.launch_support import child_env
 
 pytestmark = pytest.mark.integration
-MODULES = {"sim_bridge": "sim_bridge.bridge_node", "controller": "hrp_qp_control.nodes.controller_node",
-           "task_manager": "hrp_qp_control.nodes.task_manager_node"}
+MODULES = {
+    "sim_bridge": "sim_bridge.bridge_node",
+    "controller": "hrp_qp_control.nodes.controller_node",
+    "task_manager": "hrp_qp_control.nodes.task_manager_node",
+}
 ROBOT_PARAM = {"sim_bridge": "robot", "controller": "robot", "task_manager": "robot"}
 ILL_TYPED = {"sim_bridge": "control_period", "controller": "period", "task_manager": "update_period"}
 
@@ -37,19 +40,39 @@ def robots(tmp_path_factory):
 def _cases(robots):
     for node in MODULES:
         yield node, ["-p", "bogus_parameter:=1"], "bogus_parameter"
-        yield node, ["-p", f"{ILL_TYPED[node]}:=fast"], f"parameter '{ILL_TYPED[node]}': override 'fast' is not of the declared type float"
+        yield (
+            node,
+            ["-p", f"{ILL_TYPED[node]}:=fast"],
+            f"parameter '{ILL_TYPED[node]}': override 'fast' is not of the declared type float",
+        )
         yield node, ["-p", f"{ROBOT_PARAM[node]}:={robots['no_model']}"], "model file not found"
-        yield node, ["-p", f"{ROBOT_PARAM[node]}:={robots['joints']}"], "joint(s) ['NOT_IN_MJCF'] not actuated in hrp5p_like.xml"
+        yield (
+            node,
+            ["-p", f"{ROBOT_PARAM[node]}:={robots['joints']}"],
+            "joint(s) ['NOT_IN_MJCF'] not actuated in hrp5p_like.xml",
+        )
         yield node, ["--params-file", str(robots["no_model"].parent / "no_such_params.yaml")], "no_such_params.yaml"
         if node != "task_manager":
-            yield node, ["-p", "thread_priority:=100"], "thread_priority must be 0 (off) or an integer in [1, 99], got 100"
+            yield (
+                node,
+                ["-p", "thread_priority:=100"],
+                "thread_priority must be 0 (off) or an integer in [1, 99], got 100",
+            )
 
 
 def test_every_configuration_error_is_one_line_and_exit_2(robots):
     env = child_env()
     cases = list(_cases(robots))
-    procs = [subprocess.Popen([sys.executable, "-m", MODULES[node], "--ros-args", *args], env=env, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT) for node, args, _ in cases]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", MODULES[node], "--ros-args", *args],
+            env=env,
+            text=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        for node, args, _ in cases
+    ]
     for (node, args, expected), proc in zip(cases, procs):
         out, _ = proc.communicate(timeout=120)
         lines = out.strip().splitlines()

@@ -19,7 +19,7 @@ def test_fall_switches_to_the_safe_command_and_says_it_once(harness, capfd):
     m, d = loop.sim.mj_model, loop.sim.mj_data
     rq = m.jnt_qposadr[m.body_jntadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, loop.desc.floating_base_body)]]
     tilt = np.radians(60.0)
-    d.qpos[rq + 3:rq + 7] = [np.cos(tilt / 2), 0.0, np.sin(tilt / 2), 0.0]
+    d.qpos[rq + 3 : rq + 7] = [np.cos(tilt / 2), 0.0, np.sin(tilt / 2), 0.0]
     mujoco.mj_forward(m, d)
     for _ in range(5):
         loop.tick()

@@ -31,8 +31,9 @@ def test_goal_flood_realtime(robot):
     try:
         b.wait_sim_time(1.0, 90.0)
         Point = b.ros.msgs.get("geometry_msgs/msg/PointStamped")
-        pub = b.node.create_publisher(Point, "/task_manager/com_goal",
-                                      b.ros.qos_of(b.ros.QosSpec(reliable=True, depth=GOAL_DEPTH)))
+        pub = b.node.create_publisher(
+            Point, "/task_manager/com_goal", b.ros.qos_of(b.ros.QosSpec(reliable=True, depth=GOAL_DEPTH))
+        )
         b.wait_until(lambda: pub.get_subscription_count() >= 1, 30.0, "the goal subscription")
         z0 = b.seen.odom[min(b.seen.odom)][0][2]
         com0 = b.com_at_latest()
@@ -50,8 +51,9 @@ def test_goal_flood_realtime(robot):
                     m.point.x, m.point.y, m.point.z = (float(v) for v in last_goal)
                     valid += 1
                 pub.publish(m)
-            counted = lambda: (b.last_status().get("accepted_goals") == str(valid)
-                               and b.last_status().get("rejections") == str(bad))
+            counted = lambda: (
+                b.last_status().get("accepted_goals") == str(valid) and b.last_status().get("rejections") == str(bad)
+            )
             b.wait_until(counted, HUNG_S, f"{valid} accepted and {bad} rejected goals (last status {b.last_status()})")
         # arrival order kept: the CoM settles at the last goal (2 s LSPB + 0.2 s lead)
         b.wait_sim_time(b.seen.latest_time() + 3.0, 60.0)

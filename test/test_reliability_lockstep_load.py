@@ -28,16 +28,19 @@ def _bad_goal(k):
 
 
 def _run(load=None):
-    b = Bringup(node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
-                commands_topic=True).start()
+    b = Bringup(
+        node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
+        commands_topic=True,
+    ).start()
     hogs, sent = [], 0
     try:
         if load == "cpu":
             hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
         if load == "flood":
             Point = b.ros.msgs.get("geometry_msgs/msg/PointStamped")
-            pub = b.node.create_publisher(Point, "/task_manager/com_goal",
-                                          b.ros.qos_of(b.ros.QosSpec(reliable=True, depth=1000)))
+            pub = b.node.create_publisher(
+                Point, "/task_manager/com_goal", b.ros.qos_of(b.ros.QosSpec(reliable=True, depth=1000))
+            )
             b.wait_until(lambda: pub.get_subscription_count() >= 1, 90.0, "the task manager's goal subscription")
             t0 = time.monotonic()
             while b.procs["sim_bridge"].poll() is None:

@@ -60,25 +60,32 @@ def test_fall_latch_says_it_once():
 
 def _joint_state(desc, **over):
     nj = desc.nj
-    m = NS(header=NS(stamp=NS(sec=1, nanosec=5)), name=list(desc.joint_names),
-           position=list(np.clip(np.zeros(nj), desc.position_limits[:, 0], desc.position_limits[:, 1])),
-           velocity=[0.0] * nj, effort=[])
+    m = NS(
+        header=NS(stamp=NS(sec=1, nanosec=5)),
+        name=list(desc.joint_names),
+        position=list(np.clip(np.zeros(nj), desc.position_limits[:, 0], desc.position_limits[:, 1])),
+        velocity=[0.0] * nj,
+        effort=[],
+    )
     for k, val in over.items():
         setattr(m, k, val)
     return m
 
 
-@pytest.mark.parametrize("field,value,reason", [
-    ("name", "unknown", "unknown joint"),
-    ("name", "dup", "repeated joint"),
-    ("name", "short", "missing"),
-    ("position", "nan", "non-finite value at index 3"),
-    ("velocity", "short", "34 values for 35 joints"),
-    ("effort", "inf", "effort: non-finite"),
-    ("position", "huge", "outside its range"),
-    ("velocity", "huge", "above 50 rad/s"),
-    ("header", "stamp", "bad stamp"),
-])
+@pytest.mark.parametrize(
+    "field,value,reason",
+    [
+        ("name", "unknown", "unknown joint"),
+        ("name", "dup", "repeated joint"),
+        ("name", "short", "missing"),
+        ("position", "nan", "non-finite value at index 3"),
+        ("velocity", "short", "34 values for 35 joints"),
+        ("effort", "inf", "effort: non-finite"),
+        ("position", "huge", "outside its range"),
+        ("velocity", "huge", "above 50 rad/s"),
+        ("header", "stamp", "bad stamp"),
+    ],
+)
 def test_joint_state_rejections_name_the_problem(desc, field, value, reason):
     names = v.JointNames(desc.joint_names)
     limits = v.StateLimits(desc.position_limits)
@@ -87,13 +94,20 @@ def test_joint_state_rejections_name_the_problem(desc, field, value, reason):
     assert stamp == 1_000_000_005 and effort is None and q.shape == (desc.nj,)
     nj = desc.nj
     if field == "name":
-        m.name = {"dup": list(desc.joint_names[:-1]) + [desc.joint_names[0]], "short": list(desc.joint_names[:-1]),
-                  "unknown": list(desc.joint_names[:-1]) + ["nope"]}[value]
+        m.name = {
+            "dup": list(desc.joint_names[:-1]) + [desc.joint_names[0]],
+            "short": list(desc.joint_names[:-1]),
+            "unknown": list(desc.joint_names[:-1]) + ["nope"],
+        }[value]
     elif field == "header":
         m.header.stamp.nanosec = 2_000_000_000
     else:
-        arr = {"nan": [0.0] * 3 + [math.nan] + [0.0] * (nj - 4), "short": [0.0] * (nj - 1),
-               "inf": [math.inf] * nj, "huge": [1e300] * nj}[value]
+        arr = {
+            "nan": [0.0] * 3 + [math.nan] + [0.0] * (nj - 4),
+            "short": [0.0] * (nj - 1),
+            "inf": [math.inf] * nj,
+            "huge": [1e300] * nj,
+        }[value]
         setattr(m, field, arr)
     with pytest.raises(v.Invalid, match=reason):
         v.joint_state(m, names, limits)
@@ -112,8 +126,12 @@ def test_joint_order_is_taken_from_the_names(desc):
 def _odom(**over):
     pose = NS(position=NS(x=0.0, y=0.0, z=0.8), orientation=NS(x=0.0, y=0.0, z=0.0, w=1.0))
     twist = NS(linear=NS(x=0.0, y=0.0, z=0.0), angular=NS(x=0.0, y=0.0, z=0.0))
-    m = NS(header=NS(stamp=NS(sec=0, nanosec=0), frame_id="world"), child_frame_id="base_link",
-           pose=NS(pose=pose), twist=NS(twist=twist))
+    m = NS(
+        header=NS(stamp=NS(sec=0, nanosec=0), frame_id="world"),
+        child_frame_id="base_link",
+        pose=NS(pose=pose),
+        twist=NS(twist=twist),
+    )
     for path, val in over.items():
         obj = m
         *parents, leaf = path.split(".")
@@ -123,14 +141,17 @@ def _odom(**over):
     return m
 
 
-@pytest.mark.parametrize("path,value,reason", [
-    ("header.frame_id", "map", "expected 'world'"),
-    ("child_frame_id", "", "expected 'world' -> 'base_link'"),
-    ("pose.pose.position.z", math.nan, "base position: non-finite"),
-    ("pose.pose.orientation.w", 2.0, "unit quaternion"),
-    ("twist.twist.angular.y", 1e9, "base velocity above"),
-    ("twist.twist.linear.x", -math.inf, "linear velocity: non-finite"),
-])
+@pytest.mark.parametrize(
+    "path,value,reason",
+    [
+        ("header.frame_id", "map", "expected 'world'"),
+        ("child_frame_id", "", "expected 'world' -> 'base_link'"),
+        ("pose.pose.position.z", math.nan, "base position: non-finite"),
+        ("pose.pose.orientation.w", 2.0, "unit quaternion"),
+        ("twist.twist.angular.y", 1e9, "base velocity above"),
+        ("twist.twist.linear.x", -math.inf, "linear velocity: non-finite"),
+    ],
+)
 def test_odometry_rejections(desc, path, value, reason):
     limits = v.StateLimits(desc.position_limits)
     assert v.odometry(_odom(), limits)[1][2] == 0.8

@@ -24,6 +24,7 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
             ctrl.qp.status = "solver error (injected)"
             return False
         return solve(*args)
+
     ctrl.qp.solve = failing_solve
 
     before = loop.run(0.005)[0]

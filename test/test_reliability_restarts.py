@@ -20,8 +20,18 @@ START = 90.0  # wall s for a process to start and reach its first tick
 
 
 def _argv(module, params_file, *params):
-    argv = [sys.executable, "-m", module, "--ros-args", "--params-file", str(config_path(params_file)),
-            "-p", "use_sim_time:=true", "-p", "mode:=realtime"]
+    argv = [
+        sys.executable,
+        "-m",
+        module,
+        "--ros-args",
+        "--params-file",
+        str(config_path(params_file)),
+        "-p",
+        "use_sim_time:=true",
+        "-p",
+        "mode:=realtime",
+    ]
     for p in params:
         argv += ["-p", p]
     return argv
@@ -71,8 +81,10 @@ def test_controller_and_simulator_restarts():
         b.wait_until(lambda: _count(b, "sim_bridge", "command stale") > stale_before, 10.0, "the stale command")
         b.wait_sim_time(killed_at + 1.5, 30.0)
         assert _standing(b, robot, z0), b.base_heights().min()
-        assert "safe hold of this posture on the last command" in [
-            l for l in b.log_lines("sim_bridge") if "command stale" in l][-1]
+        assert (
+            "safe hold of this posture on the last command"
+            in [l for l in b.log_lines("sim_bridge") if "command stale" in l][-1]
+        )
 
         # 2. a new controller takes over (the simulator runs on under its safe hold meanwhile)
         fresh_before = _count(b, "sim_bridge", "fresh command again")
@@ -96,9 +108,14 @@ def test_controller_and_simulator_restarts():
         b.procs["sim_bridge"].send_signal(signal.SIGKILL)
         b.procs["sim_bridge"].wait(timeout=10)
         b.procs.pop("sim_bridge")
-        b.wait_until(lambda: _count(b, "controller", "state stream lost: no valid state") == 1, 10.0, "the lost stream report")
-        b.wait_until(lambda: any(d.get("safety") == "state stream lost" for d in b.seen.diagnostics), 10.0,
-                     "an ERROR diagnostic for the lost stream")
+        b.wait_until(
+            lambda: _count(b, "controller", "state stream lost: no valid state") == 1, 10.0, "the lost stream report"
+        )
+        b.wait_until(
+            lambda: any(d.get("safety") == "state stream lost" for d in b.seen.diagnostics),
+            10.0,
+            "an ERROR diagnostic for the lost stream",
+        )
         assert b.procs["controller"].poll() is None
 
         # 4. a new simulator: the controller follows it from its first state

@@ -36,11 +36,33 @@ def _commands():
     py = sys.executable
     remap = ["-r", "/joint_states:=/sim/joint_states", "-r", "/floating_base/odom:=/sim/floating_base/odom"]
     return {
-        "sim_bridge": [py, "-m", "sim_bridge.bridge_node", "--ros-args", "--params-file", cfg("sim_bridge.yaml"),
-                       "-p", "use_sim_time:=true", "-p", "wait_for_subscribers:=1", "-p", f"max_sim_time:={END}",
-                       *remap],
-        "controller": [py, "-m", "hrp_qp_control.nodes.controller_node", "--ros-args", "--params-file",
-                       cfg("controller.yaml"), "-p", "use_sim_time:=true", "-p", "diagnostics_period:=0.02"],
+        "sim_bridge": [
+            py,
+            "-m",
+            "sim_bridge.bridge_node",
+            "--ros-args",
+            "--params-file",
+            cfg("sim_bridge.yaml"),
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            "wait_for_subscribers:=1",
+            "-p",
+            f"max_sim_time:={END}",
+            *remap,
+        ],
+        "controller": [
+            py,
+            "-m",
+            "hrp_qp_control.nodes.controller_node",
+            "--ros-args",
+            "--params-file",
+            cfg("controller.yaml"),
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            "diagnostics_period:=0.02",
+        ],
     }
 
 
@@ -107,8 +129,11 @@ def run():
     relay = Relay(b, robot.joint_names)
     try:
         # the simulator starts once the relay reaches the controller: no state lost on the way
-        b.wait_until(lambda: relay.pub_joints.get_subscription_count() and relay.pub_odom.get_subscription_count(),
-                     60.0, "the controller's state subscriptions")
+        b.wait_until(
+            lambda: relay.pub_joints.get_subscription_count() and relay.pub_odom.get_subscription_count(),
+            60.0,
+            "the controller's state subscriptions",
+        )
         start_process(b, "sim_bridge", sim)
         try:
             b.wait_until(lambda: b.procs["sim_bridge"].poll() is not None, 240.0, "the simulator's end")
@@ -134,8 +159,12 @@ def test_spoiled_states_get_the_safe_command_and_error_diagnostics(run):
     log = b.log_lines("controller")
     untrusted = [l for l in log if "state stream untrusted" in l]
     assert len(untrusted) == len(WINDOWS), "\n".join(untrusted)  # once per episode, not 200 times a second
-    for text in ("non-finite value at index 0", "position: 34 values for 35 joints", "unknown joint(s) 'NOT_A_JOINT'",
-                 "frames 'map' -> 'base_link'"):
+    for text in (
+        "non-finite value at index 0",
+        "position: 34 values for 35 joints",
+        "unknown joint(s) 'NOT_A_JOINT'",
+        "frames 'map' -> 'base_link'",
+    ):
         assert any(text in l for l in untrusted), text
     assert sum("trusted again" in l for l in log) == len(WINDOWS)
     rejected_lines = [l for l in log if "state rejected" in l]

@@ -35,6 +35,7 @@ def _com_goal(b, xyz):
     def fill(m):
         m.header.frame_id = "world"
         m.point.x, m.point.y, m.point.z = (float(v) for v in xyz)
+
     b.publish("geometry_msgs/msg/PointStamped", "/task_manager/com_goal", fill)
 
 
@@ -42,8 +43,9 @@ def _reach(b, goal, t_from: float) -> float:
     """Send a CoM goal; the first sim time (s) after t_from with the CoM within COM_TOLERANCE of it."""
     _com_goal(b, goal)
     near = lambda s: s * 1e-9 >= t_from and np.linalg.norm(b.seen.com[s][:2] - goal[:2]) < COM_TOLERANCE
-    reached = b.wait_until(lambda: min((s for s in list(b.seen.com) if near(s)), default=None), 30.0,
-                           f"CoM at {goal[:2]}")
+    reached = b.wait_until(
+        lambda: min((s for s in list(b.seen.com) if near(s)), default=None), 30.0, f"CoM at {goal[:2]}"
+    )
     return reached * 1e-9
 
 

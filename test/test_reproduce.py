@@ -48,8 +48,14 @@ def finite_leaves(value, where=""):
 def test_writes_the_documented_files(quick_run):
     out, rc, stdout = quick_run
     assert rc == 0
-    for name in ["summary.json", "report.md", "fig6_com_base_height.png", "fig7_right_hand.png",
-                 "fig8_left_foot.png", "fig9_left_normal_force.png"] + [f"lifting_feet_{m}.mcap" for m in MODES]:
+    for name in [
+        "summary.json",
+        "report.md",
+        "fig6_com_base_height.png",
+        "fig7_right_hand.png",
+        "fig8_left_foot.png",
+        "fig9_left_normal_force.png",
+    ] + [f"lifting_feet_{m}.mcap" for m in MODES]:
         assert (out / name).stat().st_size > 0, name
     assert not (out / "fig3_chest_pitch.png").exists()  # --quick has no bowing runs
     assert f"report: {out / 'report.md'}" in stdout
@@ -92,9 +98,17 @@ def test_mcap_reads_back_with_the_counts_written(quick_run):
                 last[channel.topic] = (schema.name, message)
         assert counts == written
         ticks = run["ticks"]
-        for topic in ("/clock", "/joint_states", "/floating_base/odom", "/foot_wrenches/left",
-                      "/foot_wrenches/right", "/joint_commands", "/effort_controller/commands",
-                      "/controller/com", "/controller/desired/com"):
+        for topic in (
+            "/clock",
+            "/joint_states",
+            "/floating_base/odom",
+            "/foot_wrenches/left",
+            "/foot_wrenches/right",
+            "/joint_commands",
+            "/effort_controller/commands",
+            "/controller/com",
+            "/controller/desired/com",
+        ):
             assert counts[topic] == ticks, topic
         assert counts["/diagnostics"] == math.ceil(ticks / round(DIAGNOSTICS_PERIOD_S / 0.005))
         # the task manager sent the initial holds and each phase's trajectories
@@ -151,21 +165,41 @@ def test_mcap_writing_starts_no_dds(tmp_path):
 
     assert dds_backend._context is None  # no participant was created
     with open(path, "rb") as f:
-        datas = [get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(m.data, s.name).data
-                 for s, _, m in make_reader(f).iter_messages()]
+        datas = [
+            get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(m.data, s.name).data
+            for s, _, m in make_reader(f).iter_messages()
+        ]
     assert datas == ["a", "b"]
     assert mcap_log.qos_profiles_yaml(mcap_log.CLOCK_QOS).count("best_effort") == 1
 
 
 def bowing(mode, gains, err, completed=True):
-    return {"scenario": "bowing", "mode": mode, "name": f"bowing_{gains}_{mode}", "gain_set": gains,
-            "completed": completed, "fell": False, "chest_pitch_final_error_deg": err, "torque_limit_violations": 0}
+    return {
+        "scenario": "bowing",
+        "mode": mode,
+        "name": f"bowing_{gains}_{mode}",
+        "gain_set": gains,
+        "completed": completed,
+        "fell": False,
+        "chest_pitch_final_error_deg": err,
+        "torque_limit_violations": 0,
+    }
 
 
 def lifting(mode, fell=False, gap=50.0, violations=0, com_rms=0.003):
-    return {"scenario": "lifting_feet", "mode": mode, "name": f"lifting_feet_{mode}", "completed": not fell, "fell": fell, "duration_s": 24.0,
-            "scenario_phase": "completed", "torque_limit_violations": violations, "com_xy_rms_m": com_rms,
-            "normal_force_gap_mean_N": {"left": gap, "right": gap}, "normal_force_discrepancy_max_N": 4 * gap}
+    return {
+        "scenario": "lifting_feet",
+        "mode": mode,
+        "name": f"lifting_feet_{mode}",
+        "completed": not fell,
+        "fell": fell,
+        "duration_s": 24.0,
+        "scenario_phase": "completed",
+        "torque_limit_violations": violations,
+        "com_xy_rms_m": com_rms,
+        "normal_force_gap_mean_N": {"left": gap, "right": gap},
+        "normal_force_discrepancy_max_N": 4 * gap,
+    }
 
 
 def verdicts(summaries):
@@ -175,18 +209,40 @@ def verdicts(summaries):
 
 
 def test_claim_verdicts_follow_the_numbers():
-    paper_like = [bowing("none", "a", 4.0), bowing("decoupled", "a", 0.1), bowing("passivity", "a", 0.05),
-                  bowing("none", "b", 1.5), bowing("decoupled", "b", 0.1), bowing("passivity", "b", 0.05),
-                  lifting("none", com_rms=0.006), lifting("decoupled", fell=True, gap=500.0, violations=3),
-                  lifting("passivity")]
+    paper_like = [
+        bowing("none", "a", 4.0),
+        bowing("decoupled", "a", 0.1),
+        bowing("passivity", "a", 0.05),
+        bowing("none", "b", 1.5),
+        bowing("decoupled", "b", 0.1),
+        bowing("passivity", "b", 0.05),
+        lifting("none", com_rms=0.006),
+        lifting("decoupled", fell=True, gap=500.0, violations=3),
+        lifting("passivity"),
+    ]
     assert verdicts(paper_like)[:7] == ["holds"] * 7
     assert verdicts(paper_like)[7].startswith("not run: `hrpqp margin --json FILE`")  # no margin given
     # ID as good as the integral controllers, gains b no better, an integral run short of zero error
-    contrary = [bowing("none", "a", 0.2), bowing("decoupled", "a", 0.1), bowing("passivity", "a", 0.8),
-                bowing("none", "b", 0.3), bowing("decoupled", "b", 0.1), bowing("passivity", "b", 0.05),
-                lifting("none", fell=True), lifting("decoupled", gap=40.0), lifting("passivity", violations=2)]
-    assert verdicts(contrary)[:7] == ["does not hold", "does not hold", "partly holds", "does not hold",
-                                      "does not hold", "does not hold", "not observed"]
+    contrary = [
+        bowing("none", "a", 0.2),
+        bowing("decoupled", "a", 0.1),
+        bowing("passivity", "a", 0.8),
+        bowing("none", "b", 0.3),
+        bowing("decoupled", "b", 0.1),
+        bowing("passivity", "b", 0.05),
+        lifting("none", fell=True),
+        lifting("decoupled", gap=40.0),
+        lifting("passivity", violations=2),
+    ]
+    assert verdicts(contrary)[:7] == [
+        "does not hold",
+        "does not hold",
+        "partly holds",
+        "does not hold",
+        "does not hold",
+        "does not hold",
+        "not observed",
+    ]
     # a fall without the force discrepancy is half the claim
     assert verdicts([lifting("decoupled", fell=True, gap=40.0), lifting("passivity")])[3] == "partly holds"
     assert verdicts([lifting("passivity")])[:3] == ["not run"] * 3
@@ -195,9 +251,16 @@ def test_claim_verdicts_follow_the_numbers():
 def test_margin_row_reads_the_margin_of_the_set_up_run():
     from hrp_qp_control.report.report_md import margin_claim
 
-    margin = {"setups": ["current", "table2"], "modes": ["decoupled", "passivity"], "lambdas": [10.0, 30.0, 200.0],
-              "seeds": [0, 1, 2], "largest_stable_lambda": {"current": {"decoupled": 200.0, "passivity": 200.0},
-                                                           "table2": {"decoupled": 10.0, "passivity": 200.0}}}
+    margin = {
+        "setups": ["current", "table2"],
+        "modes": ["decoupled", "passivity"],
+        "lambdas": [10.0, 30.0, 200.0],
+        "seeds": [0, 1, 2],
+        "largest_stable_lambda": {
+            "current": {"decoupled": 200.0, "passivity": 200.0},
+            "table2": {"decoupled": 10.0, "passivity": 200.0},
+        },
+    }
     _, ours, verdict = margin_claim(margin, "table2")
     assert verdict == "holds"
     assert ours.startswith("decoupled 10, passivity >= 200 (table2, 3 seeds); other set-ups: current: decoupled 200")
@@ -209,13 +272,27 @@ def test_sweep_failures_name_their_reason():
     from hrp_qp_control.report.report_md import sweep_failures
 
     def run(mode, **kw):
-        r = {"mode": mode, "success": False, "fell": False, "torque_limit_violations": 0, "duration_s": 24.0,
-             "scenario_phase": "5/9 left_down"}
+        r = {
+            "mode": mode,
+            "success": False,
+            "fell": False,
+            "torque_limit_violations": 0,
+            "duration_s": 24.0,
+            "scenario_phase": "5/9 left_down",
+        }
         r.update(kw)
         return r
 
-    sweep = {"modes": ["none", "passivity"], "runs": [
-        run("none"), run("none"), run("none", fell=True, scenario_phase="6/9 com_over_left"),
-        run("none", torque_limit_violations=4), run("passivity", success=True)]}
-    assert sweep_failures(sweep) == ["- none: 2 not completed by 24 s (in 5/9 left_down); "
-                                     "1 fell in 6/9 com_over_left; 1 exceeded the torque limits"]
+    sweep = {
+        "modes": ["none", "passivity"],
+        "runs": [
+            run("none"),
+            run("none"),
+            run("none", fell=True, scenario_phase="6/9 com_over_left"),
+            run("none", torque_limit_violations=4),
+            run("passivity", success=True),
+        ],
+    }
+    assert sweep_failures(sweep) == [
+        "- none: 2 not completed by 24 s (in 5/9 left_down); 1 fell in 6/9 com_over_left; 1 exceeded the torque limits"
+    ]

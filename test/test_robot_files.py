@@ -23,9 +23,13 @@ def little(tmp_path):
 
 
 def _hrpqp(*args, cwd):
-    p = subprocess.run([sys.executable, "-c", "import sys; from hrp_qp_control.cli import main; sys.exit(main())",
-                        *args], cwd=cwd, text=True,
-                       capture_output=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-c", "import sys; from hrp_qp_control.cli import main; sys.exit(main())", *args],
+        cwd=cwd,
+        text=True,
+        capture_output=True,
+        timeout=300,
+    )
     return p.returncode, p.stdout, p.stderr.strip().splitlines()
 
 
@@ -48,8 +52,10 @@ def test_box_sole_gives_its_bottom_face_and_the_posture_touches_the_floor(little
         g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, sole.geom)
         R, c, (hx, hy, hz) = d.geom_xmat[g].reshape(3, 3), d.geom_xpos[g], m.geom_size[g]
         corners = {tuple(np.round(c + R @ [sx * hx, sy * hy, -hz], 9)) for sx in (-1, 1) for sy in (-1, 1)}
-        sites = {tuple(np.round(d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, v)], 9))
-                 for v in sole.vertex_sites}
+        sites = {
+            tuple(np.round(d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, v)], 9))
+            for v in sole.vertex_sites
+        }
         assert sites == corners
         centre = d.site_xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, sole.center_site)]
         np.testing.assert_allclose(centre, c + R @ [0, 0, -hz], atol=1e-9)
@@ -97,18 +103,26 @@ def test_refusals_are_one_line_exit_2(little, tmp_path):
     syntax = little.parent / "syntax.yaml"
     syntax.write_text("model: ../models/little.xml\nsoles: {left: {geom: left_sole}\n")
     _one_line_exit_2(syntax, "syntax.yaml: YAML syntax error at line 3", cwd=tmp_path)
-    sites = lambda x: x.replace('<geom name="left_sole"', '<site name="a" pos="0 0 -0.07"/><site name="b" '
-                                'pos="0.1 0 -0.07"/><site name="c" pos="0.2 0 -0.07"/><geom name="left_sole"')
+    sites = lambda x: x.replace(
+        '<geom name="left_sole"',
+        '<site name="a" pos="0 0 -0.07"/><site name="b" '
+        'pos="0.1 0 -0.07"/><site name="c" pos="0.2 0 -0.07"/><geom name="left_sole"',
+    )
     empty = {"left": {"geom": "left_sole", "center_site": "a", "vertex_sites": []}, "right": {"geom": "right_sole"}}
-    _one_line_exit_2(_variant(little, sites, soles=empty), "soles.left.vertex_sites: 0 vertices", "bad.yaml",
-                     cwd=tmp_path)
-    line = {"left": {"geom": "left_sole", "center_site": "a", "vertex_sites": ["a", "b", "c"]},
-            "right": {"geom": "right_sole"}}
-    _one_line_exit_2(_variant(little, soles=line), "soles.left.vertex_sites: the 3 vertices are collinear",
-                     cwd=tmp_path)
+    _one_line_exit_2(
+        _variant(little, sites, soles=empty), "soles.left.vertex_sites: 0 vertices", "bad.yaml", cwd=tmp_path
+    )
+    line = {
+        "left": {"geom": "left_sole", "center_site": "a", "vertex_sites": ["a", "b", "c"]},
+        "right": {"geom": "right_sole"},
+    }
+    _one_line_exit_2(
+        _variant(little, soles=line), "soles.left.vertex_sites: the 3 vertices are collinear", cwd=tmp_path
+    )
     passive = lambda x: x.replace('<motor name="left_elbow" joint="left_elbow" ctrlrange="-150 150"/>', "")
-    _one_line_exit_2(_variant(little, passive), "joint 'left_elbow' of little.xml is passive (no <motor>)",
-                     cwd=tmp_path)
+    _one_line_exit_2(
+        _variant(little, passive), "joint 'left_elbow' of little.xml is passive (no <motor>)", cwd=tmp_path
+    )
 
 
 @pytest.mark.slow  # hrpqp processes simulating
@@ -119,8 +133,9 @@ def test_every_qp_failed_is_never_completed(tmp_path):
     raw["controller"]["ros__parameters"]["qp"]["max_iter"] = 1
     cfg = tmp_path / "controller.yaml"
     cfg.write_text(yaml.safe_dump(raw))
-    code, out, err = _hrpqp("simulate", "stand", "--config", str(cfg), "--duration", "0.2", "--no-progress",
-                            "--json", "-", cwd=tmp_path)
+    code, out, err = _hrpqp(
+        "simulate", "stand", "--config", str(cfg), "--duration", "0.2", "--no-progress", "--json", "-", cwd=tmp_path
+    )
     summary = yaml.safe_load(out)
     assert code == 2 and summary["every_qp_failed"] and not summary["completed"]
     assert "every QP failed (40 of 40 ticks" in err[-1] and str(cfg) in err[-1] and "qp.max_iter" in err[-1]
@@ -129,8 +144,17 @@ def test_every_qp_failed_is_never_completed(tmp_path):
 @pytest.mark.slow
 def test_a_robot_brought_from_scratch_stands_and_lifts_its_feet(little, tmp_path):
     for scenario in ("stand", "lifting_feet"):
-        code, out, err = _hrpqp("simulate", scenario, "--robot", str(little), "--no-progress", "--json", "-",
-                                *(["--duration", "3"] if scenario == "stand" else []), cwd=tmp_path)
+        code, out, err = _hrpqp(
+            "simulate",
+            scenario,
+            "--robot",
+            str(little),
+            "--no-progress",
+            "--json",
+            "-",
+            *(["--duration", "3"] if scenario == "stand" else []),
+            cwd=tmp_path,
+        )
         s = yaml.safe_load(out)
         assert code == 0 and s["completed"] and not s["fell"], err
         assert s["robot"]["name"] == "little" and s["robot"]["joints"] == 20
@@ -141,13 +165,24 @@ def test_a_robot_brought_from_scratch_stands_and_lifts_its_feet(little, tmp_path
 
 @pytest.mark.slow  # hrpqp processes simulating
 def test_a_scenario_needing_a_frame_the_robot_lacks_is_one_line_and_metrics_skip_it(little, tmp_path):
-    no_chest = _variant(little, frames={k: v for k, v in yaml.safe_load(little.read_text())["frames"].items()
-                                        if k != "chest"})
+    no_chest = _variant(
+        little, frames={k: v for k, v in yaml.safe_load(little.read_text())["frames"].items() if k != "chest"}
+    )
     code, _, err = _hrpqp("simulate", "bowing", "--robot", str(no_chest), "--no-progress", cwd=tmp_path)
     assert code == 2 and len(err) == 1, err
     assert "bowing.yaml: 'gain_sets.a.chest' needs a 'chest' frame, and robot bad" in err[0] and "bad.yaml" in err[0]
-    code, out, err = _hrpqp("simulate", "lifting_feet", "--robot", str(no_chest), "--duration", "1", "--no-progress",
-                            "--json", "-", cwd=tmp_path)
+    code, out, err = _hrpqp(
+        "simulate",
+        "lifting_feet",
+        "--robot",
+        str(no_chest),
+        "--duration",
+        "1",
+        "--no-progress",
+        "--json",
+        "-",
+        cwd=tmp_path,
+    )
     s = yaml.safe_load(out)
     assert code == 1 and s["loop_completed"] and not s["fell"]  # 1 s of 24: the scenario is not over
     assert s["skipped_tasks"] == {"chest": "robot bad maps no 'chest' frame"} and "chest" not in s["final_task_errors"]
@@ -162,8 +197,9 @@ def test_scenario_amounts_set_per_robot(little):
     desc = RobotDescription.from_dict(raw, source=little)
     bow = [p for p in Scenario.load("bowing", desc).phases if p.name == "bow"][0]
     assert bow.targets[0].rpy_deg == (0.0, 25.0, 0.0)
-    assert [p for p in Scenario.load("bowing", RobotDescription.load()).phases if p.name == "bow"][0] \
-        .targets[0].rpy_deg == (0.0, 60.0, 0.0)
+    assert [p for p in Scenario.load("bowing", RobotDescription.load()).phases if p.name == "bow"][0].targets[
+        0
+    ].rpy_deg == (0.0, 60.0, 0.0)
     raw["scenario_overrides"] = {"bowing": {"kneel": {"chest": {"rpy_deg": [0, 25, 0]}}}}
     with pytest.raises(ConfigError, match="scenario_overrides.bowing.kneel: the scenario has no phase 'kneel'"):
         Scenario.load("bowing", RobotDescription.from_dict(raw, source=little))

@@ -3,26 +3,55 @@
 import pytest
 
 from hrp_qp_control.ros import launch_support
-from hrp_qp_control.ros.arguments import (RuleError, check_rules, flatten, parameter_overrides, parse_ros_args,
-                                          split_ros_args)
+from hrp_qp_control.ros.arguments import (
+    RuleError,
+    check_rules,
+    flatten,
+    parameter_overrides,
+    parse_ros_args,
+    split_ros_args,
+)
 
 
 def test_split_ros_args_blocks():
-    ros, other = split_ros_args(["prog", "--x", "--ros-args", "-p", "a:=1", "--", "tail", "--ros-args", "-r",
-                                 "__ns:=/n"])
+    ros, other = split_ros_args(
+        ["prog", "--x", "--ros-args", "-p", "a:=1", "--", "tail", "--ros-args", "-r", "__ns:=/n"]
+    )
     assert other == ["prog", "--x", "tail"]
     assert ros == ["-p", "a:=1", "-r", "__ns:=/n"]
 
 
 def test_parse_values_as_yaml_and_remaps():
-    args = parse_ros_args(["p", "--ros-args", "-p", "f:=1.0", "-p", "i:=3", "-p", "b:=true", "-p", "s:=text",
-                           "-p", "l:=[1, 2]", "-p", "e:=''", "-r", "__ns:=robot", "-r", "__node:=ctl",
-                           "-r", "cmd:=/other", "--log-level", "warn"])
+    args = parse_ros_args(
+        [
+            "p",
+            "--ros-args",
+            "-p",
+            "f:=1.0",
+            "-p",
+            "i:=3",
+            "-p",
+            "b:=true",
+            "-p",
+            "s:=text",
+            "-p",
+            "l:=[1, 2]",
+            "-p",
+            "e:=''",
+            "-r",
+            "__ns:=robot",
+            "-r",
+            "__node:=ctl",
+            "-r",
+            "cmd:=/other",
+            "--log-level",
+            "warn",
+        ]
+    )
     values = dict(src for kind, src in args.param_sources)
     assert values == {"f": 1.0, "i": 3, "b": True, "s": "text", "l": [1, 2], "e": ""}
     assert type(values["f"]) is float and type(values["i"]) is int
-    assert (args.namespace, args.node_name, args.remaps, args.log_level) == ("/robot", "ctl", {"cmd": "/other"},
-                                                                             "warn")
+    assert (args.namespace, args.node_name, args.remaps, args.log_level) == ("/robot", "ctl", {"cmd": "/other"}, "warn")
 
 
 def test_unsupported_argument_is_an_error():
@@ -60,10 +89,23 @@ controller:
     args = parse_ros_args(["--ros-args", "--params-file", str(f), "-p", "integral.mode:=none"])
     # -p applies to every node of the process
     assert parameter_overrides(args, "/controller") == {
-        "all": 1, "shared": "wildcard", "root_only": 2, "integral.mode": "none"}
+        "all": 1,
+        "shared": "wildcard",
+        "root_only": 2,
+        "integral.mode": "none",
+    }
     assert parameter_overrides(args, "/ns/controller") == {
-        "all": 1, "shared": "exact", "one_level": 3, "integral.mode": "none", "integral.lambda": 200.0}
-    assert parameter_overrides(args, "/ns/deeper/controller") == {"all": 1, "shared": "wildcard", "integral.mode": "none"}
+        "all": 1,
+        "shared": "exact",
+        "one_level": 3,
+        "integral.mode": "none",
+        "integral.lambda": 200.0,
+    }
+    assert parameter_overrides(args, "/ns/deeper/controller") == {
+        "all": 1,
+        "shared": "wildcard",
+        "integral.mode": "none",
+    }
 
 
 def test_child_env_reserves_distinct_domains():
@@ -129,8 +171,10 @@ def test_stream_with_prefix_and_stop_process():
     import subprocess
     import sys
 
-    code = ("import signal; signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGINT]); print('one'); "
-            "print('two', flush=True); signal.sigwait([signal.SIGINT])")
+    code = (
+        "import signal; signal.pthread_sigmask(signal.SIG_BLOCK, [signal.SIGINT]); print('one'); "
+        "print('two', flush=True); signal.sigwait([signal.SIGINT])"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     sink = io.StringIO()
     pump = launch_support.stream_with_prefix(proc.stdout, "node_a", sink)

@@ -45,8 +45,10 @@ def talker(argv):
     try:
         node = ros.Node("talker")
         Int64, String = ros.msgs.get("std_msgs/msg/Int64"), ros.msgs.get("std_msgs/msg/String")
-        params = {name: node.declare_parameter(name, default).value for name, default in
-                  [("label", ""), ("count", 0), ("gains.kp", 0.0), ("gains.kd", 0.0), ("mode", "none")]}
+        params = {
+            name: node.declare_parameter(name, default).value
+            for name, default in [("label", ""), ("count", 0), ("gains.kp", 0.0), ("gains.kd", 0.0), ("mode", "none")]
+        }
         params["use_sim_time"] = node.get_parameter("use_sim_time").value
         node.create_publisher(String, "params", ros.QOS_LATCHED).publish(String(data=json.dumps(params)))
         deep = ros.QosSpec(reliable=True, depth=N_MESSAGES)
@@ -88,10 +90,15 @@ def driver(argv):
             if ros.spin_until(node, lambda: ticks and ticks[-1] >= k * TICK_NS, 0.2):
                 break
     ros.spin_until(node, lambda: len(got) >= N_MESSAGES and params and "/robot/talker" in graph.node_names(), 20.0)
-    report.update(got=got, ticks=ticks, params=params[-1] if params else None,
-                  wire=chatter.matched_publications(), nodes=sorted(graph.node_names()),
-                  graph={gid: nodes for gid, nodes in graph.update().items()},
-                  clock_readers=clock.matched_subscriptions())
+    report.update(
+        got=got,
+        ticks=ticks,
+        params=params[-1] if params else None,
+        wire=chatter.matched_publications(),
+        nodes=sorted(graph.node_names()),
+        graph={gid: nodes for gid, nodes in graph.update().items()},
+        clock_readers=clock.matched_subscriptions(),
+    )
     print(json.dumps(report), flush=True)
     ros.shutdown()
     return 0
@@ -102,13 +109,27 @@ def run(tmp_path_factory):
     params_file = tmp_path_factory.mktemp("params") / "talker.yaml"
     params_file.write_text(PARAMS_YAML)
     env = child_env(HRP_ROS_BACKEND="dds")
-    talker_cmd = [sys.executable, str(HERE), "talker", "--ros-args", "-r", "__ns:=/robot",
-                  "--params-file", str(params_file), "-p", "mode:=passivity", "-p", "count:=7",
-                  "-p", "use_sim_time:=true"]
+    talker_cmd = [
+        sys.executable,
+        str(HERE),
+        "talker",
+        "--ros-args",
+        "-r",
+        "__ns:=/robot",
+        "--params-file",
+        str(params_file),
+        "-p",
+        "mode:=passivity",
+        "-p",
+        "count:=7",
+        "-p",
+        "use_sim_time:=true",
+    ]
     talker_proc = subprocess.Popen(talker_cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        out = subprocess.run([sys.executable, str(HERE), "driver"], env=env, capture_output=True, text=True,
-                             timeout=120)
+        out = subprocess.run(
+            [sys.executable, str(HERE), "driver"], env=env, capture_output=True, text=True, timeout=120
+        )
         assert out.returncode == 0, out.stderr
         report = json.loads(out.stdout.strip().splitlines()[-1])
         report["talker_rc"] = stop_process(talker_proc, timeout=20)

@@ -39,6 +39,7 @@ def publisher(argv):
             pub.publish(msg)
 
         node.create_timer(0.02, tick)
+
     return serve(argv, "state_publisher", build)
 
 
@@ -55,16 +56,18 @@ def publisher_proc(env):
 
 def test_topic_list_shows_type(publisher_proc, env):
     def listed():
-        out = subprocess.run(HRPQP + ["topic", "list", "-t", "--wait", "1.0"], env=env, capture_output=True,
-                             text=True, timeout=60)
+        out = subprocess.run(
+            HRPQP + ["topic", "list", "-t", "--wait", "1.0"], env=env, capture_output=True, text=True, timeout=60
+        )
         return "/joint_states [sensor_msgs/msg/JointState]" in out.stdout.splitlines()
 
     wait_for(listed, timeout=30, interval=0, what="/joint_states in `hrpqp topic list -t`")
 
 
 def test_topic_echo_once_prints_yaml(publisher_proc, env):
-    out = subprocess.run(HRPQP + ["topic", "echo", "/joint_states", "--once"], env=env, capture_output=True,
-                         text=True, timeout=60)
+    out = subprocess.run(
+        HRPQP + ["topic", "echo", "/joint_states", "--once"], env=env, capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stderr
     doc, rest = out.stdout.split("---\n", 1)
     msg = yaml.safe_load(doc)
@@ -77,8 +80,12 @@ def test_topic_echo_once_prints_yaml(publisher_proc, env):
 
 
 def test_topic_echo_streams_until_sigint(publisher_proc, env):
-    proc = subprocess.Popen(HRPQP + ["topic", "echo", "joint_states", "--type", "sensor_msgs/msg/JointState"],
-                            env=env, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        HRPQP + ["topic", "echo", "joint_states", "--type", "sensor_msgs/msg/JointState"],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     separators = 0
     for line in proc.stdout:
         separators += line == "---\n"
@@ -99,8 +106,9 @@ def test_what_another_participant_sees_on_the_wire(publisher_proc, env):
         participants = [r for r in rows if r["kind"] == "participant" and r["key"] in keys]
         return (writers, participants) if writers and participants else None
 
-    (writer,), (participant,) = wait_for(publisher_rows, timeout=30, interval=0,
-                                         what="the publisher's participant and writer")
+    (writer,), (participant,) = wait_for(
+        publisher_rows, timeout=30, interval=0, what="the publisher's participant and writer"
+    )
     assert participant["user_data"] == "enclave=/;"
     assert writer["type"] == "sensor_msgs::msg::dds_::JointState_"
     assert writer["user_data"] == f"typehash={dds_messages.type_hash('sensor_msgs/msg/JointState')};"

@@ -54,5 +54,7 @@ def test_sole_wrenches_match_the_per_contact_sum(condim):
             seen["loaded" if pressed else "free"] += 1
         sole_geoms = {sim.mj_model.geom(s.geom).id for s in sim.desc.soles.values()}
         d = sim.mj_data
-        seen["other_contacts"] += any({d.contact.geom1[i], d.contact.geom2[i]}.isdisjoint(sole_geoms) for i in range(d.ncon))
+        seen["other_contacts"] += any(
+            {d.contact.geom1[i], d.contact.geom2[i]}.isdisjoint(sole_geoms) for i in range(d.ncon)
+        )
     assert seen["loaded"] > 0 and seen["free"] > 0 and seen["other_contacts"] > 0, seen

@@ -27,7 +27,11 @@ def test_local_sweep_outputs(local_sweep):
     assert sweep["modes"] == ["decoupled", "passivity"] and sweep["seeds"] == [0, 1]
     assert sweep["torque_scales"] == [0.9]
     assert [(r["mode"], r["seed"]) for r in sweep["runs"]] == [
-        ("decoupled", 0), ("decoupled", 1), ("passivity", 0), ("passivity", 1)]
+        ("decoupled", 0),
+        ("decoupled", 1),
+        ("passivity", 0),
+        ("passivity", 1),
+    ]
     for r in sweep["runs"]:
         assert r["duration_s"] == pytest.approx(2.0) and not r["fell"]
         # a run cut before the scenario's end has not completed it: not a success
@@ -44,8 +48,7 @@ def test_local_sweep_outputs(local_sweep):
 
 def test_dask_cluster_gives_the_same_sweep_json(local_sweep, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert hrpqp(ARGS + ["--scheduler", cluster.scheduler_address, "--out", str(tmp_path)]) == 0
     assert (tmp_path / "sweep.json").read_text() == (local_sweep / "sweep.json").read_text()
 

@@ -18,8 +18,12 @@ MAIN = [sys.executable, "-c", "import sys; from hrp_qp_control.cli import main; 
 
 
 def _simulate(*args):
-    p = subprocess.run(MAIN + ["simulate", *args, "--robot", "talos", "--no-progress", "--json", "-"],
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        MAIN + ["simulate", *args, "--robot", "talos", "--no-progress", "--json", "-"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     return p.returncode, yaml.safe_load(p.stdout), p.stderr
 
 
@@ -29,7 +33,11 @@ def test_talos_stands_in_every_mode(mode):
     code, s, err = _simulate("stand", "--mode", mode, "--duration", "3")
     assert code == 0 and s["completed"] and not s["fell"], err
     assert s["torque_limit_violations"] == 0 and s["qp_failures"] <= s["ticks"] // 100  # rare held ticks at most
-    assert s["robot"]["name"] == "talos" and s["robot"]["joints"] == 30 and s["robot"]["mass_kg"] == pytest.approx(94.0, abs=0.1)
+    assert (
+        s["robot"]["name"] == "talos"
+        and s["robot"]["joints"] == 30
+        and s["robot"]["mass_kg"] == pytest.approx(94.0, abs=0.1)
+    )
 
 
 @pytest.mark.slow
@@ -47,8 +55,9 @@ def test_talos_completes_the_paper_scenarios_in_passivity_mode(scenario):
 @pytest.mark.integration
 @pytest.mark.parametrize("scenario,duration", [("bowing", "11.5"), ("lifting_feet", "25")])
 def test_talos_completes_the_scenarios_through_the_three_nodes(scenario, duration):
-    b = Bringup({"launch": HRPQP + ["launch", "--robot", "talos", "--scenario", scenario,
-                                    "--duration", duration]}).start()
+    b = Bringup(
+        {"launch": HRPQP + ["launch", "--robot", "talos", "--scenario", scenario, "--duration", duration]}
+    ).start()
     codes = b.run_to_end("launch", 600.0)
     out = b.log_lines("launch")
     assert codes == {"launch": 0}, b.log_text()
@@ -62,11 +71,21 @@ def test_talos_completes_the_scenarios_through_the_three_nodes(scenario, duratio
 def test_simulator_and_controller_on_different_robots_stop_with_one_line():
     env = child_env()
     common = ["--ros-args", "-p", "use_sim_time:=true", "-p", "mode:=lockstep"]
-    sim = subprocess.Popen([sys.executable, "-m", "sim_bridge.bridge_node", *common, "-p", "wait_for_subscribers:=1"],
-                           env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "sim_bridge.bridge_node", *common, "-p", "wait_for_subscribers:=1"],
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
-        ctrl = subprocess.run([sys.executable, "-m", "hrp_qp_control.nodes.controller_node", *common,
-                               "-p", "robot:=talos"], env=env, text=True, capture_output=True, timeout=120)
+        ctrl = subprocess.run(
+            [sys.executable, "-m", "hrp_qp_control.nodes.controller_node", *common, "-p", "robot:=talos"],
+            env=env,
+            text=True,
+            capture_output=True,
+            timeout=120,
+        )
     finally:
         sim.send_signal(signal.SIGINT)
         sim.communicate(timeout=60)
@@ -78,8 +97,12 @@ def test_simulator_and_controller_on_different_robots_stop_with_one_line():
 
 @pytest.mark.slow
 def test_reproduce_on_talos_names_talos_in_every_output(tmp_path):
-    p = subprocess.run(MAIN + ["reproduce", "--quick", "--duration", "0.5", "--robot", "talos", "--jobs", "1",
-                               "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        MAIN + ["reproduce", "--quick", "--duration", "0.5", "--robot", "talos", "--jobs", "1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     summary = yaml.safe_load((tmp_path / "summary.json").read_text())
     assert summary["settings"]["robot"]["name"] == "talos"

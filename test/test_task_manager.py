@@ -385,8 +385,16 @@ def test_lifting_feet_scenario_sequences_contacts(setup, halfsit):
     run, phases, heights = run_scenario(tm, ctrl, "lifting_feet")
     assert run.completed and not reasons, (run.phase, reasons)
     assert [p.split(" ", 1)[-1] for p in phases] == [
-        "half_sitting", "hands_up", "com_over_right", "lift_left", "left_down",
-        "com_over_left", "lift_right", "right_down", "return", "completed",
+        "half_sitting",
+        "hands_up",
+        "com_over_right",
+        "lift_left",
+        "left_down",
+        "com_over_left",
+        "lift_right",
+        "right_down",
+        "return",
+        "completed",
     ]
     assert ctrl.of("contact") == [("left", False), ("left", True), ("right", False), ("right", True)]
     assert heights.max() == pytest.approx(halfsit["left_foot"].pos[2] + 0.07)

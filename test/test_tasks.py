@@ -68,8 +68,9 @@ def test_pose_mask_on_orientation_equals_position_task(arm):
     """Zero mask entries remove exactly those rows: pose with mask [1 1 1 0 0 0] is a position task."""
     arm.random_state(np.random.default_rng(3))
     goal = Constant(pos=np.array([0.3, -0.4, 1.0]), rot=pin.utils.rotate("x", 0.5))
-    pose = controller_with(arm, TaskConfig("t", "pose", 100.0, 50.0, 15.0, frame="right_hand",
-                                           mask=[1.0, 1.0, 1.0, 0.0, 0.0, 0.0]))
+    pose = controller_with(
+        arm, TaskConfig("t", "pose", 100.0, 50.0, 15.0, frame="right_hand", mask=[1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    )
     position = controller_with(arm, TaskConfig("t", "position", 100.0, 50.0, 15.0, frame="right_hand"))
     commands = []
     for ctrl in (pose, position):

@@ -230,8 +230,9 @@ def test_waypoint_segment_within_rounding_of_its_minimum_time_keeps_its_duration
     t_min = LSPBProfile.min_duration(h, vmax, amax)
     t0 = 40.5 - t_min * (1 + rel)  # the first segment ends near 40.5, as in the review's case
     times = [t_min * (1 + rel), t_min * (1 + rel) + 1.0]
-    traj = through_waypoints(lambda a, b, d, ts: LSPB(a, b, d, vmax=vmax, amax=amax, t0=ts),
-                             [0.0], times, [[h], [0.0]], t0=t0)
+    traj = through_waypoints(
+        lambda a, b, d, ts: LSPB(a, b, d, vmax=vmax, amax=amax, t0=ts), [0.0], times, [[h], [0.0]], t0=t0
+    )
     first = traj.segments[0]
     assert first.t_end == pytest.approx(t0 + times[0], rel=0, abs=1e-12)
     end = first.sample(first.t_end)

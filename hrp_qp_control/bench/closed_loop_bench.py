@@ -28,8 +28,13 @@ from ..scenario_runner import ScenarioHook
 SCENARIO = "lifting_feet"
 
 
-def inprocess_rtf(duration: float | None = None, config: str = "controller.yaml", mass_error: float = 0.10,
-                  seed: int = 0, robot: str | None = None) -> dict:
+def inprocess_rtf(
+    duration: float | None = None,
+    config: str = "controller.yaml",
+    mass_error: float = 0.10,
+    seed: int = 0,
+    robot: str | None = None,
+) -> dict:
     """The lifting_feet scenario in passivity mode; `duration` None runs the whole scenario."""
     from dataclasses import replace
 
@@ -77,8 +82,12 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None, robot: str |
     when the run or its account failed."""
     from ..ros.launch_support import child_env, node_commands, stop_process
 
-    commands = node_commands(scenario=SCENARIO, integral_mode="passivity",
-                             extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]}, robot=robot)
+    commands = node_commands(
+        scenario=SCENARIO,
+        integral_mode="passivity",
+        extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]},
+        robot=robot,
+    )
     env = child_env()
     timeout_s = timeout_s if timeout_s is not None else 120.0 + 20.0 * duration
     procs, logs, pumps = {}, {}, []
@@ -86,8 +95,10 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None, robot: str |
         for name, argv in commands.items():
             procs[name] = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             logs[name] = []
-            pump = threading.Thread(target=lambda p=procs[name], sink=logs[name]: sink.extend(line.rstrip("\n") for line in p.stdout),
-                                    daemon=True)
+            pump = threading.Thread(
+                target=lambda p=procs[name], sink=logs[name]: sink.extend(line.rstrip("\n") for line in p.stdout),
+                daemon=True,
+            )
             pump.start()
             pumps.append(pump)
         try:
@@ -100,7 +111,11 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None, robot: str |
             pump.join(timeout=5.0)
     summary = next((line for line in reversed(logs.get("sim_bridge", [])) if "real-time factor" in line), None)
     if sim_code is None or summary is None:
-        why = f"no result within {timeout_s:.0f} s" if sim_code is None else f"sim_bridge exited {sim_code} without its summary"
+        why = (
+            f"no result within {timeout_s:.0f} s"
+            if sim_code is None
+            else f"sim_bridge exited {sim_code} without its summary"
+        )
         return {"rtf": None, "reason": why, "exit_codes": codes, "log_tail": logs.get("sim_bridge", [])[-5:]}
     rtf, trip, fell = _RTF.search(summary), _ROUND_TRIP.search(summary), _FELL.search(summary)
     if rtf is None or trip is None:

@@ -81,8 +81,9 @@ class FloorProbe:
     def __init__(self, ctrl: WholeBodyController, steps: int):
         self.ctrl = ctrl
         mode = ctrl.integral.mode
-        self.pinocchio = PinocchioFloor(ctrl.dyn.model, controller_frames(ctrl), coriolis=mode == "passivity",
-                                        mass_solve=mode != "none")
+        self.pinocchio = PinocchioFloor(
+            ctrl.dyn.model, controller_frames(ctrl), coriolis=mode == "passivity", mass_solve=mode != "none"
+        )
         self.pin_s = np.zeros(steps)
         self.qp_s = np.zeros(steps)
         self.unsolved = 0

@@ -25,8 +25,11 @@ BURST_TIMEOUT_S = 120.0  # a burst not counted within this: the run is reported 
 def _loop_numbers(diags: list[dict]) -> dict:
     skipped = [int(d["skipped_ticks"]) for d in diags if "skipped_ticks" in d]
     cycles = [float(d["cycle_time_ms_max"]) for d in diags if "cycle_time_ms_max" in d]
-    return {"skipped_ticks": skipped[-1] - skipped[0] if skipped else 0,
-            "max_cycle_ms": max(cycles, default=math.nan), "diagnostics": len(diags)}
+    return {
+        "skipped_ticks": skipped[-1] - skipped[0] if skipped else 0,
+        "max_cycle_ms": max(cycles, default=math.nan),
+        "diagnostics": len(diags),
+    }
 
 
 def goal_flood(goals: int) -> dict:
@@ -38,8 +41,10 @@ def goal_flood(goals: int) -> dict:
     from ..ros import state_topics as st
 
     env = child_env()
-    procs = {name: subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-             for name, argv in node_commands(realtime=True).items()}
+    procs = {
+        name: subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for name, argv in node_commands(realtime=True).items()
+    }
     saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
     os.environ.update({k: env[k] for k in saved})
     ros.init(["goal_flood_bench"])
@@ -47,16 +52,28 @@ def goal_flood(goals: int) -> dict:
         node = ros.Node("goal_flood_bench")
         status, diags, com = [], [], []
         msg = ros.msgs.get
-        node.create_subscription(msg("diagnostic_msgs/msg/DiagnosticStatus"), "/task_manager/status",
-                                 lambda m: status.append({v.key: v.value for v in m.values}),
-                                 ros.qos_of(ros.QosSpec(reliable=True, depth=1, transient_local=True)))
-        node.create_subscription(msg("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics", lambda m: diags.append(
-            (time.monotonic(), {v.key: v.value for s in m.status for v in s.values})), ros.QOS_STATE)
-        node.create_subscription(msg("geometry_msgs/msg/PointStamped"), st.COM, lambda m: com.append(
-            (m.point.x, m.point.y, m.point.z)), ros.qos_of(st.STATE_STREAM_QOS))
+        node.create_subscription(
+            msg("diagnostic_msgs/msg/DiagnosticStatus"),
+            "/task_manager/status",
+            lambda m: status.append({v.key: v.value for v in m.values}),
+            ros.qos_of(ros.QosSpec(reliable=True, depth=1, transient_local=True)),
+        )
+        node.create_subscription(
+            msg("diagnostic_msgs/msg/DiagnosticArray"),
+            "/diagnostics",
+            lambda m: diags.append((time.monotonic(), {v.key: v.value for s in m.status for v in s.values})),
+            ros.QOS_STATE,
+        )
+        node.create_subscription(
+            msg("geometry_msgs/msg/PointStamped"),
+            st.COM,
+            lambda m: com.append((m.point.x, m.point.y, m.point.z)),
+            ros.qos_of(st.STATE_STREAM_QOS),
+        )
         Point = msg("geometry_msgs/msg/PointStamped")
-        pub = node.create_publisher(Point, "/task_manager/com_goal",
-                                    ros.qos_of(ros.QosSpec(reliable=True, depth=GOAL_DEPTH)))
+        pub = node.create_publisher(
+            Point, "/task_manager/com_goal", ros.qos_of(ros.QosSpec(reliable=True, depth=GOAL_DEPTH))
+        )
         if not ros.spin_until(node, lambda: com and status and pub.get_subscription_count(), START_TIMEOUT_S):
             return {"goals_per_s": None, "reason": f"the nodes did not start within {START_TIMEOUT_S:g} s"}
         t_base = time.monotonic()

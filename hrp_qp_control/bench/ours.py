@@ -32,8 +32,13 @@ COM_TASK = "com"
 HAND_TASKS = {"left": "left_hand", "right": "right_hand"}
 # PD gains (kp, kv) of the peers on this scenario (bench/peers/*_peer.py: kp 400 and kd = 2 sqrt(kp)
 # on CoM, hands, base and chest; posture kp 100), so that tracking errors compare.
-SCENARIO_GAINS = {COM_TASK: (400.0, 40.0), **{task: (400.0, 40.0) for task in HAND_TASKS.values()},
-                  "base": (400.0, 40.0), "chest": (400.0, 40.0), "posture": (100.0, 20.0)}
+SCENARIO_GAINS = {
+    COM_TASK: (400.0, 40.0),
+    **{task: (400.0, 40.0) for task in HAND_TASKS.values()},
+    "base": (400.0, 40.0),
+    "chest": (400.0, 40.0),
+    "posture": (100.0, 20.0),
+}
 
 
 @dataclass
@@ -145,9 +150,16 @@ class Bench:
             if sim.fallen():
                 fell = True
                 break
-        return {"step_s": step_s[:n], "cpu_s": cpu_s[:n], "phase_s": phase_s[:n], "steps": n, "fell": fell, "qp_failures": failures,
-                "com_rms_m": float(np.sqrt(com_sq / max(n - 1, 1))),
-                "hands_rms_m": float(np.sqrt(hands_sq / max(n - 1, 1)))}
+        return {
+            "step_s": step_s[:n],
+            "cpu_s": cpu_s[:n],
+            "phase_s": phase_s[:n],
+            "steps": n,
+            "fell": fell,
+            "qp_failures": failures,
+            "com_rms_m": float(np.sqrt(com_sq / max(n - 1, 1))),
+            "hands_rms_m": float(np.sqrt(hands_sq / max(n - 1, 1))),
+        }
 
     def _score(self, refs, t, q, measured0, com_sq, hands_sq):
         """Squared tracking errors at configuration q, as displacements from the initial values

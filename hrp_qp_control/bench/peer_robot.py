@@ -48,7 +48,8 @@ def peer_robot_spec(desc: RobotDescription) -> dict:
 def write_peer_robot_spec(desc: RobotDescription, folder: str | None = None) -> Path:
     """The spec as a JSON file (`--robot-spec` of the peer scripts)."""
     spec = json.dumps(peer_robot_spec(desc))
-    with tempfile.NamedTemporaryFile("w", suffix=".json", prefix=f"peer_robot_{desc.name}_", dir=folder,
-                                     delete=False) as f:
+    with tempfile.NamedTemporaryFile(
+        "w", suffix=".json", prefix=f"peer_robot_{desc.name}_", dir=folder, delete=False
+    ) as f:
         f.write(spec)
     return Path(f.name)

@@ -17,6 +17,7 @@ TARGET_FRACTION = 0.8  # of the faster peer's median
 
 def _rows(report: dict) -> list[tuple[str, dict, list[tuple[str, float, str]]]]:
     """(label, figure, stacked parts (name, us, color)) from the slowest-to-read to the fastest."""
+
     def phases(s):
         return [(p, s["breakdown"][p]["median_us"], PHASE_COLORS.get(p, "tab:gray")) for p in s["breakdown"]]
 
@@ -27,14 +28,22 @@ def _rows(report: dict) -> list[tuple[str, dict, list[tuple[str, float, str]]]]:
         rows.append((f"ours, {s['mode']}, {s['contact_model']}", s, phases(s)))
     for key in ("floor", *(k for k in report if k.startswith("floor_"))):
         f = report[key]
-        rows.append((f"floor, {f['contact_model']}: pinocchio + cold QP", f,
-                     [("pinocchio", f["pinocchio"]["median_us"], "tab:green"),
-                      ("cold proxsuite solve", f["qp_cold"]["median_us"], "tab:olive")]))
+        rows.append(
+            (
+                f"floor, {f['contact_model']}: pinocchio + cold QP",
+                f,
+                [
+                    ("pinocchio", f["pinocchio"]["median_us"], "tab:green"),
+                    ("cold proxsuite solve", f["qp_cold"]["median_us"], "tab:olive"),
+                ],
+            )
+        )
     for peer, color in (("tsid", "tab:red"), ("placo", "tab:orange")):
         p = report.get(peer)
         if p is not None:
-            rows.append((f"{peer.upper() if peer == 'tsid' else 'PlaCo'} {p['version']}", p,
-                         [(None, p["median_us"], color)]))
+            rows.append(
+                (f"{peer.upper() if peer == 'tsid' else 'PlaCo'} {p['version']}", p, [(None, p["median_us"], color)])
+            )
     return rows
 
 
@@ -55,8 +64,13 @@ def plot_bench(report: dict, path) -> Path:
             ax.plot([min(spread), max(spread)], [y + 0.38, y + 0.38], color="black", linewidth=2.5)
     peers = [report[p]["median_us"] for p in ("tsid", "placo") if report.get(p) is not None]
     if peers:
-        ax.axvline(TARGET_FRACTION * min(peers), color="tab:red", linestyle="--", linewidth=1.0,
-                   label=f"target: {TARGET_FRACTION:g} x the faster peer")
+        ax.axvline(
+            TARGET_FRACTION * min(peers),
+            color="tab:red",
+            linestyle="--",
+            linewidth=1.0,
+            label=f"target: {TARGET_FRACTION:g} x the faster peer",
+        )
     ax.axvline(1000.0, color="black", linestyle=":", linewidth=1.0, label="1 ms (p99 target)")
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.invert_yaxis()

@@ -57,8 +57,11 @@ def _stats(per_repeat_s: list[np.ndarray]) -> dict:
     """median/p99 (us) over each repeat's steps, then the median over repeats, and the spread."""
     medians = [float(np.median(x)) * 1e6 for x in per_repeat_s]
     p99s = [float(np.percentile(x, 99)) * 1e6 for x in per_repeat_s]
-    return {"median_us": float(np.median(medians)), "p99_us": float(np.median(p99s)),
-            "spread_us": [min(medians), max(medians)]}
+    return {
+        "median_us": float(np.median(medians)),
+        "p99_us": float(np.median(p99s)),
+        "spread_us": [min(medians), max(medians)],
+    }
 
 
 def _mode_stats(runs: list[dict]) -> dict:
@@ -87,8 +90,12 @@ def measure_mode(mode: str, settings: BenchSettings, model: str = HEADLINE_MODEL
 
 def _paired(ours_us: list[float], peer_us: list[float]) -> dict:
     per_repeat = [o / p for o, p in zip(ours_us, peer_us)]
-    return {"median": float(np.median(per_repeat)), "min": min(per_repeat), "max": max(per_repeat),
-            "per_repeat": per_repeat}
+    return {
+        "median": float(np.median(per_repeat)),
+        "min": min(per_repeat),
+        "max": max(per_repeat),
+        "per_repeat": per_repeat,
+    }
 
 
 def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple[dict, dict, dict]:
@@ -100,14 +107,18 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
     series, refused = None, None
     if settings.peers:
         try:  # the peers run on the same robot: its model, joint order, frames and soles
-            series = PeerSeries(settings.repo_root, desc.model_path, settings.steps,
-                                robot_spec=write_peer_robot_spec(desc))
+            series = PeerSeries(
+                settings.repo_root, desc.model_path, settings.steps, robot_spec=write_peer_robot_spec(desc)
+            )
         except ConfigError as e:
             refused = str(e)
     runs, peer_us = {model: [] for model in CONTACT_MODELS}, {name: [] for name in PEERS}
     for r in range(settings.repeats):
-        progress(f"ours, {HEADLINE_MODE} mode, contact models {', '.join(CONTACT_MODELS)}"
-                 + (", then the peers" if series else "") + f": repeat {r + 1}/{settings.repeats}, {settings.steps} steps")
+        progress(
+            f"ours, {HEADLINE_MODE} mode, contact models {', '.join(CONTACT_MODELS)}"
+            + (", then the peers" if series else "")
+            + f": repeat {r + 1}/{settings.repeats}, {settings.steps} steps"
+        )
         for model, bench in benches.items():
             runs[model].append(bench.run(settings.steps))
         if series is not None:
@@ -122,8 +133,9 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
     for model in (HEADLINE_MODEL, *(m for m in CONTACT_MODELS if m != HEADLINE_MODEL)):
         ours_us = [float(np.median(run["step_s"])) * 1e6 for run in runs[model]]
         tag = "ours" if model == HEADLINE_MODEL else f"ours_{model}"
-        paired.update({f"{tag}_over_{name}": None if peers[name] is None else _paired(ours_us, peer_us[name])
-                       for name in PEERS})
+        paired.update(
+            {f"{tag}_over_{name}": None if peers[name] is None else _paired(ours_us, peer_us[name]) for name in PEERS}
+        )
     return {model: _mode_stats(r) for model, r in runs.items()}, peers, paired
 
 
@@ -198,21 +210,27 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
         progress(f"goal flood ({settings.flood_goals} CoM goals, realtime)")
         flood = goal_flood(settings.flood_goals)
 
-    per_model = {model: dict(by_model[model], mode=HEADLINE_MODE, contact_model=model,
-                             qp_size=floors[model]["qp_size"]) for model in CONTACT_MODELS}
+    per_model = {
+        model: dict(by_model[model], mode=HEADLINE_MODE, contact_model=model, qp_size=floors[model]["qp_size"])
+        for model in CONTACT_MODELS
+    }
     ours = per_model[HEADLINE_MODEL]
     tsid, placo = peers["tsid"], peers["placo"]
     ratios = {}
     for model in (HEADLINE_MODEL, *(m for m in CONTACT_MODELS if m != HEADLINE_MODEL)):
         tag, s = ("ours" if model == HEADLINE_MODEL else f"ours_{model}"), per_model[model]
-        ratios.update({
-            f"{tag}_over_tsid": _ratio(s["median_us"], tsid and tsid["median_us"]),
-            f"{tag}_over_placo": _ratio(s["median_us"], placo and placo["median_us"]),
-            f"{tag}_over_floor": _ratio(s["median_us"], floors[model]["median_us"]),
-            # dynamics + assembly + torque over the pinocchio floor of the same quantities (target <= 1.5)
-            f"{tag}_overhead_over_pinocchio": _ratio(sum(s["breakdown"][p]["median_us"] for p in OVERHEAD_PHASES),
-                                                     floors[model]["pinocchio"]["median_us"]),
-        })
+        ratios.update(
+            {
+                f"{tag}_over_tsid": _ratio(s["median_us"], tsid and tsid["median_us"]),
+                f"{tag}_over_placo": _ratio(s["median_us"], placo and placo["median_us"]),
+                f"{tag}_over_floor": _ratio(s["median_us"], floors[model]["median_us"]),
+                # dynamics + assembly + torque over the pinocchio floor of the same quantities (target <= 1.5)
+                f"{tag}_overhead_over_pinocchio": _ratio(
+                    sum(s["breakdown"][p]["median_us"] for p in OVERHEAD_PHASES),
+                    floors[model]["pinocchio"]["median_us"],
+                ),
+            }
+        )
     return {
         "ours": ours,
         **{f"ours_{model}": s for model, s in per_model.items()},
@@ -278,27 +296,42 @@ def format_table(r: dict) -> str:
     def cpu_note(s):
         if "cpu_median_us" not in s:
             return ""
-        return f"cpu median {s['cpu_median_us']:.1f} us" + (f" p99 {s['cpu_p99_us']:.1f} us, " if "cpu_p99_us" in s else ", ")
-
+        return f"cpu median {s['cpu_median_us']:.1f} us" + (
+            f" p99 {s['cpu_p99_us']:.1f} us, " if "cpu_p99_us" in s else ", "
+        )
 
     def row(name, s, notes=""):
         spread = s.get("spread_us")
-        rows.append((name, _fmt(s["median_us"]), _fmt(s["p99_us"]),
-                     f"{spread[0]:.1f}..{spread[1]:.1f}" if spread else "-", notes))
+        rows.append(
+            (
+                name,
+                _fmt(s["median_us"]),
+                _fmt(s["p99_us"]),
+                f"{spread[0]:.1f}..{spread[1]:.1f}" if spread else "-",
+                notes,
+            )
+        )
 
     def ours_row(name, s):
         size = s.get("qp_size")
-        row(name, s, cpu_note(s) + f"max {s['max_us']:.0f} us, com rms {s['com_rms_m'] * 1e3:.2f} mm, "
-            f"hands rms {s['hands_rms_m'] * 1e3:.2f} mm" + (", FELL" if s["fell"] else "")
+        row(
+            name,
+            s,
+            cpu_note(s) + f"max {s['max_us']:.0f} us, com rms {s['com_rms_m'] * 1e3:.2f} mm, "
+            f"hands rms {s['hands_rms_m'] * 1e3:.2f} mm"
+            + (", FELL" if s["fell"] else "")
             + (f", {s['qp_failures']} QP failures" if s["qp_failures"] else "")
-            + (f", QP n {size['n']} n_eq {size['n_eq']} n_in {size['n_in']}" if size else ""))
+            + (f", QP n {size['n']} n_eq {size['n_eq']} n_in {size['n_in']}" if size else ""),
+        )
         for phase, p in s["breakdown"].items():
             row(f"  {phase}", p)
 
     model = r["ours"]["contact_model"]
     for mode, s in r["modes"].items():
-        ours_row(f"ours {mode}, {model}" + (" (headline)" if mode == r["ours"]["mode"] else ""),
-                 dict(s, qp_size=r["ours"]["qp_size"]) if mode == r["ours"]["mode"] else s)
+        ours_row(
+            f"ours {mode}, {model}" + (" (headline)" if mode == r["ours"]["mode"] else ""),
+            dict(s, qp_size=r["ours"]["qp_size"]) if mode == r["ours"]["mode"] else s,
+        )
     others = [k for k in r if k.startswith("ours_") and r[k]["contact_model"] != model]
     for key in others:
         ours_row(f"ours {r[key]['mode']}, {r[key]['contact_model']}", r[key])
@@ -306,17 +339,28 @@ def format_table(r: dict) -> str:
         f = r[key]
         row(f"floor, {f['contact_model']} (pinocchio + cold QP)", f)
         row(f"  pinocchio ({f['frames']} frames)", f["pinocchio"])
-        row("  cold proxsuite solve", f["qp_cold"], f"{f['qp_cold']['unsolved']} unsolved" if f["qp_cold"]["unsolved"] else "")
+        row(
+            "  cold proxsuite solve",
+            f["qp_cold"],
+            f"{f['qp_cold']['unsolved']} unsolved" if f["qp_cold"]["unsolved"] else "",
+        )
     for peer in ("tsid", "placo"):
         p = r[peer]
         if p is None:
             rows.append((peer, "-", "-", "-", r["peers_reasons"].get(peer, "")))
         else:
             meds = [x["median_us"] for x in p["repeats"]]
-            rows.append((f"{peer} {p['version']}", _fmt(p["median_us"]), _fmt(p["p99_us"]),
-                         f"{min(meds):.1f}..{max(meds):.1f}",
-                         cpu_note(p) + f"com rms {p['com_rms_m'] * 1e3:.2f} mm, hands rms {p['hands_rms_m'] * 1e3:.2f} mm"
-                         + (", FELL" if p["fell"] else "")))
+            rows.append(
+                (
+                    f"{peer} {p['version']}",
+                    _fmt(p["median_us"]),
+                    _fmt(p["p99_us"]),
+                    f"{min(meds):.1f}..{max(meds):.1f}",
+                    cpu_note(p)
+                    + f"com rms {p['com_rms_m'] * 1e3:.2f} mm, hands rms {p['hands_rms_m'] * 1e3:.2f} mm"
+                    + (", FELL" if p["fell"] else ""),
+                )
+            )
     widths = [max(len(str(row_[i])) for row_ in rows) for i in range(5)]
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(row_, widths)).rstrip() for row_ in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -328,33 +372,54 @@ def format_table(r: dict) -> str:
         lines.append(f"{label}: " + ", ".join(f"{k} {_fmt(v) if v is None else f'{v:.2f}'}" for k, v in r[key].items()))
     lines.append("ratios (paired: ours_r / peer_r, both timed in repeat r):")
     for k, v in r["ratios_paired"].items():
-        lines.append(f"  {k}: " + ("-" if v is None else f"median {v['median']:.2f} [{v['min']:.2f}..{v['max']:.2f}], "
-                                   "per repeat " + " ".join(f"{x:.2f}" for x in v["per_repeat"])))
+        lines.append(
+            f"  {k}: "
+            + (
+                "-"
+                if v is None
+                else f"median {v['median']:.2f} [{v['min']:.2f}..{v['max']:.2f}], "
+                "per repeat " + " ".join(f"{x:.2f}" for x in v["per_repeat"])
+            )
+        )
     for model_, w in r["worst_tick"].items():
-        lines.append(f"worst tick, {model_}: max {w['max_tick_us']:.0f} us (cpu {w['cpu_max_tick_us']:.0f} us); " + "; ".join(
-            f"{name}: episode max {e['episode_max_us']:.0f} us, {e['qp_failures']} QP failures, "
-            f"max QP iterations {e['max_qp_iterations']} ({e['max_qp_outer_iterations']} outer)"
-            + (", FELL" if e["fell"] else "") for name, e in w.items() if isinstance(e, dict)))
+        lines.append(
+            f"worst tick, {model_}: max {w['max_tick_us']:.0f} us (cpu {w['cpu_max_tick_us']:.0f} us); "
+            + "; ".join(
+                f"{name}: episode max {e['episode_max_us']:.0f} us, {e['qp_failures']} QP failures, "
+                f"max QP iterations {e['max_qp_iterations']} ({e['max_qp_outer_iterations']} outer)"
+                + (", FELL" if e["fell"] else "")
+                for name, e in w.items()
+                if isinstance(e, dict)
+            )
+        )
     cl = r["closed_loop"]
     ip = cl["inprocess"]
-    lines.append(f"in-process closed loop ({ip['scenario']}, {ip['simulated_s']:.2f} s simulated): "
-                 f"RTF {ip['rtf']:.2f}" + ("" if ip["completed"] else " (NOT completed)"))
+    lines.append(
+        f"in-process closed loop ({ip['scenario']}, {ip['simulated_s']:.2f} s simulated): "
+        f"RTF {ip['rtf']:.2f}" + ("" if ip["completed"] else " (NOT completed)")
+    )
     nodes = cl["nodes"]
     if nodes["rtf"] is None:
         lines.append(f"three nodes over DDS: not measured ({nodes['reason']})")
     else:
-        lines.append(f"three nodes over DDS (lockstep, {nodes['scenario']}, {nodes['simulated_s']:g} s simulated): "
-                     f"RTF {nodes['rtf']:.2f}, sim -> command round trip median {nodes['roundtrip_median_us']:.1f} us, "
-                     f"p99 {nodes['roundtrip_p99_us']:.1f} us" + (", FELL" if nodes["fell"] else ""))
+        lines.append(
+            f"three nodes over DDS (lockstep, {nodes['scenario']}, {nodes['simulated_s']:g} s simulated): "
+            f"RTF {nodes['rtf']:.2f}, sim -> command round trip median {nodes['roundtrip_median_us']:.1f} us, "
+            f"p99 {nodes['roundtrip_p99_us']:.1f} us" + (", FELL" if nodes["fell"] else "")
+        )
     rt = cl["middleware_roundtrip"]
-    lines.append(f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
-                 f"[{rt['source']}, {rt['backend']}]")
+    lines.append(
+        f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
+        f"[{rt['source']}, {rt['backend']}]"
+    )
     fl = cl["goal_flood"]
     if fl["goals_per_s"] is None:
         lines.append(f"goal flood: not measured ({fl['reason']})")
     else:
-        lines.append(f"goal flood (realtime, {fl['goals']} CoM goals, none lost): {fl['goals_per_s']:.0f} goals/s; "
-                     f"200 Hz loop skipped {fl['during']['skipped_ticks']} ticks, max cycle "
-                     f"{fl['during']['max_cycle_ms']:.2f} ms (before: {fl['before']['skipped_ticks']}, "
-                     f"{fl['before']['max_cycle_ms']:.2f} ms)")
+        lines.append(
+            f"goal flood (realtime, {fl['goals']} CoM goals, none lost): {fl['goals_per_s']:.0f} goals/s; "
+            f"200 Hz loop skipped {fl['during']['skipped_ticks']} ticks, max cycle "
+            f"{fl['during']['max_cycle_ms']:.2f} ms (before: {fl['before']['skipped_ticks']}, "
+            f"{fl['before']['max_cycle_ms']:.2f} ms)"
+        )
     return "\n".join(lines)

@@ -17,10 +17,16 @@ COMMANDS = {
     "demo": ("hrp_qp_control.cli.demo", "the main job: what `make demo` runs"),
     "topic": ("hrp_qp_control.cli.topic", "list topics / echo a topic as YAML, without ROS (like ros2 topic)"),
     "simulate": ("hrp_qp_control.cli.simulate", "simulator + controller in one process, lockstep, headless"),
-    "bench": ("hrp_qp_control.cli.bench", "time the control step against its floors and TSID/PlaCo; closed-loop real-time factors"),
+    "bench": (
+        "hrp_qp_control.cli.bench",
+        "time the control step against its floors and TSID/PlaCo; closed-loop real-time factors",
+    ),
     "launch": ("hrp_qp_control.cli.launch", "start sim_bridge, controller and task_manager (like ros2 launch)"),
     "goal": ("hrp_qp_control.cli.goal", "send a CoM/pose/posture/scenario goal to the task manager"),
-    "reproduce": ("hrp_qp_control.cli.reproduce", "the paper's section IV comparison: runs, report, figures, MCAP logs"),
+    "reproduce": (
+        "hrp_qp_control.cli.reproduce",
+        "the paper's section IV comparison: runs, report, figures, MCAP logs",
+    ),
     "sweep": ("hrp_qp_control.cli.sweep", "lifting_feet over many mass seeds and torque scales, per controller"),
     "margin": ("hrp_qp_control.cli.margin", "each integral term's largest stable lambda, per simulation set-up"),
 }

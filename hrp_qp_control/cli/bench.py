@@ -15,8 +15,7 @@ from .json_output import write_json
 from .robot_option import add_robot_argument
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50,
-        "flood_goals": 500}
+TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50, "flood_goals": 500}
 
 
 def add_arguments(parser):
@@ -25,8 +24,11 @@ def add_arguments(parser):
     parser.add_argument("--steps", type=int, default=2000, help="control steps per repeat (default 2000)")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of each measurement (default 3)")
     parser.add_argument("--peers", action="store_true", help="also run TSID and PlaCo (their venvs: make bench-peers)")
-    parser.add_argument("--tiny", action="store_true",
-                        help=f"a quick check that everything runs ({TINY['steps']} steps, 1 repeat, short closed loop)")
+    parser.add_argument(
+        "--tiny",
+        action="store_true",
+        help=f"a quick check that everything runs ({TINY['steps']} steps, 1 repeat, short closed loop)",
+    )
     add_robot_argument(parser)
 
 
@@ -54,8 +56,9 @@ def run(args) -> int:
 
     from ..bench.suite import BenchSettings, format_table, run_bench
 
-    settings = BenchSettings(steps=args.steps, repeats=args.repeats, peers=args.peers, repo_root=os.getcwd(),
-                             robot=args.robot)
+    settings = BenchSettings(
+        steps=args.steps, repeats=args.repeats, peers=args.peers, repo_root=os.getcwd(), robot=args.robot
+    )
     if args.tiny:
         settings = BenchSettings(**TINY, peers=args.peers, repo_root=os.getcwd(), robot=args.robot)
     if settings.steps < 1 or settings.repeats < 1:
@@ -63,8 +66,9 @@ def run(args) -> int:
         return 2
     cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     core = _pin_to_one_core()
-    report = run_bench(settings, progress=lambda msg: print(f"hrpqp bench: {msg}", file=sys.stderr, flush=True),
-                       all_cores=cores)
+    report = run_bench(
+        settings, progress=lambda msg: print(f"hrpqp bench: {msg}", file=sys.stderr, flush=True), all_cores=cores
+    )
     report["settings"].update({"pinned_core": core, "blas_threads": 1})
     write_json(report, args.json)
     if args.plot:

@@ -25,8 +25,10 @@ import argparse
 import sys
 
 STATUS = "/task_manager/status"
-TIMEOUT_HELP = ("seconds for each wait: the task manager's status and subscription, its answer (default 10); "
-                "before or after the goal kind and its arguments")
+TIMEOUT_HELP = (
+    "seconds for each wait: the task manager's status and subscription, its answer (default 10); "
+    "before or after the goal kind and its arguments"
+)
 
 
 def add_arguments(parser):
@@ -42,8 +44,11 @@ def add_arguments(parser):
         pose.add_argument(axis, type=float, help=f"{axis} (m, world frame)")
     pose.add_argument("--rpy", type=float, nargs=3, metavar=("R", "P", "Y"), help="orientation, degrees (world axes)")
     pose.add_argument("--duration", type=float, help="seconds to reach it (default: the task manager's)")
-    pose.add_argument("--robot", default=None,
-                      help="robot (for the current orientation; default: the running task manager's, from its status)")
+    pose.add_argument(
+        "--robot",
+        default=None,
+        help="robot (for the current orientation; default: the running task manager's, from its status)",
+    )
     posture = sub.add_parser("posture", help="joint positions (rad) for the named joints")
     posture.add_argument("joints", nargs="+", metavar="JOINT=RAD")
     posture.add_argument("--duration", type=float, default=2.0, help="seconds to reach them (default 2)")
@@ -87,10 +92,15 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
         raise ValueError(f"unknown pose task '{task}' (pose tasks: {', '.join(robot.frames)})")
     pairing, got = st.StatePairing(), []
     keep = lambda pair: got.append(pair) if pair is not None else None
-    node.create_subscription(ros.msgs.get("sensor_msgs/msg/JointState"), st.JOINT_STATES,
-                             lambda m: keep(pairing.add_joints(m)), ros.QOS_STATE)
-    node.create_subscription(ros.msgs.get("nav_msgs/msg/Odometry"), st.ODOM,
-                             lambda m: keep(pairing.add_odom(m)), ros.QOS_STATE)
+    node.create_subscription(
+        ros.msgs.get("sensor_msgs/msg/JointState"),
+        st.JOINT_STATES,
+        lambda m: keep(pairing.add_joints(m)),
+        ros.QOS_STATE,
+    )
+    node.create_subscription(
+        ros.msgs.get("nav_msgs/msg/Odometry"), st.ODOM, lambda m: keep(pairing.add_odom(m)), ros.QOS_STATE
+    )
     if not ros.spin_until(node, lambda: bool(got), timeout):
         raise TimeoutError(f"no robot state within {timeout:g} s to read the {task} orientation from; pass --rpy")
     state = st.robot_state(*got[0], st.JointOrder(robot.joint_names))
@@ -107,18 +117,27 @@ def _message(ros, node, args, status: dict):
     kind = args.goal_kind
     if kind == "com":
         if args.duration is not None:
-            return get("trajectory_msgs/msg/MultiDOFJointTrajectory"), "/task_manager/com/trajectory", \
-                _single_waypoint(ros, "com", (args.x, args.y, args.z), (0.0, 0.0, 0.0, 1.0), args.duration)
+            return (
+                get("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+                "/task_manager/com/trajectory",
+                _single_waypoint(ros, "com", (args.x, args.y, args.z), (0.0, 0.0, 0.0, 1.0), args.duration),
+            )
         msg = get("geometry_msgs/msg/PointStamped")()
         msg.header.frame_id = "world"
         set_xyz(msg.point, (args.x, args.y, args.z))
         return type(msg), "/task_manager/com_goal", msg
     if kind == "pose":
-        quat = (rotation_to_quaternion(rpy_matrix(args.rpy)) if args.rpy is not None
-                else _current_orientation(ros, node, args.robot or status.get("robot", ""), args.task, args.timeout))
+        quat = (
+            rotation_to_quaternion(rpy_matrix(args.rpy))
+            if args.rpy is not None
+            else _current_orientation(ros, node, args.robot or status.get("robot", ""), args.task, args.timeout)
+        )
         if args.duration is not None:
-            return get("trajectory_msgs/msg/MultiDOFJointTrajectory"), f"/task_manager/{args.task}/trajectory", \
-                _single_waypoint(ros, args.task, (args.x, args.y, args.z), quat, args.duration)
+            return (
+                get("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+                f"/task_manager/{args.task}/trajectory",
+                _single_waypoint(ros, args.task, (args.x, args.y, args.z), quat, args.duration),
+            )
         msg = get("geometry_msgs/msg/PoseStamped")()
         msg.header.frame_id = "world"
         set_xyz(msg.pose.position, (args.x, args.y, args.z))
@@ -165,20 +184,25 @@ def run(args) -> int:
     try:
         node = ros.Node("hrpqp_goal")
         statuses = []
-        node.create_subscription(ros.msgs.get("diagnostic_msgs/msg/DiagnosticStatus"), STATUS,
-                                 lambda m: statuses.append({v.key: v.value for v in m.values}),
-                                 ros.qos_of(ros.QosSpec(reliable=True, depth=10, transient_local=True)))
+        node.create_subscription(
+            ros.msgs.get("diagnostic_msgs/msg/DiagnosticStatus"),
+            STATUS,
+            lambda m: statuses.append({v.key: v.value for v in m.values}),
+            ros.qos_of(ros.QosSpec(reliable=True, depth=10, transient_local=True)),
+        )
         try:
             if not ros.spin_until(node, lambda: bool(statuses), args.timeout):
                 raise TimeoutError(f"no {STATUS} within {args.timeout:g} s: is the task manager running?")
             msg_type, topic, msg = _message(ros, node, args, statuses[-1])
             before = statuses[-1]
-            publish_once(ros, node, msg_type, topic, msg, ros.qos_of(ros.QosSpec(reliable=True, depth=10)),
-                         args.timeout)
+            publish_once(
+                ros, node, msg_type, topic, msg, ros.qos_of(ros.QosSpec(reliable=True, depth=10)), args.timeout
+            )
             answer = lambda: _verdict(before, statuses[-1])
             if not ros.spin_until(node, answer, args.timeout):
-                raise TimeoutError(f"published on {topic}, but no {STATUS} counted it (accepted or rejected) "
-                                   f"within {args.timeout:g} s")
+                raise TimeoutError(
+                    f"published on {topic}, but no {STATUS} counted it (accepted or rejected) within {args.timeout:g} s"
+                )
         except (ValueError, TimeoutError) as e:  # ConfigError (a bad --robot) is a ValueError
             print(f"hrpqp goal: {e}", file=sys.stderr)
             return 1

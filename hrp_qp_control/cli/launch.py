@@ -31,13 +31,20 @@ def stop_with_parent() -> None:
 
 
 def add_arguments(parser):
-    parser.add_argument("--scenario", default="", help="scenario to run (bowing, lifting_feet); default: hold half-sitting")
+    parser.add_argument(
+        "--scenario", default="", help="scenario to run (bowing, lifting_feet); default: hold half-sitting"
+    )
     parser.add_argument("--gains", default="", help="the scenario's gain set (bowing: a or b)")
-    parser.add_argument("--mode", choices=["none", "decoupled", "passivity"], default="passivity",
-                        help="integral-gain mode of the controller (default passivity)")
+    parser.add_argument(
+        "--mode",
+        choices=["none", "decoupled", "passivity"],
+        default="passivity",
+        help="integral-gain mode of the controller (default passivity)",
+    )
     parser.add_argument("--realtime", action="store_true", help="wall-clock simulation instead of lockstep")
-    parser.add_argument("--duration", type=float, default=0.0,
-                        help="stop after this many simulated seconds (default: run until Ctrl-C)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="stop after this many simulated seconds (default: run until Ctrl-C)"
+    )
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
     add_robot_argument(parser)
 
@@ -54,11 +61,19 @@ def run(args) -> int:
     pumps = []
     try:
         extra = {"sim_bridge": ["-p", f"max_sim_time:={float(args.duration)}"]} if args.duration else None
-        for name, argv in node_commands(args.scenario, args.mode, args.realtime, args.gains, extra,
-                                       robot=args.robot).items():
+        for name, argv in node_commands(
+            args.scenario, args.mode, args.realtime, args.gains, extra, robot=args.robot
+        ).items():
             # own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order
-            proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                    start_new_session=True, preexec_fn=stop_with_parent)
+            proc = subprocess.Popen(
+                argv,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                start_new_session=True,
+                preexec_fn=stop_with_parent,
+            )
             procs[name] = proc
             pumps.append(stream_with_prefix(proc.stdout, name))
             threading.Thread(target=lambda p=proc: (p.wait(), stop.set()), daemon=True).start()

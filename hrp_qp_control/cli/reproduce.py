@@ -23,14 +23,40 @@ from pathlib import Path
 from .robot_option import add_robot_argument
 
 
-SUMMARY_KEYS = ("name", "scenario", "mode", "seed", "torque_scale", "mass_error", "completed", "fell",
-                "duration_s", "ticks", "torque_limit_violations", "qp_failures", "cycle_ms_median",
-                "cycle_ms_p99", "normal_force_gap_mean_N", "com_final", "base_height_final", "windup_ticks",
-                "scenario_phase", "phases", "mcap", "robot")
+SUMMARY_KEYS = (
+    "name",
+    "scenario",
+    "mode",
+    "seed",
+    "torque_scale",
+    "mass_error",
+    "completed",
+    "fell",
+    "duration_s",
+    "ticks",
+    "torque_limit_violations",
+    "qp_failures",
+    "cycle_ms_median",
+    "cycle_ms_p99",
+    "normal_force_gap_mean_N",
+    "com_final",
+    "base_height_final",
+    "windup_ticks",
+    "scenario_phase",
+    "phases",
+    "mcap",
+    "robot",
+)
 SCENARIO_KEYS = {
     "bowing": ("gain_set", "chest_pitch_final_error_deg", "chest_pitch_max_deg", "chest_pitch_hold_s"),
-    "lifting_feet": ("com_xy_rms_m", "right_hand_final_error_m", "left_foot_rms_m", "left_foot_lifted_s",
-                     "normal_force_discrepancy_max_N", "left_foot_rise_m"),
+    "lifting_feet": (
+        "com_xy_rms_m",
+        "right_hand_final_error_m",
+        "left_foot_rms_m",
+        "left_foot_lifted_s",
+        "normal_force_discrepancy_max_N",
+        "left_foot_rise_m",
+    ),
 }
 
 
@@ -41,16 +67,27 @@ def add_arguments(parser):
     from ..setups import SETUPS
 
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
-    parser.add_argument("--setup", choices=list(SETUPS), default=DEFAULT_SETUP,
-                        help=f"simulation set-up (default {DEFAULT_SETUP}): "
-                             + "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values()))
-    parser.add_argument("--margin", metavar="JSON",
-                        help="an `hrpqp margin --json` file: its largest stable lambdas for this set-up make "
-                             "the claims table's margin row (without it the row says how to get one)")
+    parser.add_argument(
+        "--setup",
+        choices=list(SETUPS),
+        default=DEFAULT_SETUP,
+        help=f"simulation set-up (default {DEFAULT_SETUP}): "
+        + "; ".join(f"{s.name}: {s.summary}" for s in SETUPS.values()),
+    )
+    parser.add_argument(
+        "--margin",
+        metavar="JSON",
+        help="an `hrpqp margin --json` file: its largest stable lambdas for this set-up make "
+        "the claims table's margin row (without it the row says how to get one)",
+    )
     parser.add_argument("--quick", action="store_true", help="lifting_feet only (three runs)")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="cap every run at this many simulated seconds (default: each scenario's length)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="cap every run at this many simulated seconds (default: each scenario's length)",
+    )
     add_robot_argument(parser)
 
 
@@ -59,16 +96,19 @@ def default_out_dir() -> Path:
 
 
 def final_table(summaries) -> str:
-    lines = [f"{'run':<26} {'result':<10} {'sim s':>6} {'torque-lim':>10} {'chest err':>9} "
-             f"{'CoM xy':>8} {'max dFz':>8}"]
+    lines = [
+        f"{'run':<26} {'result':<10} {'sim s':>6} {'torque-lim':>10} {'chest err':>9} {'CoM xy':>8} {'max dFz':>8}"
+    ]
     for s in summaries:
         result = "fell" if s["fell"] else ("completed" if s["completed"] else "stopped")
         chest = s.get("chest_pitch_final_error_deg")
         com = s.get("com_xy_rms_m")
         gap = s.get("normal_force_discrepancy_max_N")
-        lines.append(f"{s['name']:<26} {result:<10} {s['duration_s']:6.2f} {s['torque_limit_violations']:10d} "
-                     f"{'-' if chest is None else f'{chest:.2f} deg':>9} "
-                     f"{'-' if com is None else f'{1e3 * com:.1f} mm':>8} {'-' if gap is None else f'{gap:.0f} N':>8}")
+        lines.append(
+            f"{s['name']:<26} {result:<10} {s['duration_s']:6.2f} {s['torque_limit_violations']:10d} "
+            f"{'-' if chest is None else f'{chest:.2f} deg':>9} "
+            f"{'-' if com is None else f'{1e3 * com:.1f} mm':>8} {'-' if gap is None else f'{gap:.0f} N':>8}"
+        )
     return "\n".join(lines)
 
 
@@ -92,25 +132,32 @@ def run(args) -> int:
             margin = json.loads(Path(args.margin).read_text())
             margin["largest_stable_lambda"]  # noqa: B018 - the key the claim reads
         except (OSError, ValueError, KeyError, TypeError) as e:
-            print(f"hrpqp reproduce: --margin {args.margin}: not a margin JSON ({type(e).__name__}: {e})",
-                  file=sys.stderr)
+            print(
+                f"hrpqp reproduce: --margin {args.margin}: not a margin JSON ({type(e).__name__}: {e})", file=sys.stderr
+            )
             return 2
     out = Path(args.out) if args.out else default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
     specs = paper_runs(quick=args.quick, duration=args.duration, robot=robot, setup=args.setup)
     executor = LocalExecutor(args.jobs)
     progress = "bar" if executor.jobs == 1 and sys.stderr.isatty() else "lines"
-    print(f"hrpqp reproduce: {len(specs)} runs, set-up {args.setup} ({SETUPS[args.setup].summary}), on "
-          f"{min(executor.jobs, len(specs))} worker(s) into {out}", file=sys.stderr)
+    print(
+        f"hrpqp reproduce: {len(specs)} runs, set-up {args.setup} ({SETUPS[args.setup].summary}), on "
+        f"{min(executor.jobs, len(specs))} worker(s) into {out}",
+        file=sys.stderr,
+    )
 
     def done(r):
         s = r.summary
-        print(f"{r.spec.name:<28} {'FELL' if s['fell'] else 'done'} at {s['duration_s']:.2f} s "
-              f"({r.wall_s:.0f} s wall)", file=sys.stderr)
+        print(
+            f"{r.spec.name:<28} {'FELL' if s['fell'] else 'done'} at {s['duration_s']:.2f} s ({r.wall_s:.0f} s wall)",
+            file=sys.stderr,
+        )
 
     try:
-        results = executor.map(partial(execute, out_dir=str(out), record=True, progress=progress), specs,
-                               on_result=done)
+        results = executor.map(
+            partial(execute, out_dir=str(out), record=True, progress=progress), specs, on_result=done
+        )
     except RuntimeError as e:  # a run's process failed; its traceback is on stderr above
         print(f"hrpqp reproduce: {e}", file=sys.stderr)
         return 1
@@ -121,10 +168,18 @@ def run(args) -> int:
     _, render_note = renders.robot_snapshots(results, out)
     if render_note:
         print(f"hrpqp reproduce: {render_note}", file=sys.stderr)
-    settings = {"quick": bool(args.quick), "duration": args.duration, "torque_scale": TORQUE_SCALE,
-                "mass_error": MASS_ERROR, "seed": SEED, "robot": identity, "setup": args.setup,
-                "setup_summary": SETUPS[args.setup].summary,
-                "renders": render_note or "rendered", "margin_file": args.margin}
+    settings = {
+        "quick": bool(args.quick),
+        "duration": args.duration,
+        "torque_scale": TORQUE_SCALE,
+        "mass_error": MASS_ERROR,
+        "seed": SEED,
+        "robot": identity,
+        "setup": args.setup,
+        "setup_summary": SETUPS[args.setup].summary,
+        "renders": render_note or "rendered",
+        "margin_file": args.margin,
+    }
     body = {"settings": settings, "runs": summaries}
     if margin is not None:
         body["margin"] = {k: margin[k] for k in ("setups", "modes", "lambdas", "seeds", "largest_stable_lambda")}

@@ -32,12 +32,21 @@ SCENARIOS = {
 
 def add_arguments(parser):
     parser.add_argument("scenario", choices=sorted(SCENARIOS), help="what the robot does")
-    parser.add_argument("--mode", choices=["none", "decoupled", "passivity"], default="passivity",
-                        help="integral-gain mode (default passivity)")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds (default: the scenario's length, 10 for stand)")
-    parser.add_argument("--gains", choices=["a", "b"], default=None,
-                        help="bowing: the paper's chest gain set, a (kp 50, kv 15) or b (kp 100, kv 20)")
+    parser.add_argument(
+        "--mode",
+        choices=["none", "decoupled", "passivity"],
+        default="passivity",
+        help="integral-gain mode (default passivity)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: the scenario's length, 10 for stand)"
+    )
+    parser.add_argument(
+        "--gains",
+        choices=["a", "b"],
+        default=None,
+        help="bowing: the paper's chest gain set, a (kp 50, kv 15) or b (kp 100, kv 20)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the summary there ('-' for stdout)")
     add_robot_argument(parser)
     parser.add_argument("--config", default="controller.yaml", help="controller params file")
@@ -103,15 +112,20 @@ def run(args) -> int:
     summary["scenario"] = args.scenario
     summary["robot"] = desc.identity()
     write_json(summary, args.json)
-    print(f"{args.scenario} [{args.mode}, {desc.name}]: {'FELL' if summary['fell'] else 'stood'} "
-          f"{summary['duration_s']:.2f} s, torque-limit violations {summary['torque_limit_violations']}, "
-          f"QP failures {summary['qp_failures']}, step median {summary['cycle_ms_median']:.3f} ms "
-          f"p99 {summary['cycle_ms_p99']:.3f} ms", file=sys.stderr)
+    print(
+        f"{args.scenario} [{args.mode}, {desc.name}]: {'FELL' if summary['fell'] else 'stood'} "
+        f"{summary['duration_s']:.2f} s, torque-limit violations {summary['torque_limit_violations']}, "
+        f"QP failures {summary['qp_failures']}, step median {summary['cycle_ms_median']:.3f} ms "
+        f"p99 {summary['cycle_ms_p99']:.3f} ms",
+        file=sys.stderr,
+    )
     if summary.get("every_qp_failed"):
         status = summary["qp_status_last"]
         keys = "qp.max_iter" if "max_iter" in status else "its constraints.* and contacts.* keys"
-        print(f"hrpqp simulate: every QP failed ({summary['qp_failures']} of {summary['ticks']} ticks, last status "
-              f"'{status}'): controller config {cfg.source}, check {keys} (robot {desc.name}, {desc.source})",
-              file=sys.stderr)
+        print(
+            f"hrpqp simulate: every QP failed ({summary['qp_failures']} of {summary['ticks']} ticks, last status "
+            f"'{status}'): controller config {cfg.source}, check {keys} (robot {desc.name}, {desc.source})",
+            file=sys.stderr,
+        )
         return 2
     return 0 if summary["completed"] else 1

@@ -22,18 +22,35 @@ CONNECT_TIMEOUT = 10
 
 def add_arguments(parser):
     parser.add_argument("--seeds", type=int, default=20, help="mass-perturbation seeds 0..N-1 (default 20)")
-    parser.add_argument("--torque-scales", type=float, nargs="+", default=[0.8, 0.9, 1.0],
-                        help="simulated torque scales (default 0.8 0.9 1.0)")
-    parser.add_argument("--modes", nargs="+", choices=["none", "decoupled", "passivity"],
-                        default=["none", "decoupled", "passivity"], help="controllers (default all three)")
+    parser.add_argument(
+        "--torque-scales",
+        type=float,
+        nargs="+",
+        default=[0.8, 0.9, 1.0],
+        help="simulated torque scales (default 0.8 0.9 1.0)",
+    )
+    parser.add_argument(
+        "--modes",
+        nargs="+",
+        choices=["none", "decoupled", "passivity"],
+        default=["none", "decoupled", "passivity"],
+        help="controllers (default all three)",
+    )
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
     parser.add_argument("--jobs", type=int, default=None, help="local worker processes (default: 2 or the cores)")
-    parser.add_argument("--scheduler", metavar="ADDRESS",
-                        help="run on this Dask scheduler (e.g. tcp://host:8786); an error if it does not answer "
-                             f"within {CONNECT_TIMEOUT} s")
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask scheduler (e.g. tcp://host:8786); an error if it does not answer "
+        f"within {CONNECT_TIMEOUT} s",
+    )
     add_robot_argument(parser)
-    parser.add_argument("--duration", type=float, default=None,
-                        help="cap every run at this many simulated seconds (default: the scenario's length)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="cap every run at this many simulated seconds (default: the scenario's length)",
+    )
 
 
 def run_sweep(modes, seeds, torque_scales, executor, duration=None, robot=None) -> dict:
@@ -43,8 +60,11 @@ def run_sweep(modes, seeds, torque_scales, executor, duration=None, robot=None) 
     specs = sweep_runs(modes, seeds, torque_scales, duration, robot)
 
     def done(r):
-        print(f"sweep {r['mode']:<10} seed {r['seed']:3d} torque scale {r['torque_scale']:g}: "
-              f"{'success' if r['success'] else 'FAILED (' + str(r['scenario_phase']) + ')'}", file=sys.stderr)
+        print(
+            f"sweep {r['mode']:<10} seed {r['seed']:3d} torque scale {r['torque_scale']:g}: "
+            f"{'success' if r['success'] else 'FAILED (' + str(r['scenario_phase']) + ')'}",
+            file=sys.stderr,
+        )
 
     return sweep_result(specs, executor.map(sweep_outcome, specs, on_result=done))
 

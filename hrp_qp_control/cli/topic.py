@@ -12,11 +12,19 @@ def add_arguments(parser):
     lst.add_argument("--wait", type=float, default=1.0, help="seconds of discovery to listen to (default 1)")
     echo = sub.add_parser("echo", help="print the messages of a topic as YAML")
     echo.add_argument("topic", help="topic name, e.g. /joint_states")
-    echo.add_argument("--type", dest="msg_type", help="message type, pkg/msg/Type or pkg/Type (e.g. "
-                      "sensor_msgs/msg/JointState, rosgraph_msgs/Clock); found from discovery when omitted")
+    echo.add_argument(
+        "--type",
+        dest="msg_type",
+        help="message type, pkg/msg/Type or pkg/Type (e.g. "
+        "sensor_msgs/msg/JointState, rosgraph_msgs/Clock); found from discovery when omitted",
+    )
     echo.add_argument("--once", action="store_true", help="print one message and exit")
-    echo.add_argument("--timeout", type=float, default=10.0,
-                      help="seconds to wait for a publisher when discovering the type (default 10)")
+    echo.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        help="seconds to wait for a publisher when discovering the type (default 10)",
+    )
 
 
 def run(args) -> int:
@@ -46,11 +54,17 @@ def _publisher_qos(topic: str, timeout: float):
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        pubs = [r for r in discover(min(1.0, max(0.2, deadline - time.monotonic())))
-                if r["kind"] == "pub" and r["topic"] == "rt" + topic]
+        pubs = [
+            r
+            for r in discover(min(1.0, max(0.2, deadline - time.monotonic())))
+            if r["kind"] == "pub" and r["topic"] == "rt" + topic
+        ]
         if pubs:
-            return (ros_type_name(pubs[0]["type"]), all(p["reliable"] for p in pubs),
-                    all(p["transient_local"] for p in pubs))
+            return (
+                ros_type_name(pubs[0]["type"]),
+                all(p["reliable"] for p in pubs),
+                all(p["transient_local"] for p in pubs),
+            )
     return None
 
 
@@ -65,8 +79,10 @@ def _message_class(ros, name: str):
 
 
 def _unknown_type(name: str) -> int:
-    print(f"hrpqp topic echo: unknown message type {name!r} (pkg/msg/Type or pkg/Type, "
-          "e.g. sensor_msgs/msg/JointState)", file=sys.stderr)
+    print(
+        f"hrpqp topic echo: unknown message type {name!r} (pkg/msg/Type or pkg/Type, e.g. sensor_msgs/msg/JointState)",
+        file=sys.stderr,
+    )
     return 2
 
 
@@ -87,8 +103,10 @@ def _echo(args) -> int:
         reliable, latched = found[1], found[2]
     if msg_class is None:
         if not found:
-            print(f"could not determine the type of {topic}: no publisher seen in {args.timeout} s; pass --type",
-                  file=sys.stderr)
+            print(
+                f"could not determine the type of {topic}: no publisher seen in {args.timeout} s; pass --type",
+                file=sys.stderr,
+            )
             return 1
         msg_class = _message_class(ros, found[0])
         if msg_class is None:
@@ -103,8 +121,10 @@ def _echo(args) -> int:
         def show(msg):
             if args.once and printed:
                 return
-            sys.stdout.write(yaml.safe_dump(message_to_dict(msg), sort_keys=False, default_flow_style=False,
-                                            allow_unicode=True) + "---\n")
+            sys.stdout.write(
+                yaml.safe_dump(message_to_dict(msg), sort_keys=False, default_flow_style=False, allow_unicode=True)
+                + "---\n"
+            )
             sys.stdout.flush()
             printed.append(True)
 

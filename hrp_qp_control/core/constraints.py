@@ -91,7 +91,7 @@ class ContactSurface:
         # fz_max: always there (inactive at +inf) so that the QP keeps its shape when a sole releases.
         if model == "pyramid":
             self.G_local = pyramid_wrench_map(vertices, mu)
-            self.inequalities = self.G_local[FZ:FZ + 1].copy()
+            self.inequalities = self.G_local[FZ : FZ + 1].copy()
         else:
             self.G_local = np.eye(6)
             self.inequalities = wrench_inequalities(vertices, mu)

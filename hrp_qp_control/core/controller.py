@@ -101,7 +101,9 @@ class WholeBodyController:
             raise ConfigError("contacts.soles: a fixed-base robot has no contacts; give an empty list")
         for s in cfg.contacts.soles:
             if s not in desc.soles:
-                raise ConfigError(f"contacts.soles: '{s}' is not a sole of the robot description ({sorted(desc.soles)})")
+                raise ConfigError(
+                    f"contacts.soles: '{s}' is not a sole of the robot description ({sorted(desc.soles)})"
+                )
         dyn.update(self._q, self._v)
         self.soles: dict[str, ContactSurface] = {}
         self._rho_cols: dict[str, slice] = {}
@@ -111,8 +113,15 @@ class WholeBodyController:
                 fid = jm.sole_frame_ids[name]
                 oMc = dyn.placement(fid)
                 verts = np.array([(oMc.actInv(dyn.placement(v))).translation for v in jm.sole_vertex_frame_ids[name]])
-                c = ContactSurface(name, fid, verts, cfg.contacts.friction_coefficient, cfg.contacts.kp, cfg.contacts.kv,
-                                   cfg.contacts.model)
+                c = ContactSurface(
+                    name,
+                    fid,
+                    verts,
+                    cfg.contacts.friction_coefficient,
+                    cfg.contacts.kp,
+                    cfg.contacts.kv,
+                    cfg.contacts.model,
+                )
                 self.soles[name] = c
                 self._rho_cols[name] = slice(col, col + c.n_rho)
                 col += c.n_rho
@@ -146,9 +155,18 @@ class WholeBodyController:
         diag_cols: list[int] = []
         for t in self.tasks.values():
             rows = slice(m, m + t.dim)
-            t.bind(TaskRows(self._A_task[rows], self._task_error[rows], self._task_rate_d[rows],
-                            self._task_ff[rows], self._task_drift[rows], self._w_task[rows],
-                            self._kp_task[rows], self._kv_task[rows]))
+            t.bind(
+                TaskRows(
+                    self._A_task[rows],
+                    self._task_error[rows],
+                    self._task_rate_d[rows],
+                    self._task_ff[rows],
+                    self._task_drift[rows],
+                    self._w_task[rows],
+                    self._kp_task[rows],
+                    self._kv_task[rows],
+                )
+            )
             if isinstance(t, PostureTask) and not set(t.v_idx) & set(diag_cols):
                 diag_rows += range(rows.start, rows.stop)
                 diag_cols += list(t.v_idx)
@@ -170,8 +188,9 @@ class WholeBodyController:
         lim = cfg.limits
         qlo = desc.position_limits[:, 0] + lim.position_margin
         qhi = desc.position_limits[:, 1] - lim.position_margin
-        self.joint_limits = JointLimits(self._act_q, self._act_v, qlo, qhi, lim.velocity_limit,
-                                        lim.position_horizon, lim.velocity_horizon)
+        self.joint_limits = JointLimits(
+            self._act_q, self._act_v, qlo, qhi, lim.velocity_limit, lim.position_horizon, lim.velocity_horizon
+        )
         self.torque_limits = np.asarray(desc.torque_limits, dtype=float)
         self._tau_qp = lim.torque_limit_fraction * self.torque_limits
         self.integral = IntegralTerm(nv, self.act_v, self.torque_limits, cfg.period, cfg.integral)
@@ -180,7 +199,7 @@ class WholeBodyController:
         nb = len(self.unact_v)
         self._n_b = nb
         self._H = np.zeros((self.nx, self.nx))
-        self._H_diag = self._H.reshape(-1)[::self.nx + 1]  # a view of H's diagonal
+        self._H_diag = self._H.reshape(-1)[:: self.nx + 1]  # a view of H's diagonal
         self._g = np.zeros(self.nx)
         self._A_eq = np.zeros((nb + 6 * len(self.soles), self.nx))
         self._b_eq = np.zeros(nb + 6 * len(self.soles))
@@ -194,7 +213,7 @@ class WholeBodyController:
         row = nj
         for name, c in self.soles.items():
             k = c.inequalities.shape[0]
-            self._C_in[row:row + k, self._rho_cols[name]] = c.inequalities
+            self._C_in[row : row + k, self._rho_cols[name]] = c.inequalities
             self._in_rows[name] = slice(row, row + k)
             row += k
         self._l_box = np.full(self.nx, -np.inf)
@@ -232,8 +251,10 @@ class WholeBodyController:
         try:
             fid = self.dyn.frame_id(target)
         except KeyError:
-            raise ConfigError(f"tasks.{tc.name}.frame: '{tc.frame}' is neither a robot-description frame "
-                              f"({sorted(self.desc.frames)}) nor a body/site of the model") from None
+            raise ConfigError(
+                f"tasks.{tc.name}.frame: '{tc.frame}' is neither a robot-description frame "
+                f"({sorted(self.desc.frames)}) nor a body/site of the model"
+            ) from None
         return FRAME_TASK_TYPES[tc.type](tc.name, fid, mask=tc.mask, **common)
 
     def _load_state(self, state: RobotState) -> None:
@@ -392,8 +413,8 @@ class WholeBodyController:
         w_diag = w[diag_rows]
         H_flat = H_aa.reshape(-1)
         H_flat[self._diag_flat] += w_diag * w_diag
-        H_flat[::nv + 1] += gamma
-        scale = 1.0 / max(1.0, float(H_flat[::nv + 1].max()))
+        H_flat[:: nv + 1] += gamma
+        scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
         np.multiply(H_aa, scale, out=self._H[:nv, :nv])
         self._H_diag[nv:] = gamma * scale  # the rho block is gamma I
         np.multiply(w, b_t, out=work)  # g = -A^T W^2 b
@@ -408,14 +429,14 @@ class WholeBodyController:
         row = nb
         for name, c in self.soles.items():
             cols = self._rho_cols[name]
-            D[:, cols.start - nv:cols.stop - nv] = c.force_map(dyn)
+            D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
             c.bounds(self._l_box[cols], self._u_box[cols])
             self._u_in[self._in_rows[name]] = c.inequality_upper
             if c.in_qp:
                 J = dyn.jacobian(c.frame_id)
-                c.fill(dyn, J, A_eq[row:row + 6, :nv], b_eq[row:row + 6])  # the rho columns stay 0
+                c.fill(dyn, J, A_eq[row : row + 6, :nv], b_eq[row : row + 6])  # the rho columns stay 0
                 if aware:
-                    b_eq[row:row + 6] -= J @ MinvLs
+                    b_eq[row : row + 6] -= J @ MinvLs
                 row += 6
         act, unact = self._act_v, self._unact_v
         # Underactuation (32).
@@ -442,8 +463,9 @@ class WholeBodyController:
         if unsolvable:
             ok = self.qp.refuse(unsolvable)
         else:
-            ok = self.qp.solve(H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in,
-                               self._l_box, self._u_box)
+            ok = self.qp.solve(
+                H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in, self._l_box, self._u_box
+            )
         t3 = clock()
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
@@ -465,8 +487,7 @@ class WholeBodyController:
     def _command(self, state, ok, Ls, MinvLs, use_L, loaded: bool = True) -> Command:
         dyn, nv = self.dyn, self.nv
         self.ticks += 1
-        held = (not ok and loaded and self._last_solution is not None
-                and self.failure_streak < self.failure_hold_ticks)
+        held = not ok and loaded and self._last_solution is not None and self.failure_streak < self.failure_hold_ticks
         self.failure_streak = 0 if ok else self.failure_streak + 1
         if ok or held:
             if ok:
@@ -515,16 +536,32 @@ class WholeBodyController:
         tracked *= tracked
         norms = np.sqrt(np.add.reduceat(tracked, self._task_starts)).tolist() if self.tasks else []
         return Command(
-            tau=tau, tau_unclipped=tau_unclipped, alpha_dot_r=a, rho=rho, expected_wrenches=wrenches,
-            predicted_acc=predicted, u_unactuated=u_unact, integral_term=Ls.copy(),
+            tau=tau,
+            tau_unclipped=tau_unclipped,
+            alpha_dot_r=a,
+            rho=rho,
+            expected_wrenches=wrenches,
+            predicted_acc=predicted,
+            u_unactuated=u_unact,
+            integral_term=Ls.copy(),
             task_errors={t.name: e for t, e in zip(self.tasks.values(), norms) if t.active},
-            qp_status=self.qp.status, qp_iterations=self.qp.iterations, solve_time_s=self.qp.solve_time_s,
-            clipped=clipped, ok=ok, safe=not ok and not held, stamp=state.stamp, com=dyn.com.copy(),
+            qp_status=self.qp.status,
+            qp_iterations=self.qp.iterations,
+            solve_time_s=self.qp.solve_time_s,
+            clipped=clipped,
+            ok=ok,
+            safe=not ok and not held,
+            stamp=state.stamp,
+            com=dyn.com.copy(),
         )
 
     def diagnostics(self) -> dict:
         return {
-            "ticks": self.ticks, "qp_failures": self.qp_failures, "clip_ticks": self.clip_ticks,
-            "clipped_joints_total": self.clipped_joints_total, "windup_ticks": self.integral.windup_ticks,
-            "mode": self.integral.mode, "qp_status": self.qp.status,
+            "ticks": self.ticks,
+            "qp_failures": self.qp_failures,
+            "clip_ticks": self.clip_ticks,
+            "clipped_joints_total": self.clipped_joints_total,
+            "windup_ticks": self.integral.windup_ticks,
+            "mode": self.integral.mode,
+            "qp_status": self.qp.status,
         }

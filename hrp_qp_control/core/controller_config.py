@@ -96,13 +96,14 @@ class ControllerConfig:
             rr.no_unknown()
         qr = _Reader(r.section("qp"), source, "qp.")
         regularization = qr.number("regularization", 1e-4, positive=True)
-        qp = QPSettings(eps_abs=qr.number("eps_abs", 1e-6, positive=True),
-                        eps_rel=qr.number("eps_rel", 0.0),
-                        max_iter=int(qr.number("max_iter", QPSettings.max_iter, positive=True)),
-                        max_iter_in=int(qr.number("max_iter_in", QPSettings.max_iter_in, positive=True)),
-                        eps_primal_inf=qr.number("eps_primal_inf", QPSettings.eps_primal_inf, positive=True),
-                        max_task_acceleration=qr.number("max_task_acceleration", QPSettings.max_task_acceleration,
-                                                        positive=True))
+        qp = QPSettings(
+            eps_abs=qr.number("eps_abs", 1e-6, positive=True),
+            eps_rel=qr.number("eps_rel", 0.0),
+            max_iter=int(qr.number("max_iter", QPSettings.max_iter, positive=True)),
+            max_iter_in=int(qr.number("max_iter_in", QPSettings.max_iter_in, positive=True)),
+            eps_primal_inf=qr.number("eps_primal_inf", QPSettings.eps_primal_inf, positive=True),
+            max_task_acceleration=qr.number("max_task_acceleration", QPSettings.max_task_acceleration, positive=True),
+        )
         qr.no_unknown()
         cr = _Reader(r.section("contacts"), source, "contacts.")
         contacts = ContactConfig(
@@ -129,8 +130,13 @@ class ControllerConfig:
         cfg = cls(
             robot=r.string("robot", "hrp5p_like"),
             period=r.number("period", 0.005, positive=True),
-            regularization=regularization, qp=qp, integral=integral, contacts=contacts,
-            limits=limits, tasks=tasks, source=source,
+            regularization=regularization,
+            qp=qp,
+            integral=integral,
+            contacts=contacts,
+            limits=limits,
+            tasks=tasks,
+            source=source,
         )
         r.no_unknown()
         return cfg
@@ -141,8 +147,19 @@ class ControllerConfig:
         """The default settings with no task and no contact (add them with add_task, add_contact)."""
         return cls.from_dict({})
 
-    def add_task(self, name: str, type: str, *, weight: float, kp: float, kv: float, frame: str | None = None,
-                 mask: list[float] | None = None, active: bool = True, sole: str | None = None) -> TaskConfig:
+    def add_task(
+        self,
+        name: str,
+        type: str,
+        *,
+        weight: float,
+        kp: float,
+        kv: float,
+        frame: str | None = None,
+        mask: list[float] | None = None,
+        active: bool = True,
+        sole: str | None = None,
+    ) -> TaskConfig:
         """A new task, checked as the params file's `tasks.<name>` (ConfigError naming the key).
 
         type: posture | com | position | orientation | pose; frame: for position, orientation and
@@ -178,7 +195,8 @@ def _task_config(name: str, raw, source: str) -> TaskConfig:
     tr = _Reader(raw, source, f"tasks.{name}.")
     ttype = tr.choice("type", ("posture", *TASK_DIMS), None)
     t = TaskConfig(
-        name=name, type=ttype,
+        name=name,
+        type=ttype,
         weight=tr.number("weight", None, nonnegative=True),
         kp=tr.number("kp", None, nonnegative=True),
         kv=tr.number("kv", None, nonnegative=True),
@@ -210,7 +228,7 @@ def _nest(raw, source):
         for i, p in enumerate(parents):
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"{_where(source)}{'.'.join(parents[:i + 1])}: clashes with '{key}'")
+                raise ConfigError(f"{_where(source)}{'.'.join(parents[: i + 1])}: clashes with '{key}'")
         if isinstance(value, dict):
             node.setdefault(leaf, {})
             if not isinstance(node[leaf], dict):
@@ -272,8 +290,11 @@ class _Reader:
         if key not in self.raw:
             return default
         v = self.raw[key]
-        if (not isinstance(v, list) or len(v) != n
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        if (
+            not isinstance(v, list)
+            or len(v) != n
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        ):
             self._fail(key, f"needs a list of {n} numbers, got {v!r}")
         if any(x < 0 for x in v):
             self._fail(key, "entries must be >= 0")

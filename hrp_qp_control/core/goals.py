@@ -242,7 +242,9 @@ class GoalValidator:
             self._interpolation(goal.interpolation)
             return dict(
                 position=finite_array(f"{goal.task} position", goal.position, (3,)),
-                rotation=quaternion_to_rotation(f"{goal.task} orientation", goal.orientation, self.quaternion_tolerance),
+                rotation=quaternion_to_rotation(
+                    f"{goal.task} orientation", goal.orientation, self.quaternion_tolerance
+                ),
                 duration=check_duration(goal.duration),
                 interpolation=goal.interpolation,
             )
@@ -256,7 +258,9 @@ class GoalValidator:
             pos = finite_array(f"{goal.task} trajectory positions", goal.positions, (k, 3))
             quats = np.asarray(goal.orientations, dtype=float)
             if quats.shape != (k, 4):
-                raise GoalRejected(f"{goal.task} trajectory orientations: expected {k}x4 values, got shape {quats.shape}")
+                raise GoalRejected(
+                    f"{goal.task} trajectory orientations: expected {k}x4 values, got shape {quats.shape}"
+                )
             rots = [
                 quaternion_to_rotation(f"{goal.task} trajectory orientation {i}", q, self.quaternion_tolerance)
                 for i, q in enumerate(quats)
@@ -264,7 +268,9 @@ class GoalValidator:
             return dict(times=ts, positions=pos, rotations=rots)
         if isinstance(goal, ReleaseContact):
             if goal.sole not in self.feet.values():
-                raise GoalRejected(f"release contact: unknown sole '{goal.sole}' (soles: {sorted(set(self.feet.values()))})")
+                raise GoalRejected(
+                    f"release contact: unknown sole '{goal.sole}' (soles: {sorted(set(self.feet.values()))})"
+                )
             return dict(sole=goal.sole)
         raise GoalRejected(f"unknown goal type {type(goal).__name__}")
 

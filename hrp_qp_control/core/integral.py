@@ -39,8 +39,9 @@ class IntegralSettings:
 
 
 class IntegralTerm:
-    def __init__(self, nv: int, actuated_v: np.ndarray, torque_limits: np.ndarray, period: float,
-                 settings: IntegralSettings):
+    def __init__(
+        self, nv: int, actuated_v: np.ndarray, torque_limits: np.ndarray, period: float, settings: IntegralSettings
+    ):
         self.settings = settings
         self.period = float(period)
         self.actuated_v = np.asarray(actuated_v)

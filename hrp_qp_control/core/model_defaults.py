@@ -66,8 +66,10 @@ def box_sole_sites(m: mujoco.MjModel, sole: str, geom: str, where: str) -> tuple
 def check_polygon(m: mujoco.MjModel, sole: str, sites: SoleSites, where: str, extra: dict) -> None:
     """At least 3 non-collinear vertices in the sole plane (positions at the model's qpos0)."""
     if len(sites.vertices) < 3:
-        raise ConfigError(f"{where}vertex_sites: {len(sites.vertices)} vertices; a sole polygon needs at least 3 "
-                          "non-collinear ones (or leave vertex_sites out to use the sole box's bottom face)")
+        raise ConfigError(
+            f"{where}vertex_sites: {len(sites.vertices)} vertices; a sole polygon needs at least 3 "
+            "non-collinear ones (or leave vertex_sites out to use the sole box's bottom face)"
+        )
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
 
@@ -82,8 +84,10 @@ def check_polygon(m: mujoco.MjModel, sole: str, sites: SoleSites, where: str, ex
     pts = np.array([(R.T @ (place(v)[0] - c))[:2] for v in sites.vertices])
     spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
     if spread.size < 2 or spread[1] < 1e-4:
-        raise ConfigError(f"{where}vertex_sites: the {len(pts)} vertices are collinear (or coincide) in the sole "
-                          "plane: a sole polygon needs at least 3 non-collinear vertices")
+        raise ConfigError(
+            f"{where}vertex_sites: the {len(pts)} vertices are collinear (or coincide) in the sole "
+            "plane: a sole polygon needs at least 3 non-collinear vertices"
+        )
 
 
 def has_floor(m: mujoco.MjModel) -> bool:
@@ -115,8 +119,9 @@ def derive(model_path: Path, base: str, defaults: Defaults, vertex_sites: list[s
         for name, pos, quat in sites:
             b.add_site(name=name, pos=list(pos), quat=list(quat), size=[0.005, 0.005, 0.005])
     if defaults.add_floor:
-        spec.worldbody.add_geom(name="hrpqp_floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-                                contype=0, conaffinity=1)
+        spec.worldbody.add_geom(
+            name="hrpqp_floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0, conaffinity=1
+        )
     m = spec.compile()
     if defaults.keyframe_posture is not None:
         qpos = initial_qpos(m, base, defaults.keyframe_posture, vertex_sites)

@@ -75,8 +75,7 @@ class DenseQP:
         t0 = time.perf_counter()
         try:
             if n_eq in self._initialised:
-                qp.update(H=H, g=g, A=A, b=b, C=C, l=l, u=u, l_box=l_box, u_box=u_box,
-                          update_preconditioner=False)
+                qp.update(H=H, g=g, A=A, b=b, C=C, l=l, u=u, l_box=l_box, u_box=u_box, update_preconditioner=False)
                 qp.solve()
             else:  # a first solve, or the one after a failure: from the equality-constrained guess,
                 # not from the failed iterates (which made recovering solves 8-10x longer)

@@ -22,8 +22,18 @@ __all__ = ["ConfigError", "FRAME_ROLES", "RobotDescription", "Sole"]
 # Task-frame roles the packaged controller config and scenarios use; a robot file maps those its robot has.
 FRAME_ROLES = ("base", "chest", "left_hand", "right_hand", "left_foot", "right_foot")
 DEFAULT_GEAR_RATIO = 100.0  # without gear_ratios: a harmonic drive's usual order (reflects the motor friction)
-KNOWN_KEYS = {"name", "model", "floating_base_body", "initial_posture", "initial_keyframe", "soles", "frames",
-              "gear_ratios", "fall", "scenario_overrides"}
+KNOWN_KEYS = {
+    "name",
+    "model",
+    "floating_base_body",
+    "initial_posture",
+    "initial_keyframe",
+    "soles",
+    "frames",
+    "gear_ratios",
+    "fall",
+    "scenario_overrides",
+}
 
 
 @dataclass(frozen=True)
@@ -61,9 +71,13 @@ class RobotDescription:
 
     def identity(self) -> dict:
         """What every output says about the robot that ran."""
-        return {"name": self.name, "file": str(self.source) if self.source else None,
-                "model": str(self.model_source or self.model_path), "joints": self.nj,
-                "mass_kg": round(self.mass, 3)}
+        return {
+            "name": self.name,
+            "file": str(self.source) if self.source else None,
+            "model": str(self.model_source or self.model_path),
+            "joints": self.nj,
+            "mass_kg": round(self.mass, 3),
+        }
 
     def summary(self) -> str:
         return f"robot {self.name} ({self.nj} joints, {self.mass:.1f} kg, {self.source})"
@@ -128,12 +142,16 @@ class RobotDescription:
             elif int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
                 fail(f"joint '{name}' of {mname} is a ball joint: only hinge and slide joints are controlled")
             elif m.body_jntnum[m.jnt_bodyid[j]] > 1:
-                fail(f"body '{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.jnt_bodyid[j])}' of {mname} has "
-                     f"{m.body_jntnum[m.jnt_bodyid[j]]} joints: give each joint its own body (pinocchio would merge "
-                     "them into one composite joint)")
+                fail(
+                    f"body '{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.jnt_bodyid[j])}' of {mname} has "
+                    f"{m.body_jntnum[m.jnt_bodyid[j]]} joints: give each joint its own body (pinocchio would merge "
+                    "them into one composite joint)"
+                )
             elif name not in joint_names:
-                fail(f"joint '{name}' of {mname} is passive (no <motor>): weld it (delete the <joint>) or give "
-                     "it a motor")
+                fail(
+                    f"joint '{name}' of {mname} is passive (no <motor>): weld it (delete the <joint>) or give "
+                    "it a motor"
+                )
 
         soles_raw = need("soles")
         if not isinstance(soles_raw, dict) or (free and not soles_raw):
@@ -146,8 +164,9 @@ class RobotDescription:
             geom = need("geom", s, pre)
             if not has(mujoco.mjtObj.mjOBJ_GEOM, geom):
                 fail(f"{pre}geom '{geom}' is not a geom of {mname}")
-            gbody = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[mujoco.mj_name2id(
-                m, mujoco.mjtObj.mjOBJ_GEOM, geom)])
+            gbody = mujoco.mj_id2name(
+                m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, geom)]
+            )
             body = s.get("body", gbody)
             if not has(mujoco.mjtObj.mjOBJ_BODY, body):
                 fail(f"{pre}body '{body}' is not a body of {mname}")
@@ -157,10 +176,13 @@ class RobotDescription:
                 sites = SoleSites(str(s["center_site"]), tuple(s["vertex_sites"] or ()))
             else:
                 box, _, new = box_sole_sites(m, sname, geom, f"{where}: {pre}")
-                sites = SoleSites(str(s.get("center_site", box.center)),
-                                  tuple(s["vertex_sites"] or ()) if "vertex_sites" in s else box.vertices)
-                defaults.sites[body] = defaults.sites.get(body, []) + [x for x in new if x[0] in
-                                                                       (sites.center, *sites.vertices)]
+                sites = SoleSites(
+                    str(s.get("center_site", box.center)),
+                    tuple(s["vertex_sites"] or ()) if "vertex_sites" in s else box.vertices,
+                )
+                defaults.sites[body] = defaults.sites.get(body, []) + [
+                    x for x in new if x[0] in (sites.center, *sites.vertices)
+                ]
                 for name, pos, _ in new:
                     generated[name] = (m.geom_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, geom)], pos)
             for site in (sites.center, *sites.vertices):
@@ -171,8 +193,11 @@ class RobotDescription:
 
         frames = {}
         for fname, target in (raw.get("frames") or {}).items():
-            if target in soles and not has(mujoco.mjtObj.mjOBJ_BODY, target) and not has(mujoco.mjtObj.mjOBJ_SITE,
-                                                                                        target):
+            if (
+                target in soles
+                and not has(mujoco.mjtObj.mjOBJ_BODY, target)
+                and not has(mujoco.mjtObj.mjOBJ_SITE, target)
+            ):
                 target = soles[target].center_site  # a sole's name: its centre
             elif not (has(mujoco.mjtObj.mjOBJ_BODY, target) or has(mujoco.mjtObj.mjOBJ_SITE, target)):
                 fail(f"frames.{fname}: '{target}' is neither a body, a site nor a sole of {mname}")

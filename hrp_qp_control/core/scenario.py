@@ -114,8 +114,10 @@ class Scenario:
 
         def known_task(task, key):
             if task in FRAME_ROLES and task not in robot.frames:
-                fail(f"'{key}' needs a '{task}' frame, and robot {robot.name} ({robot.source}) maps none (its frames: "
-                     f"{', '.join(robot.frames)})")
+                fail(
+                    f"'{key}' needs a '{task}' frame, and robot {robot.name} ({robot.source}) maps none (its frames: "
+                    f"{', '.join(robot.frames)})"
+                )
 
         def gain_table(d, key):
             for task in d:
@@ -225,8 +227,10 @@ def with_robot_overrides(raw: dict, robot: RobotDescription) -> dict:
     phases = {ph.get("name"): ph for ph in raw.get("phases") or [] if isinstance(ph, dict)}
     for phase, targets in overrides.items():
         if phase not in phases or not isinstance(targets, dict):
-            raise ConfigError(f"robot file {robot.source}: scenario_overrides.{raw.get('name')}.{phase}: the scenario "
-                              f"has no phase '{phase}' (phases: {', '.join(map(str, phases))})")
+            raise ConfigError(
+                f"robot file {robot.source}: scenario_overrides.{raw.get('name')}.{phase}: the scenario "
+                f"has no phase '{phase}' (phases: {', '.join(map(str, phases))})"
+            )
         phases[phase]["targets"] = {**(phases[phase].get("targets") or {}), **targets}
     return raw
 
@@ -257,8 +261,9 @@ class ScenarioRun:
     def __init__(self, scenario: Scenario, robot: RobotDescription, gain_set: str | None = None):
         gain_set = gain_set or scenario.default_gain_set
         if gain_set is not None and not scenario.gain_sets:
-            raise ConfigError(f"scenario {scenario.name} has no gain sets: run it without one (gain set '{gain_set}' "
-                              "asked for)")
+            raise ConfigError(
+                f"scenario {scenario.name} has no gain sets: run it without one (gain set '{gain_set}' asked for)"
+            )
         if gain_set is not None and gain_set not in scenario.gain_sets:
             raise ConfigError(
                 f"scenario {scenario.name}: gain set '{gain_set}' is not one of {sorted(scenario.gain_sets)}"

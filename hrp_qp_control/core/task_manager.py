@@ -312,7 +312,9 @@ class TaskManager:
             elif d["interpolation"] == "step":
                 self._set_reference(g.task, Constant(pos=d["position"], rot=d["rotation"]))
             else:
-                self._set_reference(g.task, self._pose(self._current(g.task), d["position"], d["rotation"], d["duration"], self.t))
+                self._set_reference(
+                    g.task, self._pose(self._current(g.task), d["position"], d["rotation"], d["duration"], self.t)
+                )
         elif isinstance(g, PoseTrajectoryGoal):
             if g.task in self.feet:
                 self._foot_goal(g.task, q)
@@ -336,7 +338,10 @@ class TaskManager:
         return self._plan(
             lambda: through_waypoints(
                 lambda a, b, dur, t0: LSPB(a, b, dur, vmax=lim.vmax, amax=lim.amax, t0=t0),
-                start, d["times"], rows, self.t,
+                start,
+                d["times"],
+                rows,
+                self.t,
             )
         )
 

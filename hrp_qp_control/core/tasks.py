@@ -194,8 +194,11 @@ class OrientationTask(Task):
         self.frame_id = frame_id
 
     def current_value(self, dyn):
-        return Sample(rot=dyn.placement(self.frame_id).rotation.copy(),
-                      omega=dyn.velocity(self.frame_id)[3:].copy(), domega=np.zeros(3))
+        return Sample(
+            rot=dyn.placement(self.frame_id).rotation.copy(),
+            omega=dyn.velocity(self.frame_id)[3:].copy(),
+            domega=np.zeros(3),
+        )
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
@@ -219,8 +222,14 @@ class PoseTask(Task):
     def current_value(self, dyn):
         oMf = dyn.placement(self.frame_id)
         vel = dyn.velocity(self.frame_id)
-        return Sample(pos=oMf.translation.copy(), vel=vel[:3].copy(), acc=np.zeros(3),
-                      rot=oMf.rotation.copy(), omega=vel[3:].copy(), domega=np.zeros(3))
+        return Sample(
+            pos=oMf.translation.copy(),
+            vel=vel[:3].copy(),
+            acc=np.zeros(3),
+            rot=oMf.rotation.copy(),
+            omega=vel[3:].copy(),
+            domega=np.zeros(3),
+        )
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows

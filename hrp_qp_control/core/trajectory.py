@@ -86,13 +86,9 @@ class LSPBProfile:
         else:
             t_min = h / vmax  # reached only with infinite acceleration: strict bound
         if tf < t_min * (1 - _REL_TOL) or (math.isinf(amax) and tf <= t_min):
-            bounds = " and ".join(
-                f"|{n}| <= {x:g}" for n, x in (("v", vmax), ("a", amax)) if math.isfinite(x)
-            )
+            bounds = " and ".join(f"|{n}| <= {x:g}" for n, x in (("v", vmax), ("a", amax)) if math.isfinite(x))
             more = "more than" if math.isinf(amax) else "at least"
-            raise ValueError(
-                f"LSPB infeasible: moving {h:.4g} in {tf:.4g} s with {bounds} needs {more} {t_min:.4g} s"
-            )
+            raise ValueError(f"LSPB infeasible: moving {h:.4g} in {tf:.4g} s with {bounds} needs {more} {t_min:.4g} s")
         if tf <= t_min * (1 + _REL_TOL) and math.isfinite(amax):
             # Within rounding of the minimum: the time-optimal shape, but over exactly tf (the
             # caller's segment must end where it asked; a replan at t_min ended up to 1e-9 of

@@ -52,14 +52,18 @@ NODE_PARAMS = {
     "mass_error": NodeParam(0.10, "link-mass error of the controller's model (fraction, seeded)"),
     "seed": NodeParam(0, "seed of the link-mass error"),
     "diagnostics_period": NodeParam(0.1, "sim s between /diagnostics messages"),
-    "velocity": NodeParam("measured", "the controller's alpha: measured (the state's velocity) | finite_difference "
-                                      "(backward difference of the measured configuration over the time since the "
-                                      "previous state, as the paper)"),
+    "velocity": NodeParam(
+        "measured",
+        "the controller's alpha: measured (the state's velocity) | finite_difference "
+        "(backward difference of the measured configuration over the time since the "
+        "previous state, as the paper)",
+    ),
     "derate_lambda": NodeParam(True, "realtime: lower lambda to what the measured delay tolerates"),
     "thread_priority": NodeParam(50, PRIORITY_HELP),
     **SAFETY_PARAMS,
-    "task_manager_timeout": NodeParam(0.5, "lockstep: wall s to wait for a matched task manager's sync "
-                                           "before stepping without it (logged, counted)"),
+    "task_manager_timeout": NodeParam(
+        0.5, "lockstep: wall s to wait for a matched task manager's sync before stepping without it (logged, counted)"
+    ),
 }
 REFERENCE_QOS_DEPTH = 100
 SETTINGS_QOS_DEPTH = 20
@@ -104,9 +108,15 @@ class ControllerNode:
 
         msg = ros.msgs.get
         JointState, Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
-        self.Float64MultiArray, self.PointStamped = msg("std_msgs/msg/Float64MultiArray"), msg("geometry_msgs/msg/PointStamped")
-        self.Diag = (msg("diagnostic_msgs/msg/DiagnosticArray"), msg("diagnostic_msgs/msg/DiagnosticStatus"),
-                     msg("diagnostic_msgs/msg/KeyValue"))
+        self.Float64MultiArray, self.PointStamped = (
+            msg("std_msgs/msg/Float64MultiArray"),
+            msg("geometry_msgs/msg/PointStamped"),
+        )
+        self.Diag = (
+            msg("diagnostic_msgs/msg/DiagnosticArray"),
+            msg("diagnostic_msgs/msg/DiagnosticStatus"),
+            msg("diagnostic_msgs/msg/KeyValue"),
+        )
         self.JointState = JointState
         stream = ros.qos_of(st.STATE_STREAM_QOS)
         self.pub_cmd = node.create_publisher(JointState, st.JOINT_COMMANDS, stream)
@@ -116,13 +126,21 @@ class ControllerNode:
         node.create_subscription(JointState, st.JOINT_STATES, self._guard(self._on_joints), ros.QOS_STATE)
         node.create_subscription(Odometry, st.ODOM, self._guard(self._on_odom), ros.QOS_STATE)
         ref_qos = ros.qos_of(ros.QosSpec(reliable=True, depth=REFERENCE_QOS_DEPTH))
-        node.create_subscription(msg("trajectory_msgs/msg/MultiDOFJointTrajectory"), rt.CARTESIAN_REFERENCE,
-                                 self._guard(self._on_cartesian), ref_qos)
-        node.create_subscription(msg("trajectory_msgs/msg/JointTrajectory"), rt.POSTURE_REFERENCE,
-                                 self._guard(self._on_posture), ref_qos)
+        node.create_subscription(
+            msg("trajectory_msgs/msg/MultiDOFJointTrajectory"),
+            rt.CARTESIAN_REFERENCE,
+            self._guard(self._on_cartesian),
+            ref_qos,
+        )
+        node.create_subscription(
+            msg("trajectory_msgs/msg/JointTrajectory"), rt.POSTURE_REFERENCE, self._guard(self._on_posture), ref_qos
+        )
         self.sub_settings = node.create_subscription(
-            self.Diag[0], rt.TASK_SETTINGS, self._guard(self._on_settings),
-            ros.qos_of(ros.QosSpec(reliable=True, depth=SETTINGS_QOS_DEPTH, transient_local=True)))
+            self.Diag[0],
+            rt.TASK_SETTINGS,
+            self._guard(self._on_settings),
+            ros.qos_of(ros.QosSpec(reliable=True, depth=SETTINGS_QOS_DEPTH, transient_local=True)),
+        )
         if self.mode == "realtime":
             self.timer = node.create_timer(cfg.period, self._guard(self._on_timer))
 
@@ -154,6 +172,7 @@ class ControllerNode:
 
     def _guard(self, fn):
         """A callback that logs and counts its errors instead of killing the node."""
+
         def call(*args):
             try:
                 fn(*args)
@@ -161,6 +180,7 @@ class ControllerNode:
                 self.callback_errors += 1
                 self.last_error = f"{fn.__name__}: {type(e).__name__}: {e}"
                 self.log.error(self.last_error, throttle_duration_sec=1.0)
+
         call.__name__ = fn.__name__
         return call
 
@@ -198,8 +218,12 @@ class ControllerNode:
         if self.sub_settings.get_publisher_count() == 0:
             return True
         s = self.sync
-        return (s is not None and s.final_until_ns >= stamp and self.received_cartesian >= s.cartesian_references
-                and self.received_posture >= s.posture_references)
+        return (
+            s is not None
+            and s.final_until_ns >= stamp
+            and self.received_cartesian >= s.cartesian_references
+            and self.received_posture >= s.posture_references
+        )
 
     def _step_when_synced(self):
         """Lockstep: step the held state once synced; after task_manager_timeout (checked whenever a
@@ -214,8 +238,11 @@ class ControllerNode:
             if now - self.wait_since <= self.tm_timeout:
                 return
             self.sync_expired += 1
-            self.log.warn(f"no task-manager sync for t = {state.stamp / 1e9:.3f} s within {self.tm_timeout:g} s: "
-                          f"stepping without it (expired {self.sync_expired})", throttle_duration_sec=1.0)
+            self.log.warn(
+                f"no task-manager sync for t = {state.stamp / 1e9:.3f} s within {self.tm_timeout:g} s: "
+                f"stepping without it (expired {self.sync_expired})",
+                throttle_duration_sec=1.0,
+            )
         self.waiting, self.wait_since = None, None
         self.step(state)
 
@@ -398,19 +425,31 @@ class ControllerNode:
             d = self.delay_ticks()
             values["delay_ms_p99"] = f"{np.percentile(self.delays_ns, 99) / 1e6:.3f}" if self.delays_ns else ""
             values["delay_ticks"] = "" if d is None else d
-            values["lambda_derated"] = (f"from {self.lambda_config:g} for a {self.derated_for}-tick delay"
-                                        if self.derated_for is not None else "no")
+            values["lambda_derated"] = (
+                f"from {self.lambda_config:g} for a {self.derated_for}-tick delay"
+                if self.derated_for is not None
+                else "no"
+            )
         msg = Array()
         self.st.set_time_ns(msg.header.stamp, stamp)
-        msg.status = [Status(level=level, name="controller", message=message, hardware_id="hrp_qp_control",
-                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+        msg.status = [
+            Status(
+                level=level,
+                name="controller",
+                message=message,
+                hardware_id="hrp_qp_control",
+                values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+            )
+        ]
         return msg
 
     def summary(self) -> str:
-        return (f"stopped after {self.ctrl.ticks} steps ({self.mode}, {self.ctrl.mode}): QP failures "
-                f"{self.ctrl.qp_failures}, clip ticks {self.ctrl.clip_ticks}, late references {self.late}, "
-                f"task-manager sync expired {self.sync_expired}, "
-                f"rejected inputs {self.rejected_inputs}, callback errors {self.callback_errors}")
+        return (
+            f"stopped after {self.ctrl.ticks} steps ({self.mode}, {self.ctrl.mode}): QP failures "
+            f"{self.ctrl.qp_failures}, clip ticks {self.ctrl.clip_ticks}, late references {self.late}, "
+            f"task-manager sync expired {self.sync_expired}, "
+            f"rejected inputs {self.rejected_inputs}, callback errors {self.callback_errors}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -420,8 +459,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def run(ros, node, controller):
         with node_loop(node.get_logger().warn, controller.mode == "realtime", controller.thread_priority):
-            node.get_logger().info(f"ready ({controller.mode}, integral mode {controller.ctrl.mode}): "
-                                   f"{controller.desc.summary()}")
+            node.get_logger().info(
+                f"ready ({controller.mode}, integral mode {controller.ctrl.mode}): {controller.desc.summary()}"
+            )
             controller.safety.spin(ros)
         if controller.safety.robot_mismatch is not None:
             return 2

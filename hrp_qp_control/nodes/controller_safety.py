@@ -39,11 +39,13 @@ from hrp_qp_control.ros.node_params import NodeParam
 SAFETY_PARAMS = {
     "stale_periods": NodeParam(4, "realtime: a latest state older than this many periods of ROS time is stale"),
     "resume_states": NodeParam(3, "valid fresh states in a row before the QP drives again"),
-    "stream_timeout": NodeParam(0.5, "wall s without a valid state message before the state stream is reported "
-                                     "lost (realtime: also untrusted)"),
+    "stream_timeout": NodeParam(
+        0.5, "wall s without a valid state message before the state stream is reported lost (realtime: also untrusted)"
+    ),
     "resume_blend_ticks": NodeParam(10, "ticks over which the safe command's torque fades into the QP's"),
-    "qp_hold_ticks": NodeParam(5, "QP failures in a row answered with the previous feasible solution, then "
-                                  "the safe command"),
+    "qp_hold_ticks": NodeParam(
+        5, "QP failures in a row answered with the previous feasible solution, then the safe command"
+    ),
     "safe_full_torque_error": NodeParam(0.1, "safe command: posture error (rad) that gives a joint its full torque"),
     "safe_damping_time": NodeParam(0.01, "safe command: damping gain / stiffness (s)"),
     "max_joint_speed": NodeParam(50.0, "states with a faster joint (rad/s) are rejected"),
@@ -56,14 +58,18 @@ CLOCK_MISMATCH_NS = 60 * 1_000_000_000  # a first state this far from ROS time: 
 
 MISMATCH_STATES = 3  # joint states in a row naming the same other joint set, none ever right: another robot
 
+
 class ControllerSafety:
     def __init__(self, owner, own: dict):
         """`owner`: the ControllerNode (its ctrl, desc, node, publishers); `own`: its node parameters."""
         self.owner, self.ctrl, self.log = owner, owner.ctrl, owner.log
         desc = owner.desc
         self.names = val.JointNames(desc.joint_names)
-        self.limits = val.StateLimits(np.asarray(desc.position_limits, dtype=float),
-                                      float(own["joint_range_tolerance"]), float(own["max_joint_speed"]))
+        self.limits = val.StateLimits(
+            np.asarray(desc.position_limits, dtype=float),
+            float(own["joint_range_tolerance"]),
+            float(own["max_joint_speed"]),
+        )
         self.rejects = val.Rejects()
         self.watch = StateWatch(owner.period_ns, int(own["stale_periods"]), int(own["resume_states"]))
         self.hold = SafeHold(desc.torque_limits, float(own["safe_full_torque_error"]), float(own["safe_damping_time"]))
@@ -119,8 +125,10 @@ class ControllerSafety:
 
     def _distrust(self, reason: str) -> None:
         if self.watch.distrust(reason):
-            self.log.error(f"state stream untrusted ({reason}): safe command until {self.watch.resume_states} "
-                           "valid states in a row")
+            self.log.error(
+                f"state stream untrusted ({reason}): safe command until {self.watch.resume_states} "
+                "valid states in a row"
+            )
             self._engage()
 
     def _engage(self) -> None:
@@ -135,8 +143,10 @@ class ControllerSafety:
         reason = f"latest state {(now_ns - latest.stamp) / 1e6:.1f} ms old"
         if self.last_valid is None and abs(now_ns - latest.stamp) > CLOCK_MISMATCH_NS:
             # never a fresh state, by far: the stamps and this node's ROS time are on different clocks
-            reason += ("; no state was ever fresh: is use_sim_time the same here and in the simulator? "
-                       "(no command until one is; the simulator's own stale hold acts meanwhile)")
+            reason += (
+                "; no state was ever fresh: is use_sim_time the same here and in the simulator? "
+                "(no command until one is; the simulator's own stale hold acts meanwhile)"
+            )
         self._distrust(reason)
         if self.last_valid is not None and self._answered_stamp != self.last_valid.stamp:
             self._publish_safe(self.last_valid.stamp)
@@ -154,23 +164,28 @@ class ControllerSafety:
             self.lost = False
             self.log.info(f"state stream back at t = {state.stamp / 1e9:.3f} s")
         if self.fall.check(state.q[:3], state.q[3:7]):
-            self.log.error(f"fall detected at t = {state.stamp / 1e9:.3f} s ({self.fall.why}): safe command "
-                           "from now on")
+            self.log.error(
+                f"fall detected at t = {state.stamp / 1e9:.3f} s ({self.fall.why}): safe command from now on"
+            )
             self._engage()
         if not self.watch.trusted and self.watch.valid():
             self.ctrl.reset_integral(state)
-            self.log.info(f"state stream trusted again at t = {state.stamp / 1e9:.3f} s: integral term reset, "
-                          "the QP drives")
+            self.log.info(
+                f"state stream trusted again at t = {state.stamp / 1e9:.3f} s: integral term reset, the QP drives"
+            )
         if self.fall.fallen:  # latched until a new stream: the QP has nothing left to do
-            cmd = dataclasses.replace(self.owner.last_cmd, tau=self.hold(state.q[7:], state.v[6:]), safe=True,
-                                      ok=False, stamp=state.stamp)
+            cmd = dataclasses.replace(
+                self.owner.last_cmd, tau=self.hold(state.q[7:], state.v[6:]), safe=True, ok=False, stamp=state.stamp
+            )
             return self._done(cmd, state, t0)
         cmd = self.ctrl.step(state, state.stamp * 1e-9)
         if cmd.safe and not self.qp_safe:
             self.qp_safe = True
             self.qp_safe_episodes += 1
-            self.log.error(f"QP failed {self.ctrl.failure_streak} ticks in a row ({cmd.qp_status}): safe command "
-                           "until it solves again")
+            self.log.error(
+                f"QP failed {self.ctrl.failure_streak} ticks in a row ({cmd.qp_status}): safe command "
+                "until it solves again"
+            )
             self._engage_at(state)
         elif cmd.ok and self.qp_safe:
             self.qp_safe = False
@@ -247,8 +262,10 @@ class ControllerSafety:
         same = names is not None and names == self._mismatch_names
         self._mismatch_run, self._mismatch_names = (self._mismatch_run + 1 if same else 1 if names else 0), names
         if not self.ever_valid and self._mismatch_run >= MISMATCH_STATES and self.robot_mismatch is None:
-            self.robot_mismatch = (f"the simulator's joints are not those of {self.owner.desc.summary()}: {e}; "
-                                   "run sim_bridge and controller with the same robot parameter")
+            self.robot_mismatch = (
+                f"the simulator's joints are not those of {self.owner.desc.summary()}: {e}; "
+                "run sim_bridge and controller with the same robot parameter"
+            )
             self.log.fatal(self.robot_mismatch)
 
     # -- wall clock -----------------------------------------------------------------------------------
@@ -312,7 +329,9 @@ class ControllerSafety:
         }
 
     def summary(self) -> str:
-        return (f"state rejects {self.rejects.total}, untrusted episodes {self.watch.episodes}, stream lost "
-                f"{self.lost_episodes}, safe commands {self.safe_commands}, QP held ticks {self.ctrl.held_ticks}, "
-                f"QP safe episodes {self.qp_safe_episodes}, fell {self.fall.fallen}, skipped ticks "
-                f"{self.skipped_ticks}, max cycle {self.cycle_max_s * 1e3:.3f} ms")
+        return (
+            f"state rejects {self.rejects.total}, untrusted episodes {self.watch.episodes}, stream lost "
+            f"{self.lost_episodes}, safe commands {self.safe_commands}, QP held ticks {self.ctrl.held_ticks}, "
+            f"QP safe episodes {self.qp_safe_episodes}, fell {self.fall.fallen}, skipped ticks "
+            f"{self.skipped_ticks}, max cycle {self.cycle_max_s * 1e3:.3f} ms"
+        )

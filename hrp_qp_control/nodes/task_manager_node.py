@@ -42,8 +42,9 @@ from hrp_qp_control.ros.node_params import NodeParam
 SUMMARY = "Task manager: goal and trajectory topics, LSPB references, contact switches, scenarios."
 PARAMS_FILE, SECTION = "task_manager.yaml", "task_manager"
 # The parameters not in the params file (all are defined in TASK_MANAGER_PARAMS).
-NODE_PARAMS: dict[str, NodeParam] = {p.name: NodeParam(p.default, p.help())
-                                     for p in TASK_MANAGER_PARAMS.params if not p.in_file}
+NODE_PARAMS: dict[str, NodeParam] = {
+    p.name: NodeParam(p.default, p.help()) for p in TASK_MANAGER_PARAMS.params if not p.in_file
+}
 GOAL_DEPTH = 1000  # a second of a 1 kHz goal flood waits in the reader rather than being overwritten
 SCENARIO_NAME = re.compile(r"[A-Za-z0-9_-]+")
 GOAL_STATUS_INTERVAL = 0.02  # wall s: a goal's status waits for the next update if one went out this recently
@@ -128,8 +129,12 @@ class TaskManagerNode:
 
         msg = ros.msgs.get
         self.Multi = msg("trajectory_msgs/msg/MultiDOFJointTrajectory")
-        self.multi_types = (self.Multi, msg("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
-                            msg("geometry_msgs/msg/Transform"), msg("geometry_msgs/msg/Twist"))
+        self.multi_types = (
+            self.Multi,
+            msg("trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"),
+            msg("geometry_msgs/msg/Transform"),
+            msg("geometry_msgs/msg/Twist"),
+        )
         self.JT = msg("trajectory_msgs/msg/JointTrajectory")
         self.jt_types = (self.JT, msg("trajectory_msgs/msg/JointTrajectoryPoint"))
         diag = msg("diagnostic_msgs/msg/DiagnosticArray")
@@ -149,10 +154,16 @@ class TaskManagerNode:
         sub("std_msgs/msg/String", "/task_manager/scenario", self._on_scenario)
         sub("trajectory_msgs/msg/MultiDOFJointTrajectory", "/task_manager/com/trajectory", self._on_com_trajectory)
         for task in self.tm.pose_tasks:
-            sub("geometry_msgs/msg/PoseStamped", f"/task_manager/{task}/pose_goal",
-                lambda m, task=task: self._on_pose(task, m))
-            sub("trajectory_msgs/msg/MultiDOFJointTrajectory", f"/task_manager/{task}/trajectory",
-                lambda m, task=task: self._on_trajectory(task, m))
+            sub(
+                "geometry_msgs/msg/PoseStamped",
+                f"/task_manager/{task}/pose_goal",
+                lambda m, task=task: self._on_pose(task, m),
+            )
+            sub(
+                "trajectory_msgs/msg/MultiDOFJointTrajectory",
+                f"/task_manager/{task}/trajectory",
+                lambda m, task=task: self._on_trajectory(task, m),
+            )
         self.publish_status(force=True)
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -170,11 +181,18 @@ class TaskManagerNode:
     def subscribe_state(self):
         ros, st, msg = self.ros, self.st, self.ros.msgs.get
         stream = ros.qos_of(st.STATE_STREAM_QOS)
-        self.node.create_subscription(msg("sensor_msgs/msg/JointState"), st.JOINT_STATES,
-                                      self._guard("state", lambda m: self._state(st.JOINT_STATES, m)), stream)
-        self.node.create_subscription(msg("nav_msgs/msg/Odometry"), st.ODOM,
-                                      self._guard("state", lambda m: self._state(st.ODOM, m)), stream)
-        self.log.info(f"ready: {self.robot.summary()}; goal topics for com, posture and {', '.join(self.tm.pose_tasks)}")
+        self.node.create_subscription(
+            msg("sensor_msgs/msg/JointState"),
+            st.JOINT_STATES,
+            self._guard("state", lambda m: self._state(st.JOINT_STATES, m)),
+            stream,
+        )
+        self.node.create_subscription(
+            msg("nav_msgs/msg/Odometry"), st.ODOM, self._guard("state", lambda m: self._state(st.ODOM, m)), stream
+        )
+        self.log.info(
+            f"ready: {self.robot.summary()}; goal topics for com, posture and {', '.join(self.tm.pose_tasks)}"
+        )
 
     # -- callbacks ----------------------------------------------------------------------------------
     def _guard(self, what, fn):
@@ -183,6 +201,7 @@ class TaskManagerNode:
                 fn(msg)
             except Exception as e:  # noqa: BLE001 - a bad message must never stop the node
                 self._reject(f"{what}: {type(e).__name__}: {e}")
+
         return call
 
     def _state(self, topic, m):
@@ -201,14 +220,20 @@ class TaskManagerNode:
 
     def _on_core_reject(self, reason: str):
         self.last_rejection = reason
-        self.log.warn(f"goal rejected: {reason} ({self._rejection_count()} so far; logged at most once a second, "
-                      "all in the status)", throttle_duration_sec=1.0)
+        self.log.warn(
+            f"goal rejected: {reason} ({self._rejection_count()} so far; logged at most once a second, "
+            "all in the status)",
+            throttle_duration_sec=1.0,
+        )
 
     def _reject(self, reason: str):
         self.rejections += 1
         self.last_rejection = reason
-        self.log.warn(f"goal rejected: {reason} ({self._rejection_count()} so far; logged at most once a second, "
-                      "all in the status)", throttle_duration_sec=1.0)
+        self.log.warn(
+            f"goal rejected: {reason} ({self._rejection_count()} so far; logged at most once a second, "
+            "all in the status)",
+            throttle_duration_sec=1.0,
+        )
         self.publish_status(goal=True)
 
     def _rejection_count(self) -> int:
@@ -235,10 +260,19 @@ class TaskManagerNode:
         times = tuple(self.st.time_to_ns(p.time_from_start) * 1e-9 for p in m.points)
         if any(len(p.transforms) != 1 for p in m.points):
             raise ValueError("every waypoint needs exactly one transform")
-        pos = tuple((p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z)
-                    for p in m.points)
-        rot = tuple((p.transforms[0].rotation.x, p.transforms[0].rotation.y, p.transforms[0].rotation.z,
-                     p.transforms[0].rotation.w) for p in m.points)
+        pos = tuple(
+            (p.transforms[0].translation.x, p.transforms[0].translation.y, p.transforms[0].translation.z)
+            for p in m.points
+        )
+        rot = tuple(
+            (
+                p.transforms[0].rotation.x,
+                p.transforms[0].rotation.y,
+                p.transforms[0].rotation.z,
+                p.transforms[0].rotation.w,
+            )
+            for p in m.points
+        )
         return times, pos, rot
 
     def _on_trajectory(self, task, m):
@@ -293,8 +327,12 @@ class TaskManagerNode:
         if not self.started:
             self.started = True
             if self.values["scenario"]:
-                self._on_scenario(self.ros.msgs.get("std_msgs/msg/String")(
-                    data=self.values["scenario"] + (f":{self.values['gain_set']}" if self.values["gain_set"] else "")))
+                self._on_scenario(
+                    self.ros.msgs.get("std_msgs/msg/String")(
+                        data=self.values["scenario"]
+                        + (f":{self.values['gain_set']}" if self.values["gain_set"] else "")
+                    )
+                )
         state = self.st.robot_state(*pair, self.order)
         self.relay.now_ns = stamp + self.lead_ns
         self.tm.update(self.relay.now_ns * 1e-9, self.measure(state.q))
@@ -307,8 +345,10 @@ class TaskManagerNode:
         dropped = [f"scenario {s.scenario}"] if s.scenario else []
         if s.pending_releases:
             dropped.append(f"pending releases {','.join(s.pending_releases)}")
-        self.log.warn(f"state stamp went back to {stamp / 1e9:.3f} s: new simulation, holding the new state"
-                      + (f" (dropped: {'; '.join(dropped)})" if dropped else ""))
+        self.log.warn(
+            f"state stamp went back to {stamp / 1e9:.3f} s: new simulation, holding the new state"
+            + (f" (dropped: {'; '.join(dropped)})" if dropped else "")
+        )
         self.tm.reset()
         # Settings are re-published with every update and stamped on the old timeline: the contact
         # switches among them would act at those times on the new one. The controller keeps the gains
@@ -328,14 +368,18 @@ class TaskManagerNode:
         # decode). A deferred reference still arrives before its stamp (interval <= lead - update period).
         for task, ref, t0 in relay.references:
             self._unsent[task] = (t0, ref)
-        due = [task for task in self._unsent
-               if relay.now_ns - self._sent_at.get(task, relay.now_ns - self.ref_interval_ns) >= self.ref_interval_ns]
+        due = [
+            task
+            for task in self._unsent
+            if relay.now_ns - self._sent_at.get(task, relay.now_ns - self.ref_interval_ns) >= self.ref_interval_ns
+        ]
         for task in due:
             t0, ref = self._unsent.pop(task)
             self._sent_at[task] = relay.now_ns
             if task == "posture":
-                self.pub_posture.publish(rt.posture_reference_msg(self.jt_types, self.robot.joint_names, ref, t0,
-                                                                  self.period_ns))
+                self.pub_posture.publish(
+                    rt.posture_reference_msg(self.jt_types, self.robot.joint_names, ref, t0, self.period_ns)
+                )
                 self.sent_posture += 1
             else:
                 self.pub_cartesian.publish(rt.cartesian_reference_msg(self.multi_types, task, ref, t0, self.period_ns))
@@ -371,9 +415,15 @@ class TaskManagerNode:
             return
         self._status_key, self._status_wall = key, now
         level = self.Status.WARN if values["phase"].startswith("aborted") else self.Status.OK
-        self.pub_status.publish(self.Status(level=level, name="task_manager", message=values["phase"],
-                                            hardware_id="hrp_qp_control",
-                                            values=[self.KeyValue(key=k, value=v) for k, v in values.items()]))
+        self.pub_status.publish(
+            self.Status(
+                level=level,
+                name="task_manager",
+                message=values["phase"],
+                hardware_id="hrp_qp_control",
+                values=[self.KeyValue(key=k, value=v) for k, v in values.items()],
+            )
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -386,11 +436,22 @@ def main(argv: list[str] | None = None) -> int:
                 ros.spin_once(node, timeout_sec=GOAL_STATUS_INTERVAL)
                 manager.publish_status()
         s = manager.status()
-        node.get_logger().info(f"stopped: phase '{s['phase']}', rejections {s['rejections']}, "
-                               f"accepted goals {s['accepted_goals']}")
+        node.get_logger().info(
+            f"stopped: phase '{s['phase']}', rejections {s['rejections']}, accepted goals {s['accepted_goals']}"
+        )
 
-    return run_node("task_manager", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, TaskManagerNode, run,
-                    argv, descriptions={p.name: p.help() for p in TASK_MANAGER_PARAMS.params})
+    return run_node(
+        "task_manager",
+        SUMMARY,
+        __doc__,
+        PARAMS_FILE,
+        SECTION,
+        NODE_PARAMS,
+        TaskManagerNode,
+        run,
+        argv,
+        descriptions={p.name: p.help() for p in TASK_MANAGER_PARAMS.params},
+    )
 
 
 if __name__ == "__main__":

@@ -68,8 +68,11 @@ def _xyz_figure(traces, rows, title, path) -> Path:
 
 def com_and_base(lifting: dict, path) -> Path:
     """Fig. 6: CoM x, y and floating-base height in lifting_feet; `lifting` is {mode: trace}."""
-    rows = [("CoM x [m]", "com", "com_desired", 0), ("CoM y [m]", "com", "com_desired", 1),
-            ("base z [m]", "base_height", "base_height_desired", None)]
+    rows = [
+        ("CoM x [m]", "com", "com_desired", 0),
+        ("CoM y [m]", "com", "com_desired", 1),
+        ("base z [m]", "base_height", "base_height_desired", None),
+    ]
     return _xyz_figure(lifting, rows, "CoM and base height (lifting feet)", path)
 
 
@@ -93,8 +96,9 @@ def left_normal_force(lifting: dict, path) -> Path:
     for ax, mode in zip(axes[:, 0], modes):
         tr = lifting[mode]
         ax.plot(tr["t"], tr["left_normal_force_measured"], color=COLORS.get(mode), label="measured")
-        ax.plot(tr["t"], tr["left_normal_force_expected"], color="black", linestyle="--", linewidth=1.0,
-                label="QP expected")
+        ax.plot(
+            tr["t"], tr["left_normal_force_expected"], color="black", linestyle="--", linewidth=1.0, label="QP expected"
+        )
         ax.set_ylabel("F_z [N]")
         ax.set_title(f"Left sole normal force, {LABELS.get(mode, mode)}", fontsize=10)
         ax.grid(True, alpha=0.3)

@@ -64,9 +64,11 @@ def _verdict(n_ok: int, n: int) -> str:
     return "holds" if n_ok == n else ("partly holds" if n_ok else "does not hold")
 
 
-MARGIN_CLAIM = ("Stability margin: the decoupled term's largest stable lambda is well below the passivity "
-                "term's (paper: 30 vs 200, each the largest found stable; we require at most half), "
-                "lifting feet over mass seeds (`hrpqp margin`)")
+MARGIN_CLAIM = (
+    "Stability margin: the decoupled term's largest stable lambda is well below the passivity "
+    "term's (paper: 30 vs 200, each the largest found stable; we require at most half), "
+    "lifting feet over mass seeds (`hrpqp margin`)"
+)
 
 
 def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
@@ -77,9 +79,15 @@ def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
     if setup not in margin["largest_stable_lambda"]:
         return MARGIN_CLAIM, "-", f"not run for set-up {setup} (the margin file has {', '.join(margin['setups'])})"
     ours, verdict = margin_verdict(margin, setup)
-    others = [f"{u}: " + ", ".join(f"{m} {'< ' + format(min(margin['lambdas']), 'g') if v is None else format(v, 'g')}"
-                                   for m, v in margin["largest_stable_lambda"][u].items())
-              for u in margin["setups"] if u != setup]
+    others = [
+        f"{u}: "
+        + ", ".join(
+            f"{m} {'< ' + format(min(margin['lambdas']), 'g') if v is None else format(v, 'g')}"
+            for m, v in margin["largest_stable_lambda"][u].items()
+        )
+        for u in margin["setups"]
+        if u != setup
+    ]
     return MARGIN_CLAIM, ours + ("; other set-ups: " + "; ".join(others) if others else ""), verdict
 
 
@@ -99,15 +107,29 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
         e_int = max(o.get("chest_pitch_final_error_deg") or 0.0 for o in others)
         checks.append(none["completed"] and e >= STEADY_ERROR_DEG and e >= STEADY_RATIO * e_int)
         text.append(f"gains {g}: ID {e:.2f} deg vs integral <= {e_int:.2f} deg")
-    out.append(("Bowing: inverse dynamics keeps a steady-state chest pitch error (Fig. 3)",
-                "; ".join(text) or "-", _verdict(sum(checks), len(checks))))
+    out.append(
+        (
+            "Bowing: inverse dynamics keeps a steady-state chest pitch error (Fig. 3)",
+            "; ".join(text) or "-",
+            _verdict(sum(checks), len(checks)),
+        )
+    )
 
     none_a, none_b = _find(summaries, "bowing", "none", "a"), _find(summaries, "bowing", "none", "b")
-    if none_a and none_b and none_a.get("chest_pitch_final_error_deg") is not None \
-            and none_b.get("chest_pitch_final_error_deg") is not None:
+    if (
+        none_a
+        and none_b
+        and none_a.get("chest_pitch_final_error_deg") is not None
+        and none_b.get("chest_pitch_final_error_deg") is not None
+    ):
         ea, eb = none_a["chest_pitch_final_error_deg"], none_b["chest_pitch_final_error_deg"]
-        out.append(("Bowing: with inverse dynamics, higher chest gains (set b) shrink that error",
-                    f"ID gains a {ea:.2f} deg, gains b {eb:.2f} deg", _verdict(int(eb < ea), 1)))
+        out.append(
+            (
+                "Bowing: with inverse dynamics, higher chest gains (set b) shrink that error",
+                f"ID gains a {ea:.2f} deg, gains b {eb:.2f} deg",
+                _verdict(int(eb < ea), 1),
+            )
+        )
     else:
         out.append(("Bowing: with inverse dynamics, higher chest gains (set b) shrink that error", "-", "not run"))
 
@@ -120,8 +142,13 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
             e = s["chest_pitch_final_error_deg"]
             checks.append(s["completed"] and e < ZERO_ERROR_DEG)
             text.append(f"{m} {g}: {e:.2f} deg{'' if s['completed'] else ' (not completed)'}")
-    out.append((f"Bowing: decoupled and passivity reach zero steady-state chest error (< {ZERO_ERROR_DEG} deg)",
-                "; ".join(text) or "-", _verdict(sum(checks), len(checks))))
+    out.append(
+        (
+            f"Bowing: decoupled and passivity reach zero steady-state chest error (< {ZERO_ERROR_DEG} deg)",
+            "; ".join(text) or "-",
+            _verdict(sum(checks), len(checks)),
+        )
+    )
 
     # IV-C: decoupled breaks the contact model (~500 N discrepancy) and falls.
     dec = _find(summaries, "lifting_feet", "decoupled")
@@ -133,39 +160,70 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
 
         fell = dec["fell"]
         big = gap(dec) >= DISCREPANCY_N and all(gap(dec) >= STEADY_RATIO * gap(o) for o in others)
-        text = (f"decoupled: {'fell' if fell else 'did not fall'} at {dec['duration_s']:.2f} s "
-                f"({dec.get('scenario_phase')}); mean ΔFz left {gap(dec):.0f} N, max {dec.get('normal_force_discrepancy_max_N') or 0:.0f} N; "
-                + ", ".join(f"{o['mode']}: mean {gap(o):.0f} N, max {o.get('normal_force_discrepancy_max_N') or 0:.0f} N"
-                            for o in others))
-        out.append(("Lifting feet: the decoupled controller breaks the contact model "
-                    f"(~500 N normal-force discrepancy, we require mean >= {DISCREPANCY_N:.0f} N and "
-                    f"{STEADY_RATIO:g}x the others) and falls (Fig. 9)", text, _verdict(int(fell) + int(big), 2)))
+        text = (
+            f"decoupled: {'fell' if fell else 'did not fall'} at {dec['duration_s']:.2f} s "
+            f"({dec.get('scenario_phase')}); mean ΔFz left {gap(dec):.0f} N, max {dec.get('normal_force_discrepancy_max_N') or 0:.0f} N; "
+            + ", ".join(
+                f"{o['mode']}: mean {gap(o):.0f} N, max {o.get('normal_force_discrepancy_max_N') or 0:.0f} N"
+                for o in others
+            )
+        )
+        out.append(
+            (
+                "Lifting feet: the decoupled controller breaks the contact model "
+                f"(~500 N normal-force discrepancy, we require mean >= {DISCREPANCY_N:.0f} N and "
+                f"{STEADY_RATIO:g}x the others) and falls (Fig. 9)",
+                text,
+                _verdict(int(fell) + int(big), 2),
+            )
+        )
     else:
         out.append(("Lifting feet: the decoupled controller breaks the contact model and falls", "-", "not run"))
 
     pas = _find(summaries, "lifting_feet", "passivity")
     if pas is not None:
         ok = pas["completed"] and not pas["fell"] and pas["torque_limit_violations"] == 0
-        out.append(("Lifting feet: the passivity-based controller completes the motion, no fall, within torque limits",
-                    f"completed {'yes' if pas['completed'] else 'no'}, fell {'yes' if pas['fell'] else 'no'}, "
-                    f"torque-limit ticks {pas['torque_limit_violations']}", _verdict(int(ok), 1)))
+        out.append(
+            (
+                "Lifting feet: the passivity-based controller completes the motion, no fall, within torque limits",
+                f"completed {'yes' if pas['completed'] else 'no'}, fell {'yes' if pas['fell'] else 'no'}, "
+                f"torque-limit ticks {pas['torque_limit_violations']}",
+                _verdict(int(ok), 1),
+            )
+        )
     else:
-        out.append(("Lifting feet: the passivity-based controller completes the motion within torque limits", "-", "not run"))
+        out.append(
+            ("Lifting feet: the passivity-based controller completes the motion within torque limits", "-", "not run")
+        )
 
     none = _find(summaries, "lifting_feet", "none")
-    if none is not None and pas is not None and none.get("com_xy_rms_m") is not None and pas.get("com_xy_rms_m") is not None:
+    if (
+        none is not None
+        and pas is not None
+        and none.get("com_xy_rms_m") is not None
+        and pas.get("com_xy_rms_m") is not None
+    ):
         ok = not none["fell"] and none["com_xy_rms_m"] > pas["com_xy_rms_m"]
-        out.append(("Lifting feet: inverse dynamics tracks worse than passivity but does not fall",
-                    f"CoM xy RMS ID {1e3 * none['com_xy_rms_m']:.1f} mm vs passivity {1e3 * pas['com_xy_rms_m']:.1f} mm; "
-                    f"ID fell {'yes' if none['fell'] else 'no'}", _verdict(int(ok), 1)))
+        out.append(
+            (
+                "Lifting feet: inverse dynamics tracks worse than passivity but does not fall",
+                f"CoM xy RMS ID {1e3 * none['com_xy_rms_m']:.1f} mm vs passivity {1e3 * pas['com_xy_rms_m']:.1f} mm; "
+                f"ID fell {'yes' if none['fell'] else 'no'}",
+                _verdict(int(ok), 1),
+            )
+        )
     else:
         out.append(("Lifting feet: inverse dynamics tracks worse than passivity but does not fall", "-", "not run"))
 
     decoupled = [s for s in summaries if s.get("mode") == "decoupled"]
     over = [s for s in decoupled if s["torque_limit_violations"] > 0]
-    out.append(("Decoupled: the torque it adds outside the QP can exceed the torque limits",
-                ", ".join(f"{s['name']}: {s['torque_limit_violations']} ticks" for s in decoupled) or "-",
-                "not run" if not decoupled else ("holds" if over else "not observed")))
+    out.append(
+        (
+            "Decoupled: the torque it adds outside the QP can exceed the torque limits",
+            ", ".join(f"{s['name']}: {s['torque_limit_violations']} ticks" for s in decoupled) or "-",
+            "not run" if not decoupled else ("holds" if over else "not observed"),
+        )
+    )
     out.append(margin_claim(margin, setup))
     return out
 
@@ -186,7 +244,9 @@ def sweep_table(sweep: dict) -> str:
         cells = []
         for s in scales:
             sel = [r for r in runs if r["torque_scale"] == s]
-            cells.append(f"{sum(r['success'] for r in sel)}/{len(sel)} ({100 * sweep['success_rate'][mode][f'{s:g}']:.0f}%)")
+            cells.append(
+                f"{sum(r['success'] for r in sel)}/{len(sel)} ({100 * sweep['success_rate'][mode][f'{s:g}']:.0f}%)"
+            )
         cells.append(f"{sum(r['success'] for r in runs)}/{len(runs)} ({100 * sweep['success_rate'][mode]['all']:.0f}%)")
         rows.append(f"| {mode} | " + " | ".join(cells) + " |")
     return "\n".join([head, rule, *rows])
@@ -209,31 +269,35 @@ def sweep_failures(sweep: dict) -> list[str]:
             if r["mode"] == mode and not r["success"]:
                 reasons[failure_reason(r)] = reasons.get(failure_reason(r), 0) + 1
         if reasons:
-            lines.append(f"- {mode}: " + "; ".join(f"{n} {why}" for why, n in sorted(reasons.items(), key=lambda x: -x[1])))
+            lines.append(
+                f"- {mode}: " + "; ".join(f"{n} {why}" for why, n in sorted(reasons.items(), key=lambda x: -x[1]))
+            )
     return lines
 
 
 def sweep_section(sweep: dict) -> str:
     seeds = sweep["seeds"]
-    return "\n".join([
-        "## Robustness sweep (beyond the paper)",
-        "",
-        robot_line(sweep.get("robot")),
-        "",
-        f"`{sweep['scenario']}` over {len(seeds)} mass-perturbation seeds ({seeds[0]}..{seeds[-1]}, "
-        f"+-{100 * sweep['mass_error']:g} % link masses) x simulated torque scales "
-        f"{', '.join(f'{s:g}' for s in sweep['torque_scales'])}"
-        + (f", runs capped at {sweep['duration']:g} s simulated" if sweep.get("duration") else "")
-        + ". Success = the scenario completed within the run (its nominal length plus 1 s; a phase waits "
-        "for the foot's touch-down, or for the CoM over the support before a lift), no fall, no tick "
-        "with a commanded torque beyond the limits.",
-        "",
-        sweep_table(sweep),
-        "",
-        *(["Failed runs:", "", *sweep_failures(sweep), ""] if sweep_failures(sweep) else []),
-        *[f"![sweep {m}](sweep_success_{m}.png)" for m in sweep["modes"]],
-        "",
-    ])
+    return "\n".join(
+        [
+            "## Robustness sweep (beyond the paper)",
+            "",
+            robot_line(sweep.get("robot")),
+            "",
+            f"`{sweep['scenario']}` over {len(seeds)} mass-perturbation seeds ({seeds[0]}..{seeds[-1]}, "
+            f"+-{100 * sweep['mass_error']:g} % link masses) x simulated torque scales "
+            f"{', '.join(f'{s:g}' for s in sweep['torque_scales'])}"
+            + (f", runs capped at {sweep['duration']:g} s simulated" if sweep.get("duration") else "")
+            + ". Success = the scenario completed within the run (its nominal length plus 1 s; a phase waits "
+            "for the foot's touch-down, or for the CoM over the support before a lift), no fall, no tick "
+            "with a commanded torque beyond the limits.",
+            "",
+            sweep_table(sweep),
+            "",
+            *(["Failed runs:", "", *sweep_failures(sweep), ""] if sweep_failures(sweep) else []),
+            *[f"![sweep {m}](sweep_success_{m}.png)" for m in sweep["modes"]],
+            "",
+        ]
+    )
 
 
 HRP5P_LIKE_MODEL = """- **Robot model.** The real HRP-5P model is not public. Ours is an HRP-5P-like MJCF with the
@@ -245,14 +309,18 @@ def robot_line(robot: dict | None) -> str:
     """Which robot ran (name, file, joints, mass), as every report says it."""
     if not robot:
         return "Robot: not recorded (a summary written before runs named their robot)."
-    return (f"Robot: {robot['name']} ({robot['file']}; model {Path(robot['model']).name}, {robot['joints']} "
-            f"joints, {robot['mass_kg']:g} kg).")
+    return (
+        f"Robot: {robot['name']} ({robot['file']}; model {Path(robot['model']).name}, {robot['joints']} "
+        f"joints, {robot['mass_kg']:g} kg)."
+    )
 
 
 def robot_difference(robot: dict | None) -> str:
     if robot and robot.get("name") != "hrp5p_like":
-        return (f"- **Robot.** The paper's robot is HRP-5P; these runs used {robot['name']} ({robot['joints']} "
-                f"joints, {robot['mass_kg']:g} kg), with the paper's gains and scenario amounts unchanged.")
+        return (
+            f"- **Robot.** The paper's robot is HRP-5P; these runs used {robot['name']} ({robot['joints']} "
+            f"joints, {robot['mass_kg']:g} kg), with the paper's gains and scenario amounts unchanged."
+        )
     return HRP5P_LIKE_MODEL
 
 

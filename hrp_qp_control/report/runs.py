@@ -42,8 +42,13 @@ FIGURE_TASKS = ("com", "chest", "right_hand", "left_foot", "base")
 # products), a fixed string-hash seed (it changes the allocation order), the aligned heap
 # (determinism.py: without it the allocation history reaches proxsuite's rounding) and
 # otherwise glibc's default malloc tuning (a Dask nanny changes it for its workers).
-RUN_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONHASHSEED": "0",
-           **ALIGNED_HEAP_ENV}
+RUN_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "PYTHONHASHSEED": "0",
+    **ALIGNED_HEAP_ENV,
+}
 RUN_ENV_UNSET = ("MALLOC_TRIM_THRESHOLD_",)
 
 
@@ -72,12 +77,16 @@ class RunSpec:
         return "_".join(parts)
 
 
-def paper_runs(quick: bool = False, duration: float | None = None, robot: str | None = None,
-               setup: str = "current") -> list[RunSpec]:
+def paper_runs(
+    quick: bool = False, duration: float | None = None, robot: str | None = None, setup: str = "current"
+) -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    bowing = [] if quick else [RunSpec("bowing", m, g, duration=duration, robot=robot, setup=setup) for g in GAIN_SETS
-                               for m in MODES]
+    bowing = (
+        []
+        if quick
+        else [RunSpec("bowing", m, g, duration=duration, robot=robot, setup=setup) for g in GAIN_SETS for m in MODES]
+    )
     return bowing + [RunSpec("lifting_feet", m, duration=duration, robot=robot, setup=setup) for m in MODES]
 
 
@@ -149,11 +158,19 @@ class _Recorder:
         status = self.scenario.manager.status()
         if status != self._status:
             self._status = status
-            self.statuses.append((k, {
-                "phase": status.phase, "scenario": status.scenario or "",
-                "active_contacts": ",".join(status.active_contacts),
-                "pending_releases": ",".join(status.pending_releases),
-                "rejections": str(status.rejections), "last_rejection": status.last_rejection or ""}))
+            self.statuses.append(
+                (
+                    k,
+                    {
+                        "phase": status.phase,
+                        "scenario": status.scenario or "",
+                        "active_contacts": ",".join(status.active_contacts),
+                        "pending_releases": ",".join(status.pending_releases),
+                        "rejections": str(status.rejections),
+                        "last_rejection": status.last_rejection or "",
+                    },
+                )
+            )
         for name, task in ctrl.tasks.items():
             if task.reference is not None and task.reference is not self._refs.get(name):
                 self._refs[name] = task.reference
@@ -264,8 +281,9 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     desc = RobotDescription.load(robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, spec.mass_error, spec.seed))
     params = setup.sim_params(load_sim_params())  # the packaged sim_bridge.yaml, as the nodes read it
-    sim = Simulator(desc, replace(params, robot=robot,
-                                  actuator=replace(params.actuator, torque_scale=spec.torque_scale)))
+    sim = Simulator(
+        desc, replace(params, robot=robot, actuator=replace(params.actuator, torque_scale=spec.torque_scale))
+    )
     loop = ClosedLoop(sim, ctrl, velocity=setup.velocity)
     scenario = ScenarioHook(loop, spec.scenario, spec.gains)
     duration = spec.duration if spec.duration is not None else scenario.duration
@@ -276,9 +294,16 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     summary = scenario.finish(summary)
     if bar is not None:
         bar.end(summary)
-    summary.update(scenario=spec.scenario, name=spec.name, seed=spec.seed, torque_scale=spec.torque_scale,
-                   mass_error=spec.mass_error, robot=desc.identity(), setup=spec.setup,
-                   integral_lambda=None if spec.mode == "none" else getattr(cfg.integral, f"lambda_{spec.mode}"))
+    summary.update(
+        scenario=spec.scenario,
+        name=spec.name,
+        seed=spec.seed,
+        torque_scale=spec.torque_scale,
+        mass_error=spec.mass_error,
+        robot=desc.identity(),
+        setup=spec.setup,
+        integral_lambda=None if spec.mode == "none" else getattr(cfg.integral, f"lambda_{spec.mode}"),
+    )
     result = RunResult(spec, _finite_or_none(summary), 0.0)
     if record:
         hook.trim(loop.log.n)
@@ -287,13 +312,22 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
             from ..ros.mcap_log import write_closed_loop
 
             path = Path(out_dir) / f"{spec.name}.mcap"
-            desired = {name: (pos, _quaternions(hook.ref_rot[name]) if name in hook.ref_rot else None)
-                       for name, pos in hook.ref_pos.items()}
+            desired = {
+                name: (pos, _quaternions(hook.ref_rot[name]) if name in hook.ref_rot else None)
+                for name, pos in hook.ref_pos.items()
+            }
             result.mcap_counts = write_closed_loop(
-                path, loop.log, joint_names=desc.joint_names,
+                path,
+                loop.log,
+                joint_names=desc.joint_names,
                 sole_frames={s: desc.soles[s].center_site for s in loop.log.sole_names},
-                tau_measured=hook.tau_measured, mode=spec.mode, period=ctrl.period,
-                reference_changes=hook.reference_changes, statuses=hook.statuses, desired=desired)
+                tau_measured=hook.tau_measured,
+                mode=spec.mode,
+                period=ctrl.period,
+                reference_changes=hook.reference_changes,
+                statuses=hook.statuses,
+                desired=desired,
+            )
             result.mcap = str(path)
     result.wall_s = time.perf_counter() - wall0
     return result
@@ -305,8 +339,13 @@ def isolated(fn, *args, **kwargs):
     env = {k: v for k, v in os.environ.items() if k not in RUN_ENV_UNSET}
     env.update(RUN_ENV)
     code = "from hrp_qp_control.report.runs import _child_main; _child_main()"
-    proc = subprocess.run([sys.executable, "-c", code], input=pickle.dumps((fn, args, kwargs)),
-                          stdout=subprocess.PIPE, env=env, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        input=pickle.dumps((fn, args, kwargs)),
+        stdout=subprocess.PIPE,
+        env=env,
+        check=False,
+    )
     if proc.returncode != 0:
         raise RuntimeError(f"run {args!r} failed in its process (exit status {proc.returncode}, see stderr)")
     return pickle.loads(proc.stdout)
@@ -374,15 +413,28 @@ SWEEP_SCENARIO = "lifting_feet"
 # What a sweep records per run: deterministic results only (no timings), so that the same seeds
 # give the same sweep.json on any executor.
 SWEEP_DIGITS = 6
-SWEEP_KEYS = ("completed", "fell", "duration_s", "torque_limit_violations", "qp_failures", "scenario_phase",
-              "com_xy_rms_m", "normal_force_discrepancy_max_N")
+SWEEP_KEYS = (
+    "completed",
+    "fell",
+    "duration_s",
+    "torque_limit_violations",
+    "qp_failures",
+    "scenario_phase",
+    "com_xy_rms_m",
+    "normal_force_discrepancy_max_N",
+)
 
 
-def sweep_runs(modes, seeds: int, torque_scales, duration: float | None = None,
-               robot: str | None = None) -> list[RunSpec]:
+def sweep_runs(
+    modes, seeds: int, torque_scales, duration: float | None = None, robot: str | None = None
+) -> list[RunSpec]:
     """The sweep's matrix: each mode x torque scale x mass-error seeds 0..seeds-1."""
-    return [RunSpec(SWEEP_SCENARIO, m, seed=s, torque_scale=float(ts), duration=duration, robot=robot)
-            for m in modes for ts in torque_scales for s in range(seeds)]
+    return [
+        RunSpec(SWEEP_SCENARIO, m, seed=s, torque_scale=float(ts), duration=duration, robot=robot)
+        for m in modes
+        for ts in torque_scales
+        for s in range(seeds)
+    ]
 
 
 def robot_identity(robot: str | None = None) -> dict:
@@ -401,8 +453,14 @@ def sweep_outcome(spec: RunSpec, keys=SWEEP_KEYS) -> dict:
     """One sweep run (no figure series, no MCAP), its summary's `keys` and whether it is a `success`."""
     s = execute(spec, record=False, progress="lines").summary
     out = {"mode": spec.mode, "seed": spec.seed, "torque_scale": spec.torque_scale}
-    out.update({k: _finite_or_none({kk: _rounded(vv) for kk, vv in s[k].items()} if isinstance(s.get(k), dict)
-                                   else _rounded(s.get(k))) for k in keys})
+    out.update(
+        {
+            k: _finite_or_none(
+                {kk: _rounded(vv) for kk, vv in s[k].items()} if isinstance(s.get(k), dict) else _rounded(s.get(k))
+            )
+            for k in keys
+        }
+    )
     out["success"] = success(s)
     return out
 
@@ -423,5 +481,14 @@ def sweep_result(specs: list[RunSpec], outcomes: list[dict]) -> dict:
         sel = [r for r in runs if r["mode"] == m]
         rate[m] = {f"{ts:g}": float(np.mean([r["success"] for r in sel if r["torque_scale"] == ts])) for ts in scales}
         rate[m]["all"] = float(np.mean([r["success"] for r in sel]))
-    return {"scenario": SWEEP_SCENARIO, "robot": robot_identity(specs[0].robot), "modes": modes, "seeds": seeds, "torque_scales": scales,
-            "mass_error": specs[0].mass_error, "duration": specs[0].duration, "runs": runs, "success_rate": rate}
+    return {
+        "scenario": SWEEP_SCENARIO,
+        "robot": robot_identity(specs[0].robot),
+        "modes": modes,
+        "seeds": seeds,
+        "torque_scales": scales,
+        "mass_error": specs[0].mass_error,
+        "duration": specs[0].duration,
+        "runs": runs,
+        "success_rate": rate,
+    }

@@ -48,8 +48,10 @@ def _select():
             return rclpy_backend
         except ImportError as e:
             if forced == "rclpy":
-                raise BackendError(f"HRP_ROS_BACKEND=rclpy but rclpy cannot be imported ({e}): source a ROS 2 "
-                                   "Jazzy setup, or unset HRP_ROS_BACKEND for the DDS backend") from e
+                raise BackendError(
+                    f"HRP_ROS_BACKEND=rclpy but rclpy cannot be imported ({e}): source a ROS 2 "
+                    "Jazzy setup, or unset HRP_ROS_BACKEND for the DDS backend"
+                ) from e
     from . import dds_backend
 
     return dds_backend
@@ -57,8 +59,23 @@ def _select():
 
 # Chosen on first use (module __getattr__), so that modules of this package that need only the
 # message definitions (e.g. mcap_log) never load a middleware.
-_FROM_BACKEND = ("Node", "Time", "init", "ok", "shutdown", "create_node", "spin", "spin_once", "spin_until",
-                 "remove_ros_args", "QOS_STATE", "QOS_CLOCK", "QOS_LATCHED", "qos_of", "CONFIG_ERRORS")
+_FROM_BACKEND = (
+    "Node",
+    "Time",
+    "init",
+    "ok",
+    "shutdown",
+    "create_node",
+    "spin",
+    "spin_once",
+    "spin_until",
+    "remove_ros_args",
+    "QOS_STATE",
+    "QOS_CLOCK",
+    "QOS_LATCHED",
+    "qos_of",
+    "CONFIG_ERRORS",
+)
 QosSpec = profiles.QosSpec
 
 

@@ -76,8 +76,9 @@ def _rule(text: str, flag: str) -> tuple[str, str]:
         raise RuleError(f"{flag} expects name:=value, got {text!r}")
     name, value = text.split(":=", 1)
     if not name or not value.strip():  # rcl: "Couldn't parse parameter override rule"
-        raise RuleError(f"{flag} {text!r} has no {'name' if not name else 'value'} "
-                        f"(an empty string is {name or 'name'}:=\"''\")")
+        raise RuleError(
+            f"{flag} {text!r} has no {'name' if not name else 'value'} (an empty string is {name or 'name'}:=\"''\")"
+        )
     return name, value
 
 
@@ -148,4 +149,6 @@ def same_kind(default, value) -> bool:
 def check_override(name: str, default, override) -> None:
     """TypeError (the node's one-line configuration error) for an override of another type."""
     if default is not None and not same_kind(default, override):
-        raise TypeError(f"parameter {name!r}: override {override!r} is not of the declared type {type(default).__name__}")
+        raise TypeError(
+            f"parameter {name!r}: override {override!r} is not of the declared type {type(default).__name__}"
+        )

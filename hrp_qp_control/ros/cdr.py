@@ -17,13 +17,34 @@ from rosbags.typesys.base import Nodetype
 
 # ROS primitive -> (struct code, size)
 PRIMITIVES = {
-    "bool": ("?", 1), "byte": ("B", 1), "char": ("B", 1), "int8": ("b", 1), "uint8": ("B", 1),
-    "int16": ("h", 2), "uint16": ("H", 2), "int32": ("i", 4), "uint32": ("I", 4),
-    "int64": ("q", 8), "uint64": ("Q", 8), "float32": ("f", 4), "float64": ("d", 8),
+    "bool": ("?", 1),
+    "byte": ("B", 1),
+    "char": ("B", 1),
+    "int8": ("b", 1),
+    "uint8": ("B", 1),
+    "int16": ("h", 2),
+    "uint16": ("H", 2),
+    "int32": ("i", 4),
+    "uint32": ("I", 4),
+    "int64": ("q", 8),
+    "uint64": ("Q", 8),
+    "float32": ("f", 4),
+    "float64": ("d", 8),
 }
 # struct code -> array typecode with the same size on every platform we run on
-_ARRAY_CODE = {"?": "B", "B": "B", "b": "b", "h": "h", "H": "H", "i": "i", "I": "I", "q": "q", "Q": "Q",
-               "f": "f", "d": "d"}
+_ARRAY_CODE = {
+    "?": "B",
+    "B": "B",
+    "b": "b",
+    "h": "h",
+    "H": "H",
+    "i": "i",
+    "I": "I",
+    "q": "q",
+    "Q": "Q",
+    "f": "f",
+    "d": "d",
+}
 HEADER = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 
 
@@ -171,7 +192,9 @@ def _packed_struct(w: _Writer, desc, values: str):
 
     def build(rtype):
         cls = w.name("_cls_", w.get_class(rtype))
-        fields = [build(d[1]) if d[0] == Nodetype.NAME else f"{values}[{next(index)}]" for _, d in w.fielddefs[rtype][1]]
+        fields = [
+            build(d[1]) if d[0] == Nodetype.NAME else f"{values}[{next(index)}]" for _, d in w.fielddefs[rtype][1]
+        ]
         return f"{cls}({', '.join(fields)})"
 
     return packer, build(desc[1]), sizes[0]
@@ -238,7 +261,10 @@ def build_deserializer(ros_type, fielddefs, get_class):
                 align(indent + 2, packed[2])
                 emit(indent + 1, f"_n = {count} * {unpacker}.size")
                 emit(indent + 1, "if pos + _n > len(buf):")  # a slice would quietly come out short
-                emit(indent + 2, "raise struct.error('sequence of %d elements beyond the end of the buffer' % " + count + ")")
+                emit(
+                    indent + 2,
+                    "raise struct.error('sequence of %d elements beyond the end of the buffer' % " + count + ")",
+                )
                 emit(indent + 1, f"{target} = [{make} for _t in {unpacker}.iter_unpack(buf[pos:pos + _n])]")
                 emit(indent + 1, "pos += _n")
             else:

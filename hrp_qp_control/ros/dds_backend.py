@@ -121,8 +121,14 @@ class Logger:
         self._level = _LEVELS[level.upper()]
         self._last: dict[tuple, float] = {}
 
-    def _log(self, level: str, message: str, throttle_duration_sec: float | None = None, once: bool = False,
-             skip_first: bool = False):
+    def _log(
+        self,
+        level: str,
+        message: str,
+        throttle_duration_sec: float | None = None,
+        once: bool = False,
+        skip_first: bool = False,
+    ):
         if _LEVELS[level] < self._level:
             return
         if once or throttle_duration_sec or skip_first:
@@ -185,9 +191,7 @@ class Context:
         config = cyclone_config()
         self.domain_id = domain_id()
         self._domain = Domain(self.domain_id, config) if config else None
-        self.participant = DomainParticipant(
-            self.domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;"))
-        )
+        self.participant = DomainParticipant(self.domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
         self.gid = self.participant.guid.bytes
         self.nodes: list[Node] = []
         self.waitset = WaitSet(self.participant)
@@ -226,9 +230,12 @@ class Context:
         Info = dds_messages.get("rmw_dds_common/msg/NodeEntitiesInfo")
         gid = lambda raw: Gid(data=list(raw))
         nodes = [
-            Info(node_namespace=n.get_namespace(), node_name=n.get_name(),
-                 reader_gid_seq=[gid(s._gid) for s in n._subscriptions],
-                 writer_gid_seq=[gid(p._gid) for p in n._publishers])
+            Info(
+                node_namespace=n.get_namespace(),
+                node_name=n.get_name(),
+                reader_gid_seq=[gid(s._gid) for s in n._subscriptions],
+                writer_gid_seq=[gid(p._gid) for p in n._publishers],
+            )
             for n in self.nodes
         ]
         self._info_writer.write(self._info_type(gid=gid(self.gid), node_entities_info_seq=nodes))
@@ -292,8 +299,12 @@ class GraphListener:
         """participant gid (hex) -> [(namespace, name, reader gids, writer gids)], newest info."""
         for info in self._reader.take(_TAKE_BATCH):
             self.participants[bytes(info.gid.data).hex()] = [
-                (n.node_namespace, n.node_name, [bytes(g.data).hex() for g in n.reader_gid_seq],
-                 [bytes(g.data).hex() for g in n.writer_gid_seq])
+                (
+                    n.node_namespace,
+                    n.node_name,
+                    [bytes(g.data).hex() for g in n.reader_gid_seq],
+                    [bytes(g.data).hex() for g in n.writer_gid_seq],
+                )
                 for n in info.node_entities_info_seq
             ]
         return self.participants
@@ -330,7 +341,7 @@ def shutdown():
         _context.request_shutdown()
         _context.close()
         _context = None
-    
+
 
 def context() -> Context:
     if _context is None:
@@ -518,8 +529,11 @@ class Node:
             self._clock._enable_sim_time()
             Clock_ = dds_messages.get("rosgraph_msgs/msg/Clock")
             self.create_subscription(
-                Clock_, "/clock", lambda m: self._clock._set_sim_time(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-                CLOCK)
+                Clock_,
+                "/clock",
+                lambda m: self._clock._set_sim_time(m.clock.sec * 1_000_000_000 + m.clock.nanosec),
+                CLOCK,
+            )
         self.context.publish_graph()
 
     # identity
@@ -615,4 +629,3 @@ def message(ros_type: str):
 
 def remove_ros_args(argv: list[str]) -> list[str]:
     return split_ros_args(argv)[1]
-

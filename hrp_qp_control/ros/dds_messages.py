@@ -80,8 +80,12 @@ def _char_as_uint8(desc):
 @functools.cache
 def _hashing_typestore():
     store = get_typestore(Stores.EMPTY)
-    store.register({name: (consts, [(f, _char_as_uint8(d)) for f, d in fields])
-                    for name, (consts, fields) in typestore().fielddefs.items()})
+    store.register(
+        {
+            name: (consts, [(f, _char_as_uint8(d)) for f, d in fields])
+            for name, (consts, fields) in typestore().fielddefs.items()
+        }
+    )
     return store
 
 

@@ -16,8 +16,12 @@ import time
 
 
 def _probe(duration: float):
-    from cyclonedds.builtin import (BuiltinDataReader, BuiltinTopicDcpsParticipant, BuiltinTopicDcpsPublication,
-                                    BuiltinTopicDcpsSubscription)
+    from cyclonedds.builtin import (
+        BuiltinDataReader,
+        BuiltinTopicDcpsParticipant,
+        BuiltinTopicDcpsPublication,
+        BuiltinTopicDcpsSubscription,
+    )
     from cyclonedds.core import InstanceState, Policy, ReadCondition, SampleState, ViewState, WaitSet
     from cyclonedds.domain import Domain, DomainParticipant
     from cyclonedds.util import duration as dds_duration
@@ -29,8 +33,11 @@ def _probe(duration: float):
     participant = DomainParticipant(did)
     waitset = WaitSet(participant)
     readers = {}
-    for kind, topic in (("pub", BuiltinTopicDcpsPublication), ("sub", BuiltinTopicDcpsSubscription),
-                        ("participant", BuiltinTopicDcpsParticipant)):
+    for kind, topic in (
+        ("pub", BuiltinTopicDcpsPublication),
+        ("sub", BuiltinTopicDcpsSubscription),
+        ("participant", BuiltinTopicDcpsParticipant),
+    ):
         reader = BuiltinDataReader(participant, topic)
         cond = ReadCondition(reader, SampleState.NotRead | ViewState.Any | InstanceState.Alive)
         waitset.attach(cond)
@@ -58,7 +65,10 @@ def _probe(duration: float):
                 if s.participant_key == own:
                     continue
                 row = {
-                    "kind": kind, "topic": s.topic_name, "type": s.type_name, "user_data": user_data(s.qos),
+                    "kind": kind,
+                    "topic": s.topic_name,
+                    "type": s.type_name,
+                    "user_data": user_data(s.qos),
                     "participant": s.participant_key.hex,
                     "reliable": Policy.Reliability.BestEffort not in (s.qos or ()),
                     "transient_local": Policy.Durability.TransientLocal in (s.qos or ()),
@@ -69,9 +79,13 @@ def _probe(duration: float):
 
 def discover(duration: float = 1.0, env: dict | None = None) -> list[dict]:
     """Endpoints and participants seen on the domain within `duration` seconds (probe child process)."""
-    proc = subprocess.run([sys.executable, "-m", __name__, "--duration", str(duration)],
-                          env=dict(os.environ if env is None else env), capture_output=True, text=True,
-                          timeout=duration + 30)
+    proc = subprocess.run(
+        [sys.executable, "-m", __name__, "--duration", str(duration)],
+        env=dict(os.environ if env is None else env),
+        capture_output=True,
+        text=True,
+        timeout=duration + 30,
+    )
     rows = []
     for line in proc.stdout.splitlines():
         try:

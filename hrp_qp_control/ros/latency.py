@@ -60,8 +60,11 @@ def echo(argv) -> int:
 
 def _stats(values_ns) -> dict:
     us = np.asarray(values_ns, dtype=float) / 1e3
-    return {"median_us": round(float(np.median(us)), 1), "p99_us": round(float(np.percentile(us, 99)), 1),
-            "n": int(us.size)}
+    return {
+        "median_us": round(float(np.median(us)), 1),
+        "p99_us": round(float(np.percentile(us, 99)), 1),
+        "n": int(us.size),
+    }
 
 
 def measure(samples: int) -> dict:
@@ -70,7 +73,9 @@ def measure(samples: int) -> dict:
     from hrp_qp_control.ros.launch_support import child_env
 
     env = child_env()
-    child = subprocess.Popen([sys.executable, "-m", "hrp_qp_control.ros.latency", "--echo"], env=env, stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, "-m", "hrp_qp_control.ros.latency", "--echo"], env=env, stdout=subprocess.PIPE, text=True
+    )
     try:
         assert child.stdout.readline().strip() == "ready"
         os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
@@ -80,15 +85,23 @@ def measure(samples: int) -> dict:
         odom = node.create_publisher(Odometry, "/bench/odom", ros.QOS_STATE)
         answered = []
         command = node.create_subscription(
-            JointState, "/bench/command", lambda m: answered.append(time_to_ns(m.header.stamp)), ros.QOS_STATE)
-        ros.spin_until(node, lambda: state.get_subscription_count() and odom.get_subscription_count()
-                       and command.get_publisher_count(), 20.0)
+            JointState, "/bench/command", lambda m: answered.append(time_to_ns(m.header.stamp)), ros.QOS_STATE
+        )
+        ros.spin_until(
+            node,
+            lambda: state.get_subscription_count() and odom.get_subscription_count() and command.get_publisher_count(),
+            20.0,
+        )
         names = [f"joint_{i}" for i in range(N_JOINTS)]
         rng = np.random.default_rng(0)
         round_trip = []
         for _ in range(samples):
-            js = JointState(name=names, position=rng.standard_normal(N_JOINTS).tolist(),
-                            velocity=rng.standard_normal(N_JOINTS).tolist(), effort=[0.0] * N_JOINTS)
+            js = JointState(
+                name=names,
+                position=rng.standard_normal(N_JOINTS).tolist(),
+                velocity=rng.standard_normal(N_JOINTS).tolist(),
+                effort=[0.0] * N_JOINTS,
+            )
             od = Odometry()
             od.header.frame_id, od.child_frame_id = "world", "base_link"
             t0 = time.time_ns()
@@ -103,8 +116,12 @@ def measure(samples: int) -> dict:
         child.send_signal(signal.SIGINT)
         out, _ = child.communicate(timeout=20)
     one_way = json.loads(out.strip().splitlines()[-1])
-    return {"backend": ros.BACKEND, "state_one_way": _stats(one_way), "round_trip": _stats(round_trip),
-            "lost": samples - len(round_trip)}
+    return {
+        "backend": ros.BACKEND,
+        "state_one_way": _stats(one_way),
+        "round_trip": _stats(round_trip),
+        "lost": samples - len(round_trip),
+    }
 
 
 def main(argv=None) -> int:

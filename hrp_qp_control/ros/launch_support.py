@@ -26,7 +26,9 @@ def _range(env: dict) -> str:
     if env.get("ROS_LOCALHOST_ONLY") == "1":  # deprecated, and rcl still honours it first
         return "LOCALHOST"
     value = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
-    return value if value in ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT") else ("SUBNET" if not value else "LOCALHOST")
+    return (
+        value if value in ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT") else ("SUBNET" if not value else "LOCALHOST")
+    )
 
 
 def cyclone_config(env: dict | None = None) -> str | None:
@@ -37,7 +39,10 @@ def cyclone_config(env: dict | None = None) -> str | None:
     if kind == "SYSTEM_DEFAULT":
         return base or None
     peers = [p for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()] if kind != "OFF" else []
-    general, discovery = "", "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>"
+    general, discovery = (
+        "",
+        "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>",
+    )
     if kind == "LOCALHOST":
         general, peers = LOCALHOST_INTERFACE + "<AllowMulticast>false</AllowMulticast>", ["localhost", *peers]
     elif kind == "OFF":
@@ -74,8 +79,11 @@ def unique_domain_id() -> int:
     start = os.getpid() % (hi - lo)
     for i in range(hi - lo):
         candidate = lo + (start + i) % (hi - lo)
-        fd = os.open(os.path.join(tempfile.gettempdir(), f"hrp_qp_control_domain_{candidate}.lock"),
-                     os.O_CREAT | os.O_RDWR, 0o600)
+        fd = os.open(
+            os.path.join(tempfile.gettempdir(), f"hrp_qp_control_domain_{candidate}.lock"),
+            os.O_CREAT | os.O_RDWR,
+            0o600,
+        )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -146,9 +154,15 @@ MODULES = {
 }
 
 
-def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime: bool = False,
-                  gain_set: str = "", extra: dict[str, list[str]] | None = None,
-                  python: str = sys.executable, robot: str | None = None) -> dict[str, list[str]]:
+def node_commands(
+    scenario: str = "",
+    integral_mode: str = "passivity",
+    realtime: bool = False,
+    gain_set: str = "",
+    extra: dict[str, list[str]] | None = None,
+    python: str = sys.executable,
+    robot: str | None = None,
+) -> dict[str, list[str]]:
     """Command line of each node (name -> argv), as bringup.launch.py configures them.
 
     `extra`: more `--ros-args` items per node name, e.g. {"sim_bridge": ["-p", "max_sim_time:=5.0"]}.
@@ -159,13 +173,28 @@ def node_commands(scenario: str = "", integral_mode: str = "passivity", realtime
         "sim_bridge": ["-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"],
         "controller": ["-p", f"mode:={mode}", "-p", f"integral.mode:={integral_mode}"],
         # an empty value is the params file's default; rcl refuses an empty `-p name:=`
-        "task_manager": [item for name, value in (("scenario", scenario), ("gain_set", gain_set)) if value
-                         for item in ("-p", f"{name}:={value}")],
+        "task_manager": [
+            item
+            for name, value in (("scenario", scenario), ("gain_set", gain_set))
+            if value
+            for item in ("-p", f"{name}:={value}")
+        ],
     }
     files = {"sim_bridge": "sim_bridge.yaml", "controller": "controller.yaml", "task_manager": "task_manager.yaml"}
     out = {}
     same_robot = ["-p", f"robot:={robot}"] if robot else []
     for name, module in MODULES.items():
-        out[name] = [python, "-m", module, "--ros-args", "--params-file", str(config_path(files[name])),
-                     "-p", "use_sim_time:=true", *params[name], *same_robot, *(extra or {}).get(name, [])]
+        out[name] = [
+            python,
+            "-m",
+            module,
+            "--ros-args",
+            "--params-file",
+            str(config_path(files[name])),
+            "-p",
+            "use_sim_time:=true",
+            *params[name],
+            *same_robot,
+            *(extra or {}).get(name, []),
+        ]
     return out

@@ -93,7 +93,9 @@ class McapLog:
             msgdef, _ = ts.generate_msgdef(ros_type, ros_version=2)
             self._schemas[ros_type] = self._writer.register_schema(ros_type, "ros2msg", msgdef.encode())
         channel = self._writer.register_channel(
-            topic, "cdr", self._schemas[ros_type],
+            topic,
+            "cdr",
+            self._schemas[ros_type],
             metadata={"offered_qos_profiles": qos_profiles_yaml(qos), "topic_type_hash": ts.hash_rihs01(ros_type)},
         )
         self._channels[topic] = (channel, cdr.serializer(ros_type, ts.fielddefs, None))
@@ -103,8 +105,9 @@ class McapLog:
         channel, serialize = self._channels[topic]
         out = bytearray(cdr.HEADER)
         serialize(msg, out)
-        self._writer.add_message(channel, log_time=t_ns, data=bytes(out), publish_time=t_ns,
-                                 sequence=self.counts[topic])
+        self._writer.add_message(
+            channel, log_time=t_ns, data=bytes(out), publish_time=t_ns, sequence=self.counts[topic]
+        )
         self.counts[topic] += 1
 
     def close(self) -> None:
@@ -138,7 +141,8 @@ def _stamped_pose(t_ns: int, p, quat_xyzw):
     msg.header.frame_id = st.WORLD_FRAME
     set_xyz(msg.pose.position, p)
     msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = (
-        float(c) for c in quat_xyzw)
+        float(c) for c in quat_xyzw
+    )
     return msg
 
 
@@ -163,16 +167,32 @@ def _controller_diagnostics(t_ns, mode, k, log, clipped, cumulative, contacts):
     for i, name in enumerate(log.task_names):
         if np.isfinite(log.task_errors[k, i]):
             values[f"task_error.{name}"] = f"{log.task_errors[k, i]:.6f}"
-    status = new("diagnostic_msgs/msg/DiagnosticStatus", level=level, name="controller",
-                 message="ok" if level == 0 else ("torque clipped" if ok else "QP failed"),
-                 hardware_id="hrp_qp_control", values=_key_values(values))
+    status = new(
+        "diagnostic_msgs/msg/DiagnosticStatus",
+        level=level,
+        name="controller",
+        message="ok" if level == 0 else ("torque clipped" if ok else "QP failed"),
+        hardware_id="hrp_qp_control",
+        values=_key_values(values),
+    )
     msg = new("diagnostic_msgs/msg/DiagnosticArray", status=[status])
     set_time_ns(msg.header.stamp, t_ns)
     return msg
 
 
-def write_closed_loop(path, log, *, joint_names, sole_frames: dict, tau_measured, mode: str, period: float,
-                      reference_changes=(), statuses=(), desired=None) -> dict[str, int]:
+def write_closed_loop(
+    path,
+    log,
+    *,
+    joint_names,
+    sole_frames: dict,
+    tau_measured,
+    mode: str,
+    period: float,
+    reference_changes=(),
+    statuses=(),
+    desired=None,
+) -> dict[str, int]:
     """Write a closed-loop run (a `TickLog`, duck-typed) as the nodes' topics; returns the number
     of messages per topic.
 
@@ -195,11 +215,18 @@ def write_closed_loop(path, log, *, joint_names, sole_frames: dict, tau_measured
     t_ns = np.round(np.asarray(log.t[:n]) * 1e9).astype(np.int64)
     clipped = np.count_nonzero(np.abs(log.tau_unclipped[:n]) > np.abs(log.tau[:n]) + 1e-12, axis=1)
     desired = {task: v for task, v in (desired or {}).items() if task != "posture"}
-    multi_types = tuple(_factory(t) for t in (
-        "trajectory_msgs/msg/MultiDOFJointTrajectory", "trajectory_msgs/msg/MultiDOFJointTrajectoryPoint",
-        "geometry_msgs/msg/Transform", "geometry_msgs/msg/Twist"))
-    jt_types = tuple(_factory(t) for t in ("trajectory_msgs/msg/JointTrajectory",
-                                           "trajectory_msgs/msg/JointTrajectoryPoint"))
+    multi_types = tuple(
+        _factory(t)
+        for t in (
+            "trajectory_msgs/msg/MultiDOFJointTrajectory",
+            "trajectory_msgs/msg/MultiDOFJointTrajectoryPoint",
+            "geometry_msgs/msg/Transform",
+            "geometry_msgs/msg/Twist",
+        )
+    )
+    jt_types = tuple(
+        _factory(t) for t in ("trajectory_msgs/msg/JointTrajectory", "trajectory_msgs/msg/JointTrajectoryPoint")
+    )
     changes: dict[int, list] = {}
     for k, task, ref in reference_changes:
         changes.setdefault(k, []).append((task, ref))
@@ -221,8 +248,10 @@ def write_closed_loop(path, log, *, joint_names, sole_frames: dict, tau_measured
         for s in soles:
             out.add_topic(f"/controller/expected_wrenches/{s}", "geometry_msgs/msg/WrenchStamped")
         for task in desired:
-            out.add_topic(f"/controller/desired/{task}",
-                          "geometry_msgs/msg/PointStamped" if task == "com" else "geometry_msgs/msg/PoseStamped")
+            out.add_topic(
+                f"/controller/desired/{task}",
+                "geometry_msgs/msg/PointStamped" if task == "com" else "geometry_msgs/msg/PoseStamped",
+            )
 
         cumulative = {"qp_failures": 0, "clip_ticks": 0}
         contacts, next_diag = "", None
@@ -233,26 +262,47 @@ def write_closed_loop(path, log, *, joint_names, sole_frames: dict, tau_measured
                 values = status_at[k]
                 contacts = values.get("active_contacts", contacts)
                 level = 1 if str(values.get("phase", "")).startswith("aborted") else 0
-                out.write("/task_manager/status", new(
-                    "diagnostic_msgs/msg/DiagnosticStatus", level=level, name="task_manager",
-                    message=str(values.get("phase", "")), hardware_id="hrp_qp_control",
-                    values=_key_values(values)), ns)
+                out.write(
+                    "/task_manager/status",
+                    new(
+                        "diagnostic_msgs/msg/DiagnosticStatus",
+                        level=level,
+                        name="task_manager",
+                        message=str(values.get("phase", "")),
+                        hardware_id="hrp_qp_control",
+                        values=_key_values(values),
+                    ),
+                    ns,
+                )
             for task, ref in changes.get(k, ()):
                 if task == "posture":
                     out.write(rt.POSTURE_REFERENCE, rt.posture_reference_msg(jt_types, names, ref, ns, period_ns), ns)
                 else:
-                    out.write(rt.CARTESIAN_REFERENCE, rt.cartesian_reference_msg(multi_types, task, ref, ns, period_ns), ns)
+                    out.write(
+                        rt.CARTESIAN_REFERENCE, rt.cartesian_reference_msg(multi_types, task, ref, ns, period_ns), ns
+                    )
             clock = new("rosgraph_msgs/msg/Clock")
             set_time_ns(clock.clock, ns)
             out.write(st.CLOCK, clock, ns)
-            out.write(st.JOINT_STATES, st.fill_joint_state(new("sensor_msgs/msg/JointState"), ns, names, q[7:], v[6:],
-                                                           tau_measured[k]), ns)
+            out.write(
+                st.JOINT_STATES,
+                st.fill_joint_state(new("sensor_msgs/msg/JointState"), ns, names, q[7:], v[6:], tau_measured[k]),
+                ns,
+            )
             out.write(st.ODOM, st.fill_odometry(new("nav_msgs/msg/Odometry"), ns, q[:3], q[3:7], v[:3], v[3:6]), ns)
             for i, s in enumerate(soles):
-                out.write(st.foot_wrench_topic(s),
-                          st.fill_wrench(new("geometry_msgs/msg/WrenchStamped"), ns, sole_frames[s], log.wrench_measured[k, i]), ns)
-            out.write(st.JOINT_COMMANDS, st.fill_joint_state(new("sensor_msgs/msg/JointState"), ns, names, (), (),
-                                                             log.tau[k]), ns)
+                out.write(
+                    st.foot_wrench_topic(s),
+                    st.fill_wrench(
+                        new("geometry_msgs/msg/WrenchStamped"), ns, sole_frames[s], log.wrench_measured[k, i]
+                    ),
+                    ns,
+                )
+            out.write(
+                st.JOINT_COMMANDS,
+                st.fill_joint_state(new("sensor_msgs/msg/JointState"), ns, names, (), (), log.tau[k]),
+                ns,
+            )
             out.write(st.EFFORT_COMMANDS, new("std_msgs/msg/Float64MultiArray", data=log.tau[k].tolist()), ns)
             out.write(st.COM, _stamped_point(ns, log.com[k]), ns)
             cumulative["qp_failures"] += int(not log.ok[k])
@@ -261,8 +311,13 @@ def write_closed_loop(path, log, *, joint_names, sole_frames: dict, tau_measured
                 next_diag = ns + diag_ns
                 out.write("/diagnostics", _controller_diagnostics(ns, mode, k, log, clipped, cumulative, contacts), ns)
             for i, s in enumerate(soles):
-                out.write(f"/controller/expected_wrenches/{s}",
-                          st.fill_wrench(new("geometry_msgs/msg/WrenchStamped"), ns, sole_frames[s], log.wrench_expected[k, i]), ns)
+                out.write(
+                    f"/controller/expected_wrenches/{s}",
+                    st.fill_wrench(
+                        new("geometry_msgs/msg/WrenchStamped"), ns, sole_frames[s], log.wrench_expected[k, i]
+                    ),
+                    ns,
+                )
             for task, (pos, quat) in desired.items():
                 if not np.all(np.isfinite(pos[k])):
                     continue  # the task is inactive at this tick

@@ -41,8 +41,9 @@ def declare_all(node, argv: list[str], file_defaults: dict, node_params: dict[st
         default = names.get(name, extra.get(name))
         if name in extra:
             check_override(name, default, extra[name])  # before rclpy's own exception, the same line on both
-        values[name] = node.get_parameter(name).value if node.has_parameter(name) else \
-            node.declare_parameter(name, default).value
+        values[name] = (
+            node.get_parameter(name).value if node.has_parameter(name) else node.declare_parameter(name, default).value
+        )
     return values
 
 
@@ -50,11 +51,22 @@ def wants_help(argv: list[str]) -> bool:
     return any(a in ("-h", "--help") for a in split_ros_args(argv)[1][1:])
 
 
-def help_text(exe: str, summary: str, file_name: str, section: str, node_params: dict[str, NodeParam],
-              descriptions: dict[str, str] | None = None) -> str:
+def help_text(
+    exe: str,
+    summary: str,
+    file_name: str,
+    section: str,
+    node_params: dict[str, NodeParam],
+    descriptions: dict[str, str] | None = None,
+) -> str:
     """`descriptions`: dotted name -> one line, for the params file's parameters that have one."""
-    lines = [f"usage: {exe} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NS] ...]",
-             "", summary, "", "node parameters:"]
+    lines = [
+        f"usage: {exe} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NS] ...]",
+        "",
+        summary,
+        "",
+        "node parameters:",
+    ]
     width = max([len(k) for k in node_params] + [12])
     for name, p in node_params.items():
         lines.append(f"  {name:<{width}}  {p.help} (default {p.default!r})")

@@ -58,9 +58,14 @@ class SampledReference:
         self.t_end = (self.t0_ns + (n - 1) * self.period_ns) * 1e-9
         zero = np.zeros_like(self.pos[-1])
         last = n - 1
-        self._final = Sample(pos=self.pos[last], vel=zero, acc=zero,
-                             rot=None if self.rot is None else self.rot[last],
-                             omega=None if self.rot is None else _Z3, domega=None if self.rot is None else _Z3)
+        self._final = Sample(
+            pos=self.pos[last],
+            vel=zero,
+            acc=zero,
+            rot=None if self.rot is None else self.rot[last],
+            omega=None if self.rot is None else _Z3,
+            domega=None if self.rot is None else _Z3,
+        )
 
     def __len__(self):
         return len(self.pos)
@@ -71,8 +76,14 @@ class SampledReference:
             return self._final
         if self.rot is None:
             return Sample(pos=self.pos[k], vel=self.vel[k], acc=self.acc[k])
-        return Sample(pos=self.pos[k], vel=self.vel[k], acc=self.acc[k],
-                      rot=self.rot[k], omega=self.omega[k], domega=self.domega[k])
+        return Sample(
+            pos=self.pos[k],
+            vel=self.vel[k],
+            acc=self.acc[k],
+            rot=self.rot[k],
+            omega=self.omega[k],
+            domega=self.domega[k],
+        )
 
 
 def grid_samples(ref, t0_ns: int, period_ns: int, max_samples: int = 100_000) -> list[tuple[float, Sample]]:
@@ -111,19 +122,30 @@ def cartesian_reference_msg(msg_types, task: str, ref, t0_ns: int, period_ns: in
     n = len(samples)
     identity = rotation_to_quaternion(_I3)
     # one (n, 19) table of plain floats: translation, rotation (x, y, z, w), velocity, acceleration
-    table = np.hstack([_stack((s.pos for s in samples), n, 3),
-                       np.array([identity if s.rot is None else rotation_to_quaternion(s.rot) for s in samples], float),
-                       *(_stack((getattr(s, f) for s in samples), n, 3) for f in ("vel", "omega", "acc", "domega"))])
+    table = np.hstack(
+        [
+            _stack((s.pos for s in samples), n, 3),
+            np.array([identity if s.rot is None else rotation_to_quaternion(s.rot) for s in samples], float),
+            *(_stack((getattr(s, f) for s in samples), n, 3) for f in ("vel", "omega", "acc", "domega")),
+        ]
+    )
     points = []
     for (dt_ns, _), r in zip(grid, table.tolist()):
         sec, nanosec = divmod(int(dt_ns), 1_000_000_000)
-        points.append(Point(
-            transforms=[Transform(translation=Vector3(x=r[0], y=r[1], z=r[2]),
-                                  rotation=Quaternion(x=r[3], y=r[4], z=r[5], w=r[6]))],
-            velocities=[Twist(linear=Vector3(x=r[7], y=r[8], z=r[9]), angular=Vector3(x=r[10], y=r[11], z=r[12]))],
-            accelerations=[Twist(linear=Vector3(x=r[13], y=r[14], z=r[15]),
-                                 angular=Vector3(x=r[16], y=r[17], z=r[18]))],
-            time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        points.append(
+            Point(
+                transforms=[
+                    Transform(
+                        translation=Vector3(x=r[0], y=r[1], z=r[2]), rotation=Quaternion(x=r[3], y=r[4], z=r[5], w=r[6])
+                    )
+                ],
+                velocities=[Twist(linear=Vector3(x=r[7], y=r[8], z=r[9]), angular=Vector3(x=r[10], y=r[11], z=r[12]))],
+                accelerations=[
+                    Twist(linear=Vector3(x=r[13], y=r[14], z=r[15]), angular=Vector3(x=r[16], y=r[17], z=r[18]))
+                ],
+                time_from_start=Duration(sec=sec, nanosec=nanosec),
+            )
+        )
     msg.points = points
     return msg
 
@@ -140,8 +162,7 @@ def _cartesian_row(p) -> tuple:
         raise ValueError("every point needs one transform, one velocity and one acceleration")
     tf, v, a = p.transforms[0], p.velocities[0], p.accelerations[0]
     t, q, vl, va, al, aa = tf.translation, tf.rotation, v.linear, v.angular, a.linear, a.angular
-    return (t.x, t.y, t.z, q.x, q.y, q.z, q.w, vl.x, vl.y, vl.z, va.x, va.y, va.z,
-            al.x, al.y, al.z, aa.x, aa.y, aa.z)
+    return (t.x, t.y, t.z, q.x, q.y, q.z, q.w, vl.x, vl.y, vl.z, va.x, va.y, va.z, al.x, al.y, al.z, aa.x, aa.y, aa.z)
 
 
 def decode_cartesian_reference(msg, period_ns: int) -> tuple[str, SampledReference]:
@@ -161,16 +182,29 @@ def decode_cartesian_reference(msg, period_ns: int) -> tuple[str, SampledReferen
         rot = _rotations(table[:, 3:7])
     if not np.all(np.isfinite(rot)):
         raise ValueError("non-finite sample")
-    pos, vel, omega, acc, domega = (table[:, i:i + 3] for i in (0, 7, 10, 13, 16))
-    return msg.joint_names[0], SampledReference(time_to_ns(msg.header.stamp), period_ns, pos, vel, acc, rot, omega, domega)
+    pos, vel, omega, acc, domega = (table[:, i : i + 3] for i in (0, 7, 10, 13, 16))
+    return msg.joint_names[0], SampledReference(
+        time_to_ns(msg.header.stamp), period_ns, pos, vel, acc, rot, omega, domega
+    )
 
 
 def _rotations(q_xyzw: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotation matrices of n quaternions (x, y, z, w), normalised first."""
     x, y, z, w = (q_xyzw / np.sqrt(np.einsum("ij,ij->i", q_xyzw, q_xyzw))[:, None]).T
-    return np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                     2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                     2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1).reshape(-1, 3, 3)
+    return np.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
+        ],
+        axis=1,
+    ).reshape(-1, 3, 3)
 
 
 def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: int):
@@ -183,8 +217,14 @@ def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: in
     for dt_ns, s in grid_samples(ref, t0_ns, period_ns):
         n = len(s.pos)
         sec, nanosec = divmod(int(dt_ns), 1_000_000_000)
-        points.append(Point(positions=np.asarray(s.pos, float).tolist(), velocities=_vec(s.vel, n).tolist(),
-                            accelerations=_vec(s.acc, n).tolist(), time_from_start=Duration(sec=sec, nanosec=nanosec)))
+        points.append(
+            Point(
+                positions=np.asarray(s.pos, float).tolist(),
+                velocities=_vec(s.vel, n).tolist(),
+                accelerations=_vec(s.acc, n).tolist(),
+                time_from_start=Duration(sec=sec, nanosec=nanosec),
+            )
+        )
     msg.points = points
     return msg
 
@@ -201,8 +241,10 @@ def decode_posture_reference(msg, joint_order, period_ns: int) -> SampledReferen
     n = len(msg.joint_names)
     if any(len(p.positions) != n or len(p.velocities) != n or len(p.accelerations) != n for p in pts):
         raise ValueError("every point needs positions, velocities and accelerations for every joint")
-    pos, vel, acc = (np.array([getattr(p, f) for p in pts], dtype=float).reshape(len(pts), n)[:, perm]
-                     for f in ("positions", "velocities", "accelerations"))
+    pos, vel, acc = (
+        np.array([getattr(p, f) for p in pts], dtype=float).reshape(len(pts), n)[:, perm]
+        for f in ("positions", "velocities", "accelerations")
+    )
     if not all(np.all(np.isfinite(a)) for a in (pos, vel, acc)):
         raise ValueError("non-finite sample")
     return SampledReference(time_to_ns(msg.header.stamp), period_ns, pos, vel, acc)
@@ -246,9 +288,17 @@ def settings_msg(msg_types, settings, stamp_ns: int, sync: Sync | None = None):
     set_time_ns(msg.header.stamp, stamp_ns)
     status = []
     if sync is not None:
-        status.append(Status(name="sync/task_manager", message="", hardware_id="", values=[
-            KeyValue(key=k, value=str(int(getattr(sync, k)))) for k in
-            ("final_until_ns", "cartesian_references", "posture_references")]))
+        status.append(
+            Status(
+                name="sync/task_manager",
+                message="",
+                hardware_id="",
+                values=[
+                    KeyValue(key=k, value=str(int(getattr(sync, k))))
+                    for k in ("final_until_ns", "cartesian_references", "posture_references")
+                ],
+            )
+        )
     for s in sorted(settings, key=lambda s: s.key):
         values = [KeyValue(key=k, value=_text(v)) for k, v in s.values]
         values.append(KeyValue(key="stamp_ns", value=str(int(s.stamp_ns))))

@@ -28,9 +28,18 @@ def create_node(ros, name: str):
         return None
 
 
-def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
-             node_params: dict[str, NodeParam], build: Callable, run: Callable,
-             argv: list[str] | None = None, descriptions: dict[str, str] | None = None) -> int:
+def run_node(
+    name: str,
+    summary: str,
+    doc: str,
+    params_file: str,
+    section: str,
+    node_params: dict[str, NodeParam],
+    build: Callable,
+    run: Callable,
+    argv: list[str] | None = None,
+    descriptions: dict[str, str] | None = None,
+) -> int:
     """A node executable's whole life; its exit code.
 
     `--help` prints `summary`, the module `doc` after its first paragraph and every parameter,
@@ -41,8 +50,9 @@ def run_node(name: str, summary: str, doc: str, params_file: str, section: str,
     """
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
-        print(help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params,
-                        descriptions))
+        print(
+            help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params, descriptions)
+        )
         return 0
     from hrp_qp_control import ros
     from hrp_qp_control.core.robot import ConfigError

@@ -127,8 +127,10 @@ def odometry(msg, limits: StateLimits):
     """(stamp, position, quaternion xyzw, linear, angular velocity in the base frame), or Invalid."""
     stamp = stamp_ns(msg.header)
     if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BASE_FRAME:
-        raise Invalid(f"frames {str(msg.header.frame_id)[:40]!r} -> {str(msg.child_frame_id)[:40]!r}, "
-                      f"expected {WORLD_FRAME!r} -> {BASE_FRAME!r}")
+        raise Invalid(
+            f"frames {str(msg.header.frame_id)[:40]!r} -> {str(msg.child_frame_id)[:40]!r}, "
+            f"expected {WORLD_FRAME!r} -> {BASE_FRAME!r}"
+        )
     pose, twist = msg.pose.pose, msg.twist.twist
     p = _vec(pose.position, "base position")
     o = pose.orientation
@@ -153,6 +155,7 @@ def joint_command(msg, names: JointNames, torque_limits: np.ndarray, effort_limi
     over = np.flatnonzero(np.abs(tau) > effort_limit_factor * torque_limits)
     if over.size:
         j = int(over[0])
-        raise Invalid(f"effort of {names.joint_names[j]} {tau[j]:.4g} N m beyond {effort_limit_factor:g} "
-                      f"times its limit")
+        raise Invalid(
+            f"effort of {names.joint_names[j]} {tau[j]:.4g} N m beyond {effort_limit_factor:g} times its limit"
+        )
     return stamp, tau

@@ -13,6 +13,10 @@ def over_repeats(repeats: list[dict], **identity) -> dict:
     for key in ("median_us", "p99_us", "cpu_median_us"):
         if all(key in r for r in repeats):
             out[key] = float(statistics.median(r[key] for r in repeats))
-    out.update(steps=min(r["steps"] for r in repeats), com_rms_m=max(r["com_rms_m"] for r in repeats),
-               hands_rms_m=max(r["hands_rms_m"] for r in repeats), fell=any(r["fell"] for r in repeats))
+    out.update(
+        steps=min(r["steps"] for r in repeats),
+        com_rms_m=max(r["com_rms_m"] for r in repeats),
+        hands_rms_m=max(r["hands_rms_m"] for r in repeats),
+        fell=any(r["fell"] for r in repeats),
+    )
     return out

@@ -80,7 +80,10 @@ class PlacoController:
             self._configure(task, f"{side}_hand", HAND_KP, HAND_WEIGHT)
             self.hand_tasks[side] = task
 
-        for frame, rot in ((scenario.robot.base_body, scenario.base_rot0), (scenario.robot.chest_body, scenario.chest_rot0)):
+        for frame, rot in (
+            (scenario.robot.base_body, scenario.base_rot0),
+            (scenario.robot.chest_body, scenario.chest_rot0),
+        ):
             task = self.solver.add_orientation_task(frame, rot)
             self._configure(task, frame, ORIENTATION_KP, ORIENTATION_WEIGHT)
 

@@ -53,14 +53,24 @@ def default_repo_root() -> Path:
     return Path(__file__).resolve().parents[3]
 
 
-def run_peer(repo_root, name: str, model_path, steps: int, repeats: int, torque_scale: float = 1.0,
-             robot_spec=None) -> tuple[dict | None, str | None]:
+def run_peer(
+    repo_root, name: str, model_path, steps: int, repeats: int, torque_scale: float = 1.0, robot_spec=None
+) -> tuple[dict | None, str | None]:
     """(report, None) on success, (None, reason) when the peer is not set up or its run failed.
     `robot_spec`: a RobotSpec JSON file (bench/peer_robot.py); None: the HRP-5P-like model's names."""
     python = peer_python(repo_root, name)
     if not python.exists():
         return None, f"{name}: no venv at {python.parent.parent} ({SETUP_HINT})"
-    command = pinning_prefix() + [str(python), str(peer_script(name)), "--model", str(model_path), "--steps", str(steps), "--repeats", str(repeats)]
+    command = pinning_prefix() + [
+        str(python),
+        str(peer_script(name)),
+        "--model",
+        str(model_path),
+        "--steps",
+        str(steps),
+        "--repeats",
+        str(repeats),
+    ]
     if torque_scale != 1.0:
         command += ["--torque-scale", str(torque_scale)]
     if robot_spec is not None:
@@ -110,8 +120,9 @@ class PeerSeries:
         for name in PEERS:
             if name in self.reasons:
                 continue
-            report, reason = run_peer(self.repo_root, name, self.model_path, self.steps, 1, self.torque_scale,
-                                      self.robot_spec)
+            report, reason = run_peer(
+                self.repo_root, name, self.model_path, self.steps, 1, self.torque_scale, self.robot_spec
+            )
             if reason is None:
                 self.runs[name].append(report)
                 done[name] = report

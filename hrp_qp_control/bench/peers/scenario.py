@@ -37,7 +37,6 @@ HAND_CIRCLE_FREQUENCY = 0.5  # Hz
 ONSET = 1.0  # s, the motions grow in over this time so references start at rest at the initial pose
 
 
-
 @dataclass(frozen=True)
 class RobotSpec:
     """The robot's MJCF names the scenario and the peers use; the defaults: the HRP-5P-like model."""
@@ -47,8 +46,11 @@ class RobotSpec:
     chest_body: str = "Chest_Link2"
     hand_sites: dict = field(default_factory=lambda: {"left": "L_hand", "right": "R_hand"})
     sole_center_sites: dict = field(default_factory=lambda: {"left": "L_sole_center", "right": "R_sole_center"})
-    sole_vertex_sites: dict = field(default_factory=lambda: {
-        side: [f"{p}_sole_{c}" for c in ("fl", "fr", "bl", "br")] for side, p in (("left", "L"), ("right", "R"))})
+    sole_vertex_sites: dict = field(
+        default_factory=lambda: {
+            side: [f"{p}_sole_{c}" for c in ("fl", "fr", "bl", "br")] for side, p in (("left", "L"), ("right", "R"))
+        }
+    )
     sole_geoms: dict = field(default_factory=lambda: {"left": "L_sole", "right": "R_sole"})
     floor_geom: str = "floor"
     fall_min_base_height: float = 0.45  # m, the robot file's fall detector
@@ -174,7 +176,9 @@ class Scenario:
     def _sole_friction(self) -> float:
         # MuJoCo combines a pair's friction by the max of the two geoms' (default solmix/priority).
         floor = self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, self.robot.floor_geom), 0]
-        soles = [self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, g), 0] for g in self.robot.sole_geoms.values()]
+        soles = [
+            self.model.geom_friction[self._id(mujoco.mjtObj.mjOBJ_GEOM, g), 0] for g in self.robot.sole_geoms.values()
+        ]
         return float(min(max(floor, s) for s in soles))
 
     def reset(self) -> None:
@@ -184,8 +188,9 @@ class Scenario:
         self.q_halfsit = self.data.qpos.copy()
         self.base_rot0 = self.data.xmat[self.base_id].reshape(3, 3).copy()
         self.chest_rot0 = self.data.xmat[self.chest_id].reshape(3, 3).copy()
-        self.references = ReferenceGenerator(self.com(), {side: self.site_pos(name)
-                                                          for side, name in self.robot.hand_sites.items()})
+        self.references = ReferenceGenerator(
+            self.com(), {side: self.site_pos(name) for side, name in self.robot.hand_sites.items()}
+        )
         self._com_sq = 0.0
         self._hands_sq = 0.0
         self._samples = 0
@@ -219,12 +224,17 @@ class Scenario:
         target = self.targets()
         self._com_sq += float(np.sum((self.com() - target.com[0]) ** 2))
         hands = self.robot.hand_sites
-        self._hands_sq += sum(float(np.sum((self.site_pos(hands[s]) - target.hands[s][0]) ** 2)) for s in hands) / len(hands)
+        self._hands_sq += sum(float(np.sum((self.site_pos(hands[s]) - target.hands[s][0]) ** 2)) for s in hands) / len(
+            hands
+        )
         self._samples += 1
         up = self.data.xmat[self.base_id].reshape(3, 3)[2, 2]
         tilt = np.degrees(np.arccos(np.clip(up, -1.0, 1.0)))
-        if (self.data.xpos[self.base_id, 2] < self.robot.fall_min_base_height or tilt > self.robot.fall_max_tilt_deg
-                or not np.all(np.isfinite(self.data.qpos))):
+        if (
+            self.data.xpos[self.base_id, 2] < self.robot.fall_min_base_height
+            or tilt > self.robot.fall_max_tilt_deg
+            or not np.all(np.isfinite(self.data.qpos))
+        ):
             self.fell = True
 
     def metrics(self) -> dict:
@@ -301,8 +311,9 @@ def main(name: str, version: str, make_controller, argv=None) -> int:
     parser.add_argument("--torque-scale", type=float, default=1.0, help="delivered / commanded torque (1: ideal)")
     parser.add_argument("--robot-spec", help="JSON of the robot's names (RobotSpec; default: the HRP-5P-like model's)")
     args = parser.parse_args(argv)
-    scenario = Scenario(args.model, args.torque_scale, RobotSpec.from_json(args.robot_spec) if args.robot_spec
-                        else RobotSpec())
+    scenario = Scenario(
+        args.model, args.torque_scale, RobotSpec.from_json(args.robot_spec) if args.robot_spec else RobotSpec()
+    )
     repeats = []
     for _ in range(args.repeats):
         scenario.reset()

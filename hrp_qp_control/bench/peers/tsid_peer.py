@@ -58,8 +58,14 @@ class TsidController:
         self.contacts = []
         for side, site in scenario.robot.sole_center_sites.items():
             contact = tsid.Contact6d(
-                f"contact_{side}", robot, site, self._sole_corners(scenario, side), np.array([0.0, 0, 1]),
-                scenario.friction, MIN_NORMAL_FORCE, MAX_NORMAL_FORCE,
+                f"contact_{side}",
+                robot,
+                site,
+                self._sole_corners(scenario, side),
+                np.array([0.0, 0, 1]),
+                scenario.friction,
+                MIN_NORMAL_FORCE,
+                MAX_NORMAL_FORCE,
             )
             _gains(contact, CONTACT_KP, 6)
             contact.setReference(robot.framePosition(data, model.getFrameId(site)))
