@@ -25,8 +25,13 @@ class InProcess:
 
         ros.init(["reliability_tests", *(("--ros-args",) + ros_args if ros_args else ())])
         self.ros = ros
+        self.closed = False
 
     def close(self):
+        """Idempotent: a module's fixtures may close the same harness twice."""
+        if self.closed:
+            return
+        self.closed = True
         self.ros.shutdown()
         for k, v in self._saved.items():
             if v is None:
