@@ -31,7 +31,11 @@ def _run(load=None):
     b = Bringup(
         node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
         commands_topic=True,
-    ).start()
+    )
+    # Pinned to the DDS backend, as the flood test (test_reliability_flood.py): the goal flood on
+    # rclpy is not handled yet (README "Known shortfalls").
+    b.env["HRP_ROS_BACKEND"] = "dds"
+    b.start()
     hogs, sent = [], 0
     try:
         if load == "cpu":
