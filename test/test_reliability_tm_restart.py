@@ -52,7 +52,12 @@ def _reach(b, goal, t_from: float) -> float:
 def test_task_manager_follows_a_restarted_simulator():
     robot = RobotDescription.load()
     nodes = node_commands(realtime=True)
-    b = Bringup(nodes).start()
+    b = Bringup(nodes)
+    # Nodes on the DDS backend, as in test_reliability_restarts.py: the timeline logic is the same on
+    # both, and the test times the CoM's move in realtime; on rclpy (slower ticks, README "Known
+    # shortfalls") the move once took 4.1 s of the 0.5 s slack beyond its 1.7 s (CI dry run).
+    b.env["HRP_ROS_BACKEND"] = "dds"
+    b.start()
     try:
         # the old simulation: a late goal, so that references and settings went out late on its timeline
         b.wait_sim_time(OLD_GOAL, START)
