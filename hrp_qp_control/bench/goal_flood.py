@@ -40,7 +40,10 @@ def goal_flood(goals: int) -> dict:
     from ..nodes.task_manager_node import GOAL_DEPTH
     from ..ros import state_topics as st
 
-    env = child_env()
+    # The nodes run on the DDS backend whatever this process uses: on rclpy each accepted CoM goal
+    # costs the task manager a reference message built from rclpy's Python message classes (the
+    # goal's trajectory on the control grid), which caps it near a few goals/s (README, known shortfalls).
+    env = child_env(HRP_ROS_BACKEND="dds")
     procs = {
         name: subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for name, argv in node_commands(realtime=True).items()
@@ -89,7 +92,12 @@ def goal_flood(goals: int) -> dict:
                 m.point.x, m.point.y, m.point.z = com0[0], com0[1] + RAMP * k / max(1, goals - 1), com0[2]
                 pub.publish(m)
             if not ros.spin_until(node, lambda: status and status[-1].get("accepted_goals") == str(n), BURST_TIMEOUT_S):
-                return {"goals_per_s": None, "reason": f"goal {n} not counted within {BURST_TIMEOUT_S:g} s"}
+                last = status[-1] if status else {}
+                return {
+                    "goals_per_s": None,
+                    "reason": f"goal {n} not counted within {BURST_TIMEOUT_S:g} s (the task manager's status: "
+                    f"{last.get('accepted_goals')} accepted, {last.get('rejections')} rejected)",
+                }
         t_end = time.monotonic()
         alive = all(p.poll() is None for p in procs.values())
     finally:
@@ -101,7 +109,7 @@ def goal_flood(goals: int) -> dict:
                 os.environ[k] = v
         codes = {name: stop_process(p) for name, p in reversed(list(procs.items()))}
     return {
-        "source": "the three nodes over DDS, realtime; goals in bursts of half the goal queue, each once counted",
+        "source": "the three nodes on the DDS backend, realtime; goals in bursts of half the goal queue, each once counted",
         "goals": goals,
         "counted_s": t_end - t_flood,
         "goals_per_s": goals / (t_end - t_flood),

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 N_JOINTS = 35
+DISCOVERY_TIMEOUT_S = 30.0
 
 
 def _types():
@@ -36,18 +37,28 @@ def echo(argv) -> int:
     node = ros.Node("latency_echo")
     names = [f"joint_{i}" for i in range(N_JOINTS)]
     command = node.create_publisher(JointState, "/bench/command", ros.QOS_STATE)
-    one_way, odom_stamps = [], set()
+    one_way, states, odom_stamps = [], {}, set()
+
+    # Replies once both halves of a stamp are in, whichever came first, as the controller pairs
+    # them: a callback never waits for the other half.
+    def reply_if_paired(stamp):
+        if stamp in odom_stamps and stamp in states:
+            odom_stamps.discard(stamp)
+            msg = states.pop(stamp)
+            reply = JointState(name=names, effort=[0.5 * p for p in msg.position])
+            reply.header.stamp = msg.header.stamp
+            command.publish(reply)
 
     def on_odom(msg):
-        odom_stamps.add(time_to_ns(msg.header.stamp))
+        stamp = time_to_ns(msg.header.stamp)
+        odom_stamps.add(stamp)
+        reply_if_paired(stamp)
 
     def on_state(msg):
-        one_way.append(time.time_ns() - time_to_ns(msg.header.stamp))
-        ros.spin_until(node, lambda: time_to_ns(msg.header.stamp) in odom_stamps, 1.0)
-        odom_stamps.discard(time_to_ns(msg.header.stamp))
-        reply = JointState(name=names, effort=[0.5 * p for p in msg.position])
-        reply.header.stamp = msg.header.stamp
-        command.publish(reply)
+        stamp = time_to_ns(msg.header.stamp)
+        one_way.append(time.time_ns() - stamp)
+        states[stamp] = msg
+        reply_if_paired(stamp)
 
     node.create_subscription(Odometry, "/bench/odom", on_odom, ros.QOS_STATE)
     node.create_subscription(JointState, "/bench/state", on_state, ros.QOS_STATE)
@@ -87,11 +98,12 @@ def measure(samples: int) -> dict:
         command = node.create_subscription(
             JointState, "/bench/command", lambda m: answered.append(time_to_ns(m.header.stamp)), ros.QOS_STATE
         )
-        ros.spin_until(
+        if not ros.spin_until(
             node,
             lambda: state.get_subscription_count() and odom.get_subscription_count() and command.get_publisher_count(),
-            20.0,
-        )
+            DISCOVERY_TIMEOUT_S,
+        ):
+            raise RuntimeError(f"the echo process was not discovered within {DISCOVERY_TIMEOUT_S:.0f} s")
         names = [f"joint_{i}" for i in range(N_JOINTS)]
         rng = np.random.default_rng(0)
         round_trip = []
@@ -116,6 +128,8 @@ def measure(samples: int) -> dict:
         child.send_signal(signal.SIGINT)
         out, _ = child.communicate(timeout=20)
     one_way = json.loads(out.strip().splitlines()[-1])
+    if not round_trip:
+        raise RuntimeError(f"no command came back for any of {samples} states (the echo received {len(one_way)})")
     return {
         "backend": ros.BACKEND,
         "state_one_way": _stats(one_way),
