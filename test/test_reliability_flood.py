@@ -28,9 +28,6 @@ HUNG_S = 120.0  # a burst not counted within this is a hung run, not a slow one
 
 def test_goal_flood_realtime(robot):
     b = Bringup(node_commands(realtime=True))
-    # Pinned to the DDS backend: on rclpy no goal of the first burst was counted within HUNG_S (seen
-    # with the minimal Jazzy in CI; not diagnosed yet, see README "Known shortfalls").
-    b.env["HRP_ROS_BACKEND"] = "dds"
     b.start()
     try:
         b.wait_sim_time(1.0, 90.0)

@@ -32,8 +32,9 @@ def _run(load=None):
         node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
         commands_topic=True,
     )
-    # Pinned to the DDS backend, as the flood test (test_reliability_flood.py): the goal flood on
-    # rclpy is not handled yet (README "Known shortfalls").
+    # Pinned to the DDS backend: this flood is sustained, not flow-controlled, and on rclpy (the
+    # minimal Jazzy, a loaded machine) the task manager rejected 84,712 of 132,570 malformed goals
+    # within 30 s of the run's end (README "Known shortfalls").
     b.env["HRP_ROS_BACKEND"] = "dds"
     b.start()
     hogs, sent = [], 0

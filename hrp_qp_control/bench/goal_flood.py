@@ -40,10 +40,7 @@ def goal_flood(goals: int) -> dict:
     from ..nodes.task_manager_node import GOAL_DEPTH
     from ..ros import state_topics as st
 
-    # The nodes run on the DDS backend whatever this process uses: on rclpy each accepted CoM goal
-    # costs the task manager a reference message built from rclpy's Python message classes (the
-    # goal's trajectory on the control grid), which caps it near a few goals/s (README, known shortfalls).
-    env = child_env(HRP_ROS_BACKEND="dds")
+    env = child_env()
     procs = {
         name: subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for name, argv in node_commands(realtime=True).items()
@@ -109,7 +106,7 @@ def goal_flood(goals: int) -> dict:
                 os.environ[k] = v
         codes = {name: stop_process(p) for name, p in reversed(list(procs.items()))}
     return {
-        "source": "the three nodes on the DDS backend, realtime; goals in bursts of half the goal queue, each once counted",
+        "source": f"the three nodes on {ros.BACKEND}, realtime; goals in bursts of half the goal queue, each once counted",
         "goals": goals,
         "counted_s": t_end - t_flood,
         "goals_per_s": goals / (t_end - t_flood),

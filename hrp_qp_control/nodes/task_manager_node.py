@@ -148,7 +148,10 @@ class TaskManagerNode:
         self.pub_status = node.create_publisher(self.Status, "/task_manager/status", latched(1))
 
         goal_qos = ros.qos_of(ros.QosSpec(reliable=True, depth=GOAL_DEPTH))
-        sub = lambda t, topic, fn: node.create_subscription(msg(t), topic, self._guard(topic, fn), goal_qos)
+        # a goal burst is taken whole before the next state: one reference message for all of it
+        sub = lambda t, topic, fn: ros.create_draining_subscription(
+            node, msg(t), topic, self._guard(topic, fn), goal_qos, GOAL_DEPTH
+        )
         sub("geometry_msgs/msg/PointStamped", "/task_manager/com_goal", self._on_com)
         sub("trajectory_msgs/msg/JointTrajectory", "/task_manager/posture_goal", self._on_posture)
         sub("std_msgs/msg/String", "/task_manager/scenario", self._on_scenario)

@@ -69,6 +69,7 @@ _FROM_BACKEND = (
     "spin",
     "spin_once",
     "spin_until",
+    "create_draining_subscription",
     "remove_ros_args",
     "QOS_STATE",
     "QOS_CLOCK",

@@ -353,6 +353,11 @@ def spin_once(node=None, timeout_sec: float | None = None):
     context().spin_once(timeout_sec)
 
 
+def create_draining_subscription(node, msg_type, topic: str, callback, qos, limit: int):
+    """A subscription (its dispatch already takes every waiting message; rclpy's needs this)."""
+    return node.create_subscription(msg_type, topic, callback, qos)
+
+
 def spin(node=None):
     """Run callbacks until shutdown is requested (SIGINT, SIGTERM or ros.shutdown())."""
     ctx = context()

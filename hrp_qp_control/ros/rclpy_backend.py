@@ -42,11 +42,17 @@ QOS_STATE, QOS_CLOCK, QOS_LATCHED = qos_of(STATE), qos_of(CLOCK), qos_of(LATCHED
 _stop: Future | None = None
 
 
+# A guard condition per node spun: a stop triggers them, so a spin_once waiting on that node
+# returns (the executor's own wake() only restarts its wait).
+_stop_guards: dict = {}
+
+
 def _on_signal():
     stop = _stop
     if stop is not None and not stop.done():
         stop.set_result(True)
-        rclpy.get_global_executor().wake()
+        for guard in list(_stop_guards.values()):
+            guard.trigger()
 
 
 def init(args: list[str] | None = None):
@@ -69,6 +75,7 @@ def shutdown():
     global _stop
     _on_signal()
     _stop = None
+    _stop_guards.clear()
     executor = rclpy.get_global_executor()
     for node in executor.get_nodes():
         executor.remove_node(node)
@@ -87,13 +94,41 @@ def spin(node):
 
 
 def spin_once(node, timeout_sec: float | None = None):
-    """Run at most one ready callback, waiting up to `timeout_sec` (None: until one, or a stop)."""
+    """Run at most one ready callback, waiting up to `timeout_sec` (None: until one, or a stop).
+
+    Not `spin_once_until_future_complete(_stop)`: it adds a done-callback to `_stop` at every call,
+    a list that grows at the loop's rate.
+    """
     executor = rclpy.get_global_executor()
+    if node not in _stop_guards:
+        _stop_guards[node] = node.create_guard_condition(lambda: None)
+        if _stop is None or _stop.done():
+            _stop_guards[node].trigger()
     executor.add_node(node)
     try:
-        executor.spin_once_until_future_complete(_stop, timeout_sec)
+        executor.spin_once(timeout_sec)
     except ExternalShutdownException:
         pass
+
+
+def create_draining_subscription(node, msg_type, topic: str, callback, qos, limit: int):
+    """A subscription whose callback also runs on the messages already waiting in its reader (up to
+    `limit`), as the DDS backend's dispatch does. rclpy's executor takes one message per
+    subscription per wait, so a burst on a topic would otherwise interleave one for one with the
+    node's other callbacks."""
+    sub = None
+
+    def on_message(msg):
+        callback(msg)
+        for _ in range(limit):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            callback(taken[0])
+
+    sub = node.create_subscription(msg_type, topic, on_message, qos)
+    return sub
 
 
 def spin_until(node, condition, timeout_sec: float) -> bool:
