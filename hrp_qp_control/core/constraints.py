@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import RobotDynamics
+from .dynamics import LWA, RobotDynamics
 
 GENERATORS_PER_VERTEX = 4
 CONTACT_MODELS = ("pyramid", "wrench")
@@ -105,6 +105,7 @@ class ContactSurface:
         self.fz_max = np.inf  # bound on the sole's normal force (ramps to zero on release)
         self._ramp_start = (0.0, 0.0, 1.0)  # (t0, fz bound at t0, duration)
         self.error = np.zeros(6)
+        self._e_pos, self._e_rot, self._work6 = self.error[:3], self.error[3:], np.zeros(6)
 
     @property
     def in_qp(self) -> bool:
@@ -167,15 +168,15 @@ class ContactSurface:
 
     def fill(self, dyn: RobotDynamics, J: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
         """Rows of eq. (29): J alpha_dot_r = Kp e - Kv v - Jdot alpha (caller adds -J M^-1 L s), v = J alpha."""
-        oMf = dyn.placement(self.frame_id)
+        R, p = dyn.pose(self.frame_id)
         e = self.error
-        np.subtract(self.p_d, oMf.translation, out=e[:3])
-        e[3:] = pin.log3(self.R_d @ oMf.rotation.T)
+        np.subtract(self.p_d, p, out=self._e_pos)
+        self._e_rot[:] = pin.log3(self.R_d @ R.T)
         A[:] = J
         np.dot(J, dyn.v, out=b)
         b *= -self.kv
-        b += self.kp * e
-        b -= dyn.drift(self.frame_id)
+        b += np.multiply(self.kp, e, out=self._work6)
+        b -= pin.getFrameClassicalAcceleration(dyn.model, dyn.data, self.frame_id, LWA).vector
 
 
 class JointLimits:

@@ -28,9 +28,17 @@ class RobotDynamics:
         self.nq, self.nv = model.nq, model.nv
         self.floating = has_floating_base(model)
         self.n_unactuated = 6 if self.floating else 0
-        self.M = np.zeros((self.nv, self.nv))
+        # M is data.M itself, a view pinocchio updates in place, taken transposed: data.M is
+        # column-major, its transpose row-major like every other matrix here (the same products,
+        # in the same order, as with a copy) and, M being symmetric, the same matrix. crba computes
+        # the upper triangle; pinocchio's Python binding mirrors it into the lower one (checked
+        # here once: if a version did not, update() mirrors it, in place).
+        self.M = self.data.M.T
         self._zero_acc = np.zeros(self.nv)
         self._strictly_lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
+        pin.crba(model, self.data, pin.neutral(model), pin.Convention.WORLD)
+        self._mirror_M = not np.array_equal(self.M, self.M.T)
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # C and g on their own Data, computed only when read (C: passivity mode; g: safe command).
         self._coriolis_data = model.createData()
         self._gravity_data = model.createData()
@@ -52,10 +60,10 @@ class RobotDynamics:
         self.q, self.v = q, v
         # One pass at zero acceleration: placements, velocities and the classical drifts (Jdot v).
         pin.forwardKinematics(model, data, q, v, self._zero_acc)
-        # M's upper triangle (armature included); the WORLD convention also leaves the joint Jacobians.
+        # M (armature included); the WORLD convention also leaves the joint Jacobians.
         pin.crba(model, data, q, pin.Convention.WORLD)
-        np.copyto(self.M, data.M)
-        np.copyto(self.M, self.M.T, where=self._strictly_lower)
+        if self._mirror_M:
+            np.copyto(self.M, self.M.T, where=self._strictly_lower)
         pin.nonLinearEffects(model, data, q, v)
         pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, True)  # com, its velocity and drift
         pin.jacobianCenterOfMass(model, data, False)
@@ -89,6 +97,15 @@ class RobotDynamics:
 
     def placement(self, fid: int) -> pin.SE3:
         return self.data.oMf[fid]
+
+    def pose(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation, translation) of the frame in world: views into data.oMf that every update
+        refreshes in place (made once per frame: no binding call per tick). Read, do not write."""
+        views = self._poses.get(fid)
+        if views is None:
+            oMf = self.data.oMf[fid]
+            views = self._poses[fid] = (oMf.rotation, oMf.translation)
+        return views
 
     def jacobian(self, fid: int) -> np.ndarray:
         return pin.getFrameJacobian(self.model, self.data, fid, LWA)

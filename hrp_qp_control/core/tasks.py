@@ -46,6 +46,12 @@ def _put(dst: np.ndarray, x) -> None:
         dst[:] = x
 
 
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_frame_jacobian = pin.getFrameJacobian
+_frame_drift = pin.getFrameClassicalAcceleration
+_log3 = pin.log3
+
+
 class Task:
     """Common state: gains, weight, mask, activity, reference, and the task's rows."""
 
@@ -142,17 +148,20 @@ class PostureTask(Task):
         self._J = np.zeros((self.dim, nv))
         self._J[np.arange(self.dim), self.v_idx] = 1.0
 
+    def bind(self, rows: TaskRows) -> None:
+        super().bind(rows)
+        rows.J[:] = self._J  # a selection: constant, written once (fill does not touch it)
+        rows.drift[:] = 0.0
+
     def current_value(self, dyn):
         q = dyn.q[self.q_idx].copy()
         return Sample(pos=q, vel=dyn.v[self.v_idx].copy(), acc=np.zeros_like(q))
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
-        r.J[:] = self._J
         np.subtract(s.pos, dyn.q[self.q_idx], out=r.error)
         _put(r.rate_d, s.vel)
         _put(r.ff, s.acc)
-        r.drift[:] = 0.0
 
 
 class PositionTask(Task):
@@ -178,7 +187,7 @@ class PositionTask(Task):
             r.J[:] = dyn.com_jacobian
             r.drift[:] = dyn.com_drift
         else:
-            p = dyn.placement(self.frame_id).translation
+            p = dyn.pose(self.frame_id)[1]
             r.J[:] = dyn.jacobian(self.frame_id)[:3]
             r.drift[:] = dyn.drift(self.frame_id)[:3]
         np.subtract(s.pos, p, out=r.error)
@@ -203,7 +212,7 @@ class OrientationTask(Task):
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
         fid = self.frame_id
-        r.error[:] = pin.log3(s.rot @ dyn.placement(fid).rotation.T)
+        r.error[:] = _log3(s.rot @ dyn.pose(fid)[0].T)
         r.J[:] = dyn.jacobian(fid)[3:]
         r.drift[:] = dyn.drift(fid)[3:]
         _put(r.rate_d, s.omega)
@@ -231,18 +240,27 @@ class PoseTask(Task):
             domega=np.zeros(3),
         )
 
+    def bind(self, rows: TaskRows) -> None:
+        super().bind(rows)
+        # the position and orientation halves of the rows, sliced once
+        self._halves = tuple((x[:3], x[3:]) for x in (rows.error, rows.rate_d, rows.ff))
+
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
         fid = self.frame_id
-        oMf = dyn.placement(fid)
-        np.subtract(s.pos, oMf.translation, out=r.error[:3])
-        r.error[3:] = pin.log3(s.rot @ oMf.rotation.T)
-        r.J[:] = dyn.jacobian(fid)
-        r.drift[:] = dyn.drift(fid)
-        _put(r.rate_d[:3], s.vel)
-        _put(r.rate_d[3:], s.omega)
-        _put(r.ff[:3], s.acc)
-        _put(r.ff[3:], s.domega)
+        R, p = dyn.pose(fid)
+        (e_p, e_r), (rate_p, rate_r), (ff_p, ff_r) = self._halves
+        np.subtract(s.pos, p, out=e_p)
+        e_r[:] = _log3(s.rot @ R.T)
+        r.J[:] = _frame_jacobian(dyn.model, dyn.data, fid, LWA)
+        r.drift[:] = _frame_drift(dyn.model, dyn.data, fid, LWA).vector
+        if s.vel is not None and s.omega is not None and s.acc is not None and s.domega is not None:
+            rate_p[:], rate_r[:], ff_p[:], ff_r[:] = s.vel, s.omega, s.acc, s.domega
+        else:
+            _put(rate_p, s.vel)
+            _put(rate_r, s.omega)
+            _put(ff_p, s.acc)
+            _put(ff_r, s.domega)
 
 
 FRAME_TASK_TYPES = {"position": PositionTask, "orientation": OrientationTask, "pose": PoseTask}
