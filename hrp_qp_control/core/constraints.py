@@ -108,6 +108,15 @@ class ContactSurface:
         self._e_pos, self._e_rot, self._work6 = self.error[:3], self.error[3:], np.zeros(6)
 
     @property
+    def kv(self) -> np.ndarray:
+        return self._kv
+
+    @kv.setter
+    def kv(self, value) -> None:
+        self._kv = np.asarray(value, dtype=float)
+        self._neg_kv = -self._kv  # fill's factor, negated once
+
+    @property
     def in_qp(self) -> bool:
         return self.state != "released"
 
@@ -174,7 +183,7 @@ class ContactSurface:
         self._e_rot[:] = pin.log3(self.R_d @ R.T)
         A[:] = J
         np.dot(J, dyn.v, out=b)
-        b *= -self.kv
+        b *= self._neg_kv
         b += np.multiply(self.kp, e, out=self._work6)
         b -= pin.getFrameClassicalAcceleration(dyn.model, dyn.data, self.frame_id, LWA).vector
 
@@ -189,25 +198,37 @@ class JointLimits:
     def __init__(self, q_idx, v_idx, q_min, q_max, v_max, position_horizon, velocity_horizon):
         self.q_idx, self.v_idx = q_idx, v_idx  # index arrays or slices into q and v
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
-        self.v_max = np.broadcast_to(np.asarray(v_max, float), self.q_min.shape)
         self.hp, self.hv = float(position_horizon), float(velocity_horizon)
-        self._pred, self._work = np.zeros(self.q_min.shape), np.zeros(self.q_min.shape)
+        n = self.q_min.shape[0]
+        self._pred = np.zeros(n)
+        # Both sides at once, row 0 the lower, row 1 the upper: the position side k (q_lim - pred),
+        # the speed side (v_max +- vj) (-+1 / hv) (v_max - vj as v_max + (-vj): the same float).
+        self._q_lim = np.array([self.q_min, self.q_max])
+        self._v_sign = np.array([[1.0], [-1.0]])
+        self._v_scale = np.array([[-1.0 / self.hv], [1.0 / self.hv]])
+        self._pos, self._speed = np.zeros((2, n)), np.zeros((2, n))
+        self.v_max = v_max
+
+    @property
+    def v_max(self) -> np.ndarray:
+        return self._v_max[0]
+
+    @v_max.setter
+    def v_max(self, value) -> None:
+        self._v_max = np.broadcast_to(np.asarray(value, float), self.q_min.shape) * np.ones((2, 1))
 
     def bounds(self, q: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
         qj, vj = q[self.q_idx], v[self.v_idx]
         k = 2.0 / (self.hp * self.hp)
-        pred, work = self._pred, self._work
+        pred, pos, speed = self._pred, self._pos, self._speed
         np.multiply(vj, self.hp, out=pred)
         pred += qj
         # lo = max(k (q_min - pred), (-v_max - vj) / hv), hi = min(k (q_max - pred), (v_max - vj) / hv)
-        np.subtract(self.q_min, pred, out=lo)
-        lo *= k
-        np.add(self.v_max, vj, out=work)
-        work *= -1.0 / self.hv
-        np.maximum(lo, work, out=lo)
-        np.subtract(self.q_max, pred, out=hi)
-        hi *= k
-        np.subtract(self.v_max, vj, out=work)
-        work *= 1.0 / self.hv
-        np.minimum(hi, work, out=hi)
+        np.subtract(self._q_lim, pred, out=pos)
+        pos *= k
+        np.multiply(self._v_sign, vj, out=speed)
+        speed += self._v_max
+        speed *= self._v_scale
+        np.maximum(pos[0], speed[0], out=lo)
+        np.minimum(pos[1], speed[1], out=hi)
         np.minimum(lo, hi, out=lo)

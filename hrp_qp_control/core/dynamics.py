@@ -45,8 +45,11 @@ class RobotDynamics:
         self.q = pin.neutral(model)
         self.v = np.zeros(self.nv)
         self._factorised = self._coriolis_ready = self._gravity_ready = False
-        # Views into data (pinocchio updates them in place); data.com[0] would convert each read.
+        # Views into data (pinocchio updates them in place), taken once: each attribute read of a
+        # Data field is a binding call (data.com[0] would also convert).
         self._com, self._vcom, self._acom = self.data.com[0], self.data.vcom[0], self.data.acom[0]
+        self._nle, self._Jcom = self.data.nle, self.data.Jcom
+        self._C, self._g = self._coriolis_data.C, self._gravity_data.g
 
     def frame_id(self, name: str) -> int:
         fid = self.model.getFrameId(name)
@@ -82,18 +85,18 @@ class RobotDynamics:
         if not self._coriolis_ready:
             pin.computeCoriolisMatrix(self.model, self._coriolis_data, self.q, self.v)
             self._coriolis_ready = True
-        return self._coriolis_data.C
+        return self._C
 
     @property
     def g(self) -> np.ndarray:
         if not self._gravity_ready:
             pin.computeGeneralizedGravity(self.model, self._gravity_data, self.q)
             self._gravity_ready = True
-        return self._gravity_data.g
+        return self._g
 
     @property
     def nle(self) -> np.ndarray:
-        return self.data.nle
+        return self._nle
 
     def placement(self, fid: int) -> pin.SE3:
         return self.data.oMf[fid]
@@ -130,7 +133,7 @@ class RobotDynamics:
 
     @property
     def com_jacobian(self) -> np.ndarray:
-        return self.data.Jcom
+        return self._Jcom
 
     @property
     def com_drift(self) -> np.ndarray:
