@@ -58,7 +58,8 @@ def test_report_has_the_issue_shape(report):
     assert report["ours_pyramid"]["contact_model"] == "pyramid"
     assert report["ours_wrench"]["qp_size"]["n"] == report["ours_pyramid"]["qp_size"]["n"] - 20  # 6 vs 16 per sole
     assert report["tsid"] is None and report["placo"] is None  # no --peers
-    assert {"median_us", "p99_us", "pinocchio", "qp_cold"} <= set(report["floor"])
+    assert {"median_us", "p99_us", "pinocchio", "qp_cold", "own_over_pinocchio_same_ticks"} <= set(report["floor"])
+    assert report["floor_pyramid"]["own_over_pinocchio_same_ticks"]["median"] > 0
     assert report["floor"]["contact_model"] == "wrench" and report["floor_pyramid"]["contact_model"] == "pyramid"
     peer_ratios = {f"{tag}_over_{p}" for tag in ("ours", "ours_pyramid") for p in ("tsid", "placo")}
     assert set(report["ratios"]) == peer_ratios | {

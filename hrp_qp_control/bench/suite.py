@@ -142,17 +142,23 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
 def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
     """Both floors at the states and QPs of the headline mode's run (untimed controller)."""
     bench = Bench(HEADLINE_MODE, _setup(model, settings))
-    pin_runs, qp_runs, total_runs, unsolved = [], [], [], 0
+    pin_runs, qp_runs, total_runs, unsolved, same_ticks = [], [], [], 0, []
+    overhead = [STEP_PHASES.index(p) for p in OVERHEAD_PHASES]
     for _ in range(settings.repeats):
         probe = FloorProbe(bench.ctrl, settings.steps)
-        bench.run(settings.steps, on_tick=probe)
+        run = bench.run(settings.steps, on_tick=probe)
         n = probe.n
         pin_runs.append(probe.pin_s[:n])
         qp_runs.append(probe.qp_s[:n])
         total_runs.append(probe.pin_s[:n] + probe.qp_s[:n])
         unsolved += probe.unsolved
+        # our own code (the controller's step in this run) over the pinocchio floor, each timed on
+        # the same tick microseconds apart: the ratio the machine's drift over minutes leaves alone
+        own = run["phase_s"][:n, overhead].sum(axis=1)
+        same_ticks.append(float(np.median(own) / np.median(probe.pin_s[:n])))
     out = _stats(total_runs)
     out["pinocchio"] = _stats(pin_runs)
+    out["own_over_pinocchio_same_ticks"] = {"median": float(np.median(same_ticks)), "per_repeat": same_ticks}
     out["qp_cold"] = _stats(qp_runs)
     out["qp_cold"]["unsolved"] = unsolved
     out["frames"] = len(probe.pinocchio.frame_ids)
@@ -338,7 +344,13 @@ def format_table(r: dict) -> str:
     for key in ("floor", *(k for k in r if k.startswith("floor_"))):
         f = r[key]
         row(f"floor, {f['contact_model']} (pinocchio + cold QP)", f)
-        row(f"  pinocchio ({f['frames']} frames)", f["pinocchio"])
+        same = f["own_over_pinocchio_same_ticks"]
+        row(
+            f"  pinocchio ({f['frames']} frames)",
+            f["pinocchio"],
+            f"own code / pinocchio on the same ticks {same['median']:.2f} "
+            f"(per repeat {' '.join(f'{x:.2f}' for x in same['per_repeat'])})",
+        )
         row(
             "  cold proxsuite solve",
             f["qp_cold"],
