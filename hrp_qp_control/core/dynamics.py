@@ -39,8 +39,12 @@ class RobotDynamics:
         pin.crba(model, self.data, pin.neutral(model), pin.Convention.WORLD)
         self._mirror_M = not np.array_equal(self.M, self.M.T)
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        # C and g on their own Data, computed only when read (C: passivity mode; g: safe command).
-        self._coriolis_data = model.createData()
+        # C and g computed only when read (C: passivity mode; g: safe command). C on the tick's own
+        # Data: computeCoriolisMatrix rewrites the kinematics it shares with update() (placements,
+        # velocities, joint Jacobians) to the same floats and leaves M, nle, the CoM terms and the
+        # drifts alone (checked bit for bit), and one Data touched per tick instead of two; g on
+        # its own (its pass at zero velocity would rewrite the velocities).
+        self._coriolis_data = self.data
         self._gravity_data = model.createData()
         self.q = pin.neutral(model)
         self.v = np.zeros(self.nv)
