@@ -88,3 +88,42 @@ def test_com_drift_is_jcom_dot_v(dyn, desc):
     dyn.update(q, v)
     np.testing.assert_allclose(dyn.com_velocity, dyn.com_jacobian @ v, atol=1e-12)
     np.testing.assert_allclose(dyn.com_drift, fd, atol=1e-5 * max(1.0, np.abs(fd).max()))
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_in_place_views_match_fresh_computations_bit_for_bit(dyn, desc, seed):
+    """What the tick reads in place (M as data.M, frame poses as views, C on the tick's own Data)
+    equals, to the last bit, the same quantities computed afresh on a Data of their own."""
+    q, v, _, _ = random_state(dyn, desc, seed)
+    model = dyn.model
+    fids = [dyn.frame_id(name) for name in desc.frames.values()]
+    views = [dyn.pose(f) for f in fids]  # taken before the update: they must follow it
+    dyn.update(q, v)
+    ref = model.createData()
+    M_ref = pin.crba(model, ref, q, pin.Convention.WORLD).copy()
+    assert dyn.M.flags.c_contiguous and np.array_equal(dyn.M, M_ref) and np.array_equal(dyn.M, dyn.M.T)
+    pin.forwardKinematics(model, ref, q, v, np.zeros(dyn.nv))
+    pin.computeJointJacobians(model, ref, q)
+    pin.updateFramePlacements(model, ref)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def frame_terms(data):
+        return [
+            (
+                pin.getFrameJacobian(model, data, f, lwa),
+                pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL),
+                pin.getFrameClassicalAcceleration(model, data, f, lwa).vector,
+            )
+            for f in fids
+        ]
+
+    before = frame_terms(dyn.data)
+    C = dyn.C.copy()  # computed now, on the tick's Data
+    for (R, p), f in zip(views, fids):
+        assert np.array_equal(R, ref.oMf[f].rotation) and np.array_equal(p, ref.oMf[f].translation)
+    for a, b in zip(frame_terms(dyn.data), before):  # computing C left the frame terms alone
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    assert np.array_equal(dyn.M, M_ref)
+    assert np.array_equal(C, pin.computeCoriolisMatrix(model, model.createData(), q, v))
+    nle = model.createData()
+    assert np.array_equal(dyn.nle, pin.nonLinearEffects(model, nle, q, v))
