@@ -60,6 +60,8 @@ def test_report_has_the_issue_shape(report):
     assert report["tsid"] is None and report["placo"] is None  # no --peers
     assert {"median_us", "p99_us", "pinocchio", "qp_cold", "own_over_pinocchio_same_ticks"} <= set(report["floor"])
     assert report["floor_pyramid"]["own_over_pinocchio_same_ticks"]["median"] > 0
+    for key in ("own_pinocchio_calls", "own_python_numpy"):
+        assert report["floor"][key]["median_us"] > 0
     assert report["floor"]["contact_model"] == "wrench" and report["floor_pyramid"]["contact_model"] == "pyramid"
     peer_ratios = {f"{tag}_over_{p}" for tag in ("ours", "ours_pyramid") for p in ("tsid", "placo")}
     assert set(report["ratios"]) == peer_ratios | {

@@ -7,6 +7,11 @@
 - QP: one cold proxsuite dense solve of the tick's QP (the very arrays our controller solved), on
   a fresh solver object with `compute_preconditioner=False`, default initial guess, our settings.
 Both are timed per tick; the floor of a tick is their sum.
+
+Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (a
+RobotDynamics of its own: its update, the Coriolis matrix, the Cholesky solve, and for each active
+frame task and each sole in contact the frame Jacobian(s), classical acceleration and log3): our
+own code minus that is the Python and numpy around the calls.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import pinocchio as pin
 from proxsuite import proxqp
 
 from ..core.controller import WholeBodyController
+from ..core.dynamics import RobotDynamics
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -57,6 +63,36 @@ class PinocchioFloor:
         return time.perf_counter() - t0
 
 
+class OurPinocchioCalls:
+    """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own."""
+
+    def __init__(self, ctrl: WholeBodyController):
+        self.ctrl = ctrl
+        self.dyn = RobotDynamics(ctrl.dyn.model)
+        self._eye = np.eye(3)
+
+    def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
+        ctrl, dyn, eye = self.ctrl, self.dyn, self._eye
+        tasks = [t.frame_id for t in ctrl.tasks.values() if t.active and getattr(t, "frame_id", None) is not None]
+        soles = [c.frame_id for c in ctrl.soles.values() if c.in_qp]
+        t0 = time.perf_counter()
+        dyn.update(q, v)
+        if ctrl.integral.mode == "passivity":
+            dyn.C  # noqa: B018  # computed on read
+        if ctrl.integral.mode != "none":
+            dyn.solve_mass(v)
+        for fid in tasks:
+            dyn.jacobian(fid)
+            dyn.drift(fid)
+            pin.log3(eye)
+        for fid in soles:
+            dyn.local_jacobian(fid)
+            dyn.jacobian(fid)
+            dyn.drift(fid)
+            pin.log3(eye)
+        return time.perf_counter() - t0
+
+
 def cold_qp_solve(problem: tuple, settings) -> tuple[float, bool]:
     """(seconds, solved) for init + solve of `problem` = (H, g, A, b, C, l, u, l_box, u_box)
     on a new solver (its allocation is outside the timed region)."""
@@ -84,7 +120,9 @@ class FloorProbe:
         self.pinocchio = PinocchioFloor(
             ctrl.dyn.model, controller_frames(ctrl), coriolis=mode == "passivity", mass_solve=mode != "none"
         )
+        self.calls = OurPinocchioCalls(ctrl)
         self.pin_s = np.zeros(steps)
+        self.calls_s = np.zeros(steps)
         self.qp_s = np.zeros(steps)
         self.unsolved = 0
         self.n = 0
@@ -92,6 +130,7 @@ class FloorProbe:
     def __call__(self, k: int, state) -> None:
         dyn, qp = self.ctrl.dyn, self.ctrl.qp
         self.pin_s[k] = self.pinocchio(dyn.q, dyn.v)
+        self.calls_s[k] = self.calls(dyn.q, dyn.v)
         self.qp_s[k], solved = cold_qp_solve(qp.problem, qp.settings)
         self.unsolved += not solved
         self.n = k + 1

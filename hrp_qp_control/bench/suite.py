@@ -142,7 +142,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
 def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict:
     """Both floors at the states and QPs of the headline mode's run (untimed controller)."""
     bench = Bench(HEADLINE_MODE, _setup(model, settings))
-    pin_runs, qp_runs, total_runs, unsolved, same_ticks = [], [], [], 0, []
+    pin_runs, qp_runs, total_runs, unsolved, same_ticks, calls_runs, glue = [], [], [], 0, [], [], []
     overhead = [STEP_PHASES.index(p) for p in OVERHEAD_PHASES]
     for _ in range(settings.repeats):
         probe = FloorProbe(bench.ctrl, settings.steps)
@@ -156,9 +156,14 @@ def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict
         # the same tick microseconds apart: the ratio the machine's drift over minutes leaves alone
         own = run["phase_s"][:n, overhead].sum(axis=1)
         same_ticks.append(float(np.median(own) / np.median(probe.pin_s[:n])))
+        calls_runs.append(probe.calls_s[:n])
+        glue.append(own - probe.calls_s[:n])
     out = _stats(total_runs)
     out["pinocchio"] = _stats(pin_runs)
     out["own_over_pinocchio_same_ticks"] = {"median": float(np.median(same_ticks)), "per_repeat": same_ticks}
+    # our own code split: the pinocchio calls our tick makes (timed as it makes them), the rest
+    out["own_pinocchio_calls"] = _stats(calls_runs)
+    out["own_python_numpy"] = _stats(glue)
     out["qp_cold"] = _stats(qp_runs)
     out["qp_cold"]["unsolved"] = unsolved
     out["frames"] = len(probe.pinocchio.frame_ids)
@@ -351,6 +356,8 @@ def format_table(r: dict) -> str:
             f"own code / pinocchio on the same ticks {same['median']:.2f} "
             f"(per repeat {' '.join(f'{x:.2f}' for x in same['per_repeat'])})",
         )
+        row("  our tick's own pinocchio calls", f["own_pinocchio_calls"], "the same calls, same ticks")
+        row("  our own code less those calls", f["own_python_numpy"], "Python and numpy")
         row(
             "  cold proxsuite solve",
             f["qp_cold"],
