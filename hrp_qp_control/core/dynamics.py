@@ -107,11 +107,13 @@ class RobotDynamics:
 
     def pose(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
         """(rotation, translation) of the frame in world: views into data.oMf that every update
-        refreshes in place (made once per frame: no binding call per tick). Read, do not write."""
+        refreshes in place (made once per frame: no binding call per tick), read-only."""
         views = self._poses.get(fid)
         if views is None:
             oMf = self.data.oMf[fid]
             views = self._poses[fid] = (oMf.rotation, oMf.translation)
+            for x in views:
+                x.flags.writeable = False
         return views
 
     def jacobian(self, fid: int) -> np.ndarray:
