@@ -8,11 +8,11 @@ controller:
     period: 0.005                  # s, controller tick T
 
     qp:
-      regularization: 1.0e-4       # gamma of eq. (22)
+      regularization: 1.0e-6       # gamma of eq. (22), on the cost divided by its largest curvature
       eps_abs: 1.0e-6
       max_iter: 12                 # outer iterations; with max_iter_in they bound a tick's solve
       max_iter_in: 6               # inner (Newton) iterations per outer one
-      eps_primal_inf: 1.0e-6       # infeasibility test, checked every outer iteration
+      eps_primal_inf: 1.0e-7       # infeasibility test, checked every outer iteration
       max_task_acceleration: 1.0e+4 # a task objective beyond it (m/s^2, rad/s^2) fails the tick unsolved
 
     integral:

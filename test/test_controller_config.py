@@ -28,7 +28,7 @@ def leaves(d, prefix=""):
 
 def test_defaults_are_the_papers_tables(raw):
     cfg = ControllerConfig.from_dict(raw)
-    assert cfg.period == 0.005 and cfg.regularization == 1e-4
+    assert cfg.period == 0.005 and cfg.regularization == 1e-6
     assert cfg.integral.lambda_passivity == 200.0 and cfg.integral.lambda_decoupled == 30.0
     assert cfg.integral.aware_passivity and not cfg.integral.aware_decoupled
     assert cfg.contacts.friction_coefficient < 0.4

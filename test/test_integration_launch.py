@@ -78,7 +78,7 @@ def test_hrpqp_launch_exits_nonzero_and_stops_all_when_a_node_fails(tmp_path):
     shutil.copytree(share_dir() / "config", share / "config")
     shutil.copytree(share_dir() / "models", share / "models")
     cfg = share / "config" / "controller.yaml"
-    cfg.write_text(cfg.read_text().replace("regularization: 1.0e-4", "regularization: -1.0", 1))
+    cfg.write_text(cfg.read_text().replace("regularization: 1.0e-6", "regularization: -1.0", 1))
     # run elsewhere than the checkout: relative config paths resolve against the working directory first
     out = subprocess.run(
         HRPQP + ["launch"],

@@ -391,7 +391,8 @@ class WholeBodyController:
         MinvLs = dyn.solve_mass(Ls) if use_L else self._zeros_nv
         t1 = clock()
 
-        # Cost: 1/2 ||W (A a - b)||^2 + gamma/2 ||x||^2, with b = kp e + kv (rate_d - A alpha) + ff - drift.
+        # Cost: 1/2 s ||W (A a - b)||^2 + gamma/2 ||x||^2, with b = kp e + kv (rate_d - A alpha) + ff - drift
+        # and s = 1 / max(1, largest diagonal entry of A^T W^2 A).
         A_t, b_t, w, kp, kv = self._A_task, self._b_task, self._w_task, self._kp_task, self._kv_task
         for task in self.tasks.values():
             if task.active:
@@ -404,8 +405,10 @@ class WholeBodyController:
         b_t += work
         b_t += self._task_ff
         b_t -= self._task_drift
-        # The cost is divided by its largest curvature: same minimiser, and proxsuite's absolute
-        # dual tolerance then means the same thing whatever the task weights (squared up to 1e6).
+        # The task cost is divided by its largest curvature (same minimiser; proxsuite's absolute
+        # dual tolerance then means the same thing whatever the task weights, squared up to 1e6),
+        # and gamma regularises that normalised cost: relative to the heaviest task, so that a
+        # common factor on the weights does not change the solution (docs/architecture.md).
         Aw, H_aa, g_a, gamma = self._Aw, self._H_aa, self._g_a, self.config.regularization
         dense, diag_rows, diag_cols = self._dense_rows, self._diag_rows, self._diag_cols
         np.multiply(A_t[dense], w[dense, None], out=Aw)
@@ -413,10 +416,10 @@ class WholeBodyController:
         w_diag = w[diag_rows]
         H_flat = H_aa.reshape(-1)
         H_flat[self._diag_flat] += w_diag * w_diag
-        H_flat[:: nv + 1] += gamma
         scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
         np.multiply(H_aa, scale, out=self._H[:nv, :nv])
-        self._H_diag[nv:] = gamma * scale  # the rho block is gamma I
+        self._H_diag[:nv] += gamma
+        self._H_diag[nv:] = gamma  # the rho block is gamma I
         np.multiply(w, b_t, out=work)  # g = -A^T W^2 b
         np.dot(Aw.T, work[dense], out=g_a)
         g_a[diag_cols] += w_diag * work[diag_rows]

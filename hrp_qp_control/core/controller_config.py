@@ -95,7 +95,7 @@ class ControllerConfig:
         for rr in (ir, pas, dec):
             rr.no_unknown()
         qr = _Reader(r.section("qp"), source, "qp.")
-        regularization = qr.number("regularization", 1e-4, positive=True)
+        regularization = qr.number("regularization", 1e-6, positive=True)
         qp = QPSettings(
             eps_abs=qr.number("eps_abs", 1e-6, positive=True),
             eps_rel=qr.number("eps_rel", 0.0),
