@@ -11,7 +11,9 @@ from rosbags.rosbag2.metadata import QosDurability, QosReliability
 from rosbags.typesys import Stores, get_typestore
 
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.cli.reproduce import SCENARIO_KEYS, SUMMARY_KEYS
+from hrp_qp_control.cli.reproduce import DEFAULT_SETUP, SCENARIO_KEYS, SUMMARY_KEYS
+from hrp_qp_control.report.runs import RunSpec
+from hrp_qp_control.setups import SETUPS
 from hrp_qp_control.ros import mcap_log
 from hrp_qp_control.ros.mcap_log import DIAGNOSTICS_PERIOD_S, McapLog, new
 
@@ -55,12 +57,12 @@ def test_writes_the_documented_files(quick_run):
         "fig7_right_hand.png",
         "fig8_left_foot.png",
         "fig9_left_normal_force.png",
-    ] + [f"lifting_feet_{m}.mcap" for m in MODES]:
+    ] + [f"{RunSpec('lifting_feet', m, setup=DEFAULT_SETUP).name}.mcap" for m in MODES]:
         assert (out / name).stat().st_size > 0, name
     assert not (out / "fig3_chest_pitch.png").exists()  # --quick has no bowing runs
     assert f"report: {out / 'report.md'}" in stdout
     for m in MODES:
-        assert f"lifting_feet_{m}" in stdout
+        assert RunSpec("lifting_feet", m, setup=DEFAULT_SETUP).name in stdout
 
 
 def test_summary_has_every_documented_key_with_finite_values(quick_run):
@@ -140,11 +142,11 @@ def test_report_has_the_runs_and_the_claims(quick_run):
     out, _, _ = quick_run
     text = (out / "report.md").read_text()
     for m in MODES:
-        assert f"| lifting_feet_{m} |" in text
+        assert f"| {RunSpec('lifting_feet', m, setup=DEFAULT_SETUP).name} |" in text
     assert "| paper's claim | our numbers | verdict |" in text
     assert "Why our results may differ" in text
     assert "![fig9_left_normal_force.png](fig9_left_normal_force.png)" in text
-    assert "Set-up **current**: MuJoCo soft contact, 1 ms physics step, exact velocity." in text
+    assert f"Set-up **{DEFAULT_SETUP}**: {SETUPS[DEFAULT_SETUP].summary}." in text
     assert "| Stability margin: the decoupled term's largest stable lambda" in text
     # Fig. 5 (lifting feet mid-motion) rendered offscreen, or the one line that says why not
     settings = json.loads((out / "summary.json").read_text())["settings"]

@@ -60,7 +60,9 @@ SCENARIO_KEYS = {
 }
 
 
-DEFAULT_SETUP = "current"
+# Table II's contact: closer to the paper than `current`, and every run of `reproduce` stands
+# under it (README, "Reproducing the paper").
+DEFAULT_SETUP = "table2"
 
 
 def add_arguments(parser):
