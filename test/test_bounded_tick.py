@@ -97,5 +97,5 @@ def test_the_objective_guard_is_far_from_a_legitimate_tick():
     loop.ctrl.set_reference("chest", Constant(pos=now.pos, rot=np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]) @ now.rot))
     cmd, _ = loop.tick()
     assert cmd.ok
-    worst = np.abs(loop.ctrl._b_task[loop.ctrl._w_task != 0]).max()
+    worst = np.abs(loop.ctrl.stack.b[loop.ctrl.stack.weight != 0]).max()
     assert 50 < worst < loop.cfg.qp.max_task_acceleration / 50

@@ -78,7 +78,7 @@ def test_qp_forces_stay_in_the_cone_when_tasks_ask_for_more(desc, config):
     assert ctrl.qp_failures == 0
     cmd = ctrl.step(loop.robot_state(), 0.3)
     assert cmd.ok
-    for name, cols in ctrl._rho_cols.items():
+    for name, cols in ctrl.formulation.rho_cols.items():
         rho = cmd.rho[cols.start - ctrl.nv : cols.stop - ctrl.nv]
         assert np.all(rho >= -1e-6)
         assert in_cone(vertex_forces(rho, mu), mu, 1e-4)
@@ -99,7 +99,7 @@ def test_infeasible_qp_reports_failure_and_sends_the_safe_command(tmp_path):
         arm.apply(good.tau)
     # Speed limit ~0 with the arm falling under gravity against torque limits: no feasible acceleration.
     ctrl.joint_limits.v_max = np.full(arm.desc.nj, 1e-9)
-    ctrl._tau_qp[:] = 1e-3
+    ctrl.formulation.tau_qp[:] = 1e-3
     cmd = ctrl.step(arm.state(), 0.025)
     assert not cmd.ok and cmd.safe
     assert cmd.qp_status != "solved" and ctrl.qp_failures == 1

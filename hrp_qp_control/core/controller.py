@@ -1,7 +1,10 @@
 """Whole-body QP controller with integral gains (Cisneros et al., IROS 2018, sections II-III).
 
-Every tick: pinocchio terms at the measured (q, alpha); the QP (22) over x = [alpha_dot_r; rho]
-with the weighted tasks and the constraints of core/constraints.py; then the torque law (30)
+Every tick: pinocchio terms at the measured (q, alpha) (core/dynamics.py) and the integral term
+L s (core/integral.py); the tasks' rows (core/tasks.py, stacked by core/task_stack.py); the QP
+(22) over x = [alpha_dot_r; rho] with the constraints (32)-(34) (core/formulation.py, the contact
+models and limits of core/constraints.py), solved by core/qp.py; then the torque law (30)
+(core/torque.py)
 
     u = M alpha_dot_r + C alpha + g - D rho + L s,      tau = actuated rows of u, clipped,
 
@@ -29,26 +32,22 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .constraints import ContactSurface, JointLimits
-from .controller_config import ControllerConfig, TaskConfig
+from .constraints import JointLimits
+from .controller_config import ControllerConfig
 from .dynamics import RobotDynamics
+from .formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
 from .model import joint_map
 from .qp import DenseQP
 from .reference import Sample
 from .robot import FRAME_ROLES, ConfigError, RobotDescription
 from .state import RobotState
-from .tasks import FRAME_TASK_TYPES, PostureTask, PositionTask, Task, TaskRows
+from .task_stack import TaskStack, as_slice
+from .tasks import Task, task_from_config
+from .torque import TorqueLaw
 
 # What `WholeBodyController.phase_s` times, in step order.
 STEP_PHASES = ("dynamics", "assembly", "solve", "torque")
-
-
-def _as_slice(idx: np.ndarray):
-    """A slice for consecutive indices (a view instead of a copy), else the index array."""
-    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
-        return slice(int(idx[0]), int(idx[0]) + idx.size)
-    return idx
 
 
 def _finite(x) -> bool:
@@ -79,6 +78,14 @@ class Command:
 
 
 class WholeBodyController:
+    """The controller: its parts, each readable alone, put together for one tick (`step`).
+
+    tasks (core/tasks.py) write their rows into the task stack (core/task_stack.py); the
+    formulation (core/formulation.py) makes the QP (22), (32)-(34) from them, the contacts and the
+    limits; the solver (core/qp.py) solves it; the torque law (core/torque.py) turns the solution
+    and the integral term (core/integral.py) into torques. Here: building them from a
+    ControllerConfig, the setters, and the answer to a failed QP (the module docstring)."""
+
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
         # Its own copy: setters (gains, weights) must not reach the caller's config or other controllers.
         cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
@@ -91,7 +98,7 @@ class WholeBodyController:
         self.nv, self.nj = nv, nj
         self.act_q, self.act_v = jm.q_idx, jm.v_idx
         self.unact_v = np.setdiff1d(np.arange(nv), self.act_v)
-        self._act_q, self._act_v, self._unact_v = _as_slice(self.act_q), _as_slice(self.act_v), _as_slice(self.unact_v)
+        self._act_q, self._act_v, self._unact_v = as_slice(self.act_q), as_slice(self.act_v), as_slice(self.unact_v)
         self.floating = dyn.floating
         self._q = pin.neutral(model)
         self._v = np.zeros(nv)
@@ -105,28 +112,7 @@ class WholeBodyController:
                     f"contacts.soles: '{s}' is not a sole of the robot description ({sorted(desc.soles)})"
                 )
         dyn.update(self._q, self._v)
-        self.soles: dict[str, ContactSurface] = {}
-        self._rho_cols: dict[str, slice] = {}
-        col = nv
-        if self.floating:
-            for name, sole in desc.soles.items():
-                fid = jm.sole_frame_ids[name]
-                oMc = dyn.placement(fid)
-                verts = np.array([(oMc.actInv(dyn.placement(v))).translation for v in jm.sole_vertex_frame_ids[name]])
-                c = ContactSurface(
-                    name,
-                    fid,
-                    verts,
-                    cfg.contacts.friction_coefficient,
-                    cfg.contacts.kp,
-                    cfg.contacts.kv,
-                    cfg.contacts.model,
-                )
-                self.soles[name] = c
-                self._rho_cols[name] = slice(col, col + c.n_rho)
-                col += c.n_rho
-        self.nx = col
-        self._rho_in_rho = [slice(c.start - nv, c.stop - nv) for c in self._rho_cols.values()]  # within rho
+        self.soles = contact_surfaces(desc, jm, dyn, cfg.contacts) if self.floating else {}
 
         # Tasks.
         self.tasks: dict[str, Task] = {}
@@ -136,55 +122,14 @@ class WholeBodyController:
             if tc.frame in FRAME_ROLES and tc.frame not in desc.frames:
                 self.skipped_tasks[name] = f"robot {desc.name} maps no '{tc.frame}' frame"
                 continue
-            self.tasks[name] = self._make_task(tc, jm)
+            self.tasks[name] = task_from_config(tc, desc, dyn, jm.q_idx, jm.v_idx)
             if tc.sole:
                 if tc.sole not in self.soles:
                     raise ConfigError(f"tasks.{name}.sole: '{tc.sole}' is not a sole of the robot description")
                 self._sole_task[tc.sole] = self.tasks[name]
-        # All tasks' rows stacked: A (their Jacobians) and the pieces of b, with per-row W, kp, kv.
-        m = sum(t.dim for t in self.tasks.values())
-        self._A_task = np.zeros((m, nv))
-        self._b_task = np.zeros(m)
-        self._w_task, self._kp_task, self._kv_task = np.zeros(m), np.zeros(m), np.zeros(m)
-        self._task_error, self._task_rate_d, self._task_ff, self._task_drift = (np.zeros(m) for _ in range(4))
-        # A posture task's A is a selection S: its part of A^T W^2 A is diagonal, kept out of the
-        # dense product (unless another posture task already covers one of its joints).
-        m = 0
-        dense_rows: list[int] = []
-        diag_rows: list[int] = []
-        diag_cols: list[int] = []
-        for t in self.tasks.values():
-            rows = slice(m, m + t.dim)
-            t.bind(
-                TaskRows(
-                    self._A_task[rows],
-                    self._task_error[rows],
-                    self._task_rate_d[rows],
-                    self._task_ff[rows],
-                    self._task_drift[rows],
-                    self._w_task[rows],
-                    self._kp_task[rows],
-                    self._kv_task[rows],
-                )
-            )
-            if isinstance(t, PostureTask) and not set(t.v_idx) & set(diag_cols):
-                diag_rows += range(rows.start, rows.stop)
-                diag_cols += list(t.v_idx)
-            else:
-                dense_rows += range(rows.start, rows.stop)
-            m += t.dim
-        self._dense_rows = _as_slice(np.array(dense_rows, dtype=int))
-        self._diag_rows, self._diag_cols = _as_slice(np.array(diag_rows, dtype=int)), np.array(diag_cols, dtype=int)
-        self._diag_flat = self._diag_cols * (nv + 1)  # their entries in a flattened nv x nv matrix
-        self._Aw = np.zeros((len(dense_rows), nv))
-        self._H_aa = np.zeros((nv, nv))
-        self._g_a = np.zeros(nv)
-        self._work_m = np.zeros(m)
-        # Command.task_errors: per task, the norm of its tracked (unmasked) error rows.
-        self._tracked_rows = np.concatenate([t.mask != 0 for t in self.tasks.values()] + [np.zeros(0)]).astype(float)
-        self._task_starts = np.cumsum([0] + [t.dim for t in self.tasks.values()])[:-1]
+        self.stack = TaskStack(self.tasks, nv)
 
-        # Constraints.
+        # The QP, the torque law and the integral term.
         lim = cfg.limits
         qlo = desc.position_limits[:, 0] + lim.position_margin
         qhi = desc.position_limits[:, 1] - lim.position_margin
@@ -192,38 +137,20 @@ class WholeBodyController:
             self._act_q, self._act_v, qlo, qhi, lim.velocity_limit, lim.position_horizon, lim.velocity_horizon
         )
         self.torque_limits = np.asarray(desc.torque_limits, dtype=float)
-        self._tau_qp = lim.torque_limit_fraction * self.torque_limits
+        self.formulation = form = Formulation(
+            nv,
+            self._act_v,
+            self._unact_v,
+            self.soles,
+            self.joint_limits,
+            lim.torque_limit_fraction * self.torque_limits,
+            self.stack.n_dense,
+        )
+        self.nx = form.nx
+        self.qp = DenseQP(self.nx, form.n_in, cfg.qp)
+        self.torque_law = TorqueLaw(nv, self._act_v, self._unact_v, self.torque_limits)
         self.integral = IntegralTerm(nv, self.act_v, self.torque_limits, cfg.period, cfg.integral)
-
-        # QP data, allocated once.
-        nb = len(self.unact_v)
-        self._n_b = nb
-        self._H = np.zeros((self.nx, self.nx))
-        self._H_diag = self._H.reshape(-1)[:: self.nx + 1]  # a view of H's diagonal
-        self._g = np.zeros(self.nx)
-        self._A_eq = np.zeros((nb + 6 * len(self.soles), self.nx))
-        self._b_eq = np.zeros(nb + 6 * len(self.soles))
-        # Inequalities: torque limits (33) on the first nj rows, then each sole's contact-model
-        # rows (constant in the sole frame: written once), C rho <= the sole's inequality_upper.
-        n_in = nj + sum(c.inequalities.shape[0] for c in self.soles.values())
-        self._C_in = np.zeros((n_in, self.nx))
-        self._l_in = np.full(n_in, -np.inf)
-        self._u_in = np.zeros(n_in)
-        self._in_rows: dict[str, slice] = {}
-        row = nj
-        for name, c in self.soles.items():
-            k = c.inequalities.shape[0]
-            self._C_in[row : row + k, self._rho_cols[name]] = c.inequalities
-            self._in_rows[name] = slice(row, row + k)
-            row += k
-        self._l_box = np.full(self.nx, -np.inf)
-        self._u_box = np.full(self.nx, np.inf)
-        self._lo_j = np.zeros(nj)
-        self._hi_j = np.zeros(nj)
-        self._D = np.zeros((nv, self.nx - nv))
         self._zeros_nv = np.zeros(nv)
-        self._u, self._u_work = np.zeros(nv), np.zeros(nv)
-        self.qp = DenseQP(self.nx, n_in, cfg.qp)
         self._last_tau: np.ndarray | None = None
         self._t = 0.0
 
@@ -238,24 +165,6 @@ class WholeBodyController:
         self.failure_streak = 0
         self.held_ticks = 0
         self._last_solution: tuple | None = None  # (alpha_dot_r, rho) of the last solved tick
-
-    # -- construction helpers ---------------------------------------------------------------------
-    def _make_task(self, tc: TaskConfig, jm) -> Task:
-        common = dict(weight=tc.weight, kp=tc.kp, kv=tc.kv, active=tc.active)
-        if tc.type == "posture":
-            return PostureTask(tc.name, jm.q_idx, jm.v_idx, self.dyn.nv, **common)
-        if tc.type == "com":
-            return PositionTask(tc.name, None, mask=tc.mask, **common)
-        assert tc.frame is not None  # frame tasks have one (ControllerConfig checks it)
-        target = self.desc.frames.get(tc.frame, tc.frame)
-        try:
-            fid = self.dyn.frame_id(target)
-        except KeyError:
-            raise ConfigError(
-                f"tasks.{tc.name}.frame: '{tc.frame}' is neither a robot-description frame "
-                f"({sorted(self.desc.frames)}) nor a body/site of the model"
-            ) from None
-        return FRAME_TASK_TYPES[tc.type](tc.name, fid, mask=tc.mask, **common)
 
     def _load_state(self, state: RobotState) -> None:
         q, v = np.asarray(state.q, dtype=float), np.asarray(state.v, dtype=float)
@@ -319,7 +228,7 @@ class WholeBodyController:
             self._contacts_changed()
         elif c.state == "active":
             t0 = self._t if t is None else t
-            c.start_release(t0, self.qp.x[self._rho_cols[sole]], self.config.contacts.release_duration)
+            c.start_release(t0, self.qp.x[self.formulation.rho_cols[sole]], self.config.contacts.release_duration)
             if task is not None:
                 task.hold(self.dyn)
 
@@ -375,8 +284,7 @@ class WholeBodyController:
             phase[:] = 0.0
             return self._command(state, False, self._zeros_nv, self._zeros_nv, False, loaded=False)
         self._load_state(state)
-        dyn, nv = self.dyn, self.nv
-        M, nle = dyn.M, dyn.nle
+        dyn = self.dyn
         for name, c in self.soles.items():
             if c.state == "releasing" and c.advance_release(t):
                 task = self._sole_task.get(name)
@@ -391,104 +299,30 @@ class WholeBodyController:
         MinvLs = dyn.solve_mass(Ls) if use_L else self._zeros_nv
         t1 = clock()
 
-        # Cost: 1/2 ||W (A a - b)||^2 + gamma/2 ||x||^2, with b = kp e + kv (rate_d - A alpha) + ff - drift.
-        A_t, b_t, w, kp, kv = self._A_task, self._b_task, self._w_task, self._kp_task, self._kv_task
-        for task in self.tasks.values():
-            if task.active:
-                task.fill(dyn, t)
-        work = self._work_m
-        np.dot(A_t, dyn.v, out=b_t)  # the tasks' measured rates
-        np.subtract(self._task_rate_d, b_t, out=b_t)
-        b_t *= kv
-        np.multiply(kp, self._task_error, out=work)
-        b_t += work
-        b_t += self._task_ff
-        b_t -= self._task_drift
-        # The cost is divided by its largest curvature: same minimiser, and proxsuite's absolute
-        # dual tolerance then means the same thing whatever the task weights (squared up to 1e6).
-        Aw, H_aa, g_a, gamma = self._Aw, self._H_aa, self._g_a, self.config.regularization
-        dense, diag_rows, diag_cols = self._dense_rows, self._diag_rows, self._diag_cols
-        np.multiply(A_t[dense], w[dense, None], out=Aw)
-        np.dot(Aw.T, Aw, out=H_aa)
-        w_diag = w[diag_rows]
-        H_flat = H_aa.reshape(-1)
-        H_flat[self._diag_flat] += w_diag * w_diag
-        H_flat[:: nv + 1] += gamma
-        scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
-        np.multiply(H_aa, scale, out=self._H[:nv, :nv])
-        self._H_diag[nv:] = gamma * scale  # the rho block is gamma I
-        np.multiply(w, b_t, out=work)  # g = -A^T W^2 b
-        np.dot(Aw.T, work[dense], out=g_a)
-        g_a[diag_cols] += w_diag * work[diag_rows]
-        np.multiply(g_a, -scale, out=self._g[:nv])
-        H = self._H
-
-        # Contact force map D and the surface constraints (29)/(34).
-        A_eq, b_eq, D = self._A_eq, self._b_eq, self._D
-        nb = self._n_b
-        row = nb
-        for name, c in self.soles.items():
-            cols = self._rho_cols[name]
-            D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
-            c.bounds(self._l_box[cols], self._u_box[cols])
-            self._u_in[self._in_rows[name]] = c.inequality_upper
-            if c.in_qp:
-                J = dyn.jacobian(c.frame_id)
-                c.fill(dyn, J, A_eq[row : row + 6, :nv], b_eq[row : row + 6])  # the rho columns stay 0
-                if aware:
-                    b_eq[row : row + 6] -= J @ MinvLs
-                row += 6
-        act, unact = self._act_v, self._unact_v
-        # Underactuation (32).
-        if nb:
-            A_eq[:nb, :nv] = M[unact]
-            np.negative(D[unact], out=A_eq[:nb, nv:])
-            np.negative(nle[unact], out=b_eq[:nb])
-            if aware:
-                b_eq[:nb] -= Ls[unact]
-        # Torque limits (33).
-        C_in, nj = self._C_in, self.nj
-        C_in[:nj, :nv] = M[act]
-        np.negative(D[act], out=C_in[:nj, nv:])
-        bias = nle[act] + Ls[act] if aware else nle[act]
-        np.subtract(-self._tau_qp, bias, out=self._l_in[:nj])
-        np.subtract(self._tau_qp, bias, out=self._u_in[:nj])
-        # Joint range and speed limits as bounds on the joint accelerations.
-        self.joint_limits.bounds(self._q, self._v, self._lo_j, self._hi_j)
-        self._l_box[act] = self._lo_j
-        self._u_box[act] = self._hi_j
+        form, stack = self.formulation, self.stack
+        stack.objective(dyn, t)
+        form.cost(stack, self.config.regularization)
+        form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
         t2 = clock()
 
-        unsolvable = self._unsolvable_objective()
-        if unsolvable:
-            ok = self.qp.refuse(unsolvable)
+        limit = self.config.qp.max_task_acceleration
+        beyond = stack.largest_objective(limit)
+        if beyond is not None:  # a QP proxsuite cannot solve to tolerance: it churns its active set to the cap
+            name, value = beyond
+            ok = self.qp.refuse(f"task '{name}' objective {value:.3g} beyond qp.max_task_acceleration {limit:g}")
         else:
-            ok = self.qp.solve(
-                H, self._g, A_eq[:row], b_eq[:row], C_in, self._l_in, self._u_in, self._l_box, self._u_box
-            )
+            ok = self.qp.solve(*form.problem())
         t3 = clock()
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
         return cmd
-
-    def _unsolvable_objective(self) -> str:
-        """Why this tick's task objectives are not worth a solve ('' when they are): an active row
-        asking beyond qp.max_task_acceleration (a reference kilometres away, gains of 1e12) makes a
-        QP that proxsuite cannot solve to tolerance and that churns its active set to the cap."""
-        work = np.abs(self._b_task, out=self._work_m)
-        work *= self._w_task != 0.0
-        limit = self.config.qp.max_task_acceleration
-        if not (work.size and work.max() > limit):  # a NaN is left to proxsuite's data check
-            return ""
-        row = int(np.argmax(work))
-        task = list(self.tasks)[int(np.searchsorted(self._task_starts, row, side="right")) - 1]
-        return f"task '{task}' objective {work[row]:.3g} beyond qp.max_task_acceleration {limit:g}"
 
     def _command(self, state, ok, Ls, MinvLs, use_L, loaded: bool = True) -> Command:
         dyn, nv = self.dyn, self.nv
         self.ticks += 1
         held = not ok and loaded and self._last_solution is not None and self.failure_streak < self.failure_hold_ticks
         self.failure_streak = 0 if ok else self.failure_streak + 1
+        rho_in_rho = self.formulation.rho_in_rho
         if ok or held:
             if ok:
                 a, rho = self.qp.x[:nv].copy(), self.qp.x[nv:].copy()
@@ -497,17 +331,10 @@ class WholeBodyController:
                 self.held_ticks += 1
                 a, rho = (z.copy() for z in self._last_solution)  # type: ignore[union-attr]  # held: one exists
                 Ls = self._zeros_nv
-            for c, cols in zip(self.soles.values(), self._rho_in_rho):
+            for c, cols in zip(self.soles.values(), rho_in_rho):
                 if not c.in_qp:  # bounded to [0, 0]: drop the solver's tolerance-sized residue
                     rho[cols] = 0.0
-            # u (30) = M a + (C alpha + g) - D rho + L s
-            u = self._u
-            np.dot(dyn.M, a, out=u)
-            u += dyn.nle
-            u -= np.dot(self._D, rho, out=self._u_work)
-            u += Ls
-            tau_unclipped = u[self._act_v].copy()
-            u_unact = u[self._unact_v].copy()
+            tau_unclipped, u_unact = self.torque_law(dyn, self.formulation.D, a, rho, Ls)
             if ok:
                 predicted = a + MinvLs
                 if use_L:
@@ -525,16 +352,11 @@ class WholeBodyController:
             predicted = np.full(nv, np.nan)
             if _finite(self._v):
                 self.integral.reset(self._v)
-        lim = self.torque_limits
-        tau = np.minimum(np.maximum(tau_unclipped, -lim), lim)
-        clipped = int(np.count_nonzero(np.abs(tau_unclipped) > lim))
+        tau, clipped = self.torque_law.clip(tau_unclipped)
         if clipped:
             self.clip_ticks += 1
             self.clipped_joints_total += clipped
-        wrenches = {name: c.wrench(rho[cols]) for (name, c), cols in zip(self.soles.items(), self._rho_in_rho)}
-        tracked = np.multiply(self._task_error, self._tracked_rows)
-        tracked *= tracked
-        norms = np.sqrt(np.add.reduceat(tracked, self._task_starts)).tolist() if self.tasks else []
+        wrenches = {name: c.wrench(rho[cols]) for (name, c), cols in zip(self.soles.items(), rho_in_rho)}
         return Command(
             tau=tau,
             tau_unclipped=tau_unclipped,
@@ -544,7 +366,7 @@ class WholeBodyController:
             predicted_acc=predicted,
             u_unactuated=u_unact,
             integral_term=Ls.copy(),
-            task_errors={t.name: e for t, e in zip(self.tasks.values(), norms) if t.active},
+            task_errors=self.stack.error_norms(),
             qp_status=self.qp.status,
             qp_iterations=self.qp.iterations,
             solve_time_s=self.qp.solve_time_s,

@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import RobotDynamics
+from .errors import ConfigError
 from .reference import Constant, Reference, Sample
 
 
@@ -246,3 +247,23 @@ class PoseTask(Task):
 
 
 FRAME_TASK_TYPES = {"position": PositionTask, "orientation": OrientationTask, "pose": PoseTask}
+
+
+def task_from_config(tc, desc, dyn: RobotDynamics, q_idx, v_idx) -> Task:
+    """The task of a `tasks.<name>` entry (a TaskConfig) for the robot of `desc` and its model in `dyn`;
+    q_idx, v_idx: the actuated joints' configuration and velocity indices (a posture task's)."""
+    common = dict(weight=tc.weight, kp=tc.kp, kv=tc.kv, active=tc.active)
+    if tc.type == "posture":
+        return PostureTask(tc.name, q_idx, v_idx, dyn.nv, **common)
+    if tc.type == "com":
+        return PositionTask(tc.name, None, mask=tc.mask, **common)
+    assert tc.frame is not None  # frame tasks have one (ControllerConfig checks it)
+    target = desc.frames.get(tc.frame, tc.frame)
+    try:
+        fid = dyn.frame_id(target)
+    except KeyError:
+        raise ConfigError(
+            f"tasks.{tc.name}.frame: '{tc.frame}' is neither a robot-description frame "
+            f"({sorted(desc.frames)}) nor a body/site of the model"
+        ) from None
+    return FRAME_TASK_TYPES[tc.type](tc.name, fid, mask=tc.mask, **common)

@@ -1,0 +1,103 @@
+"""All tasks' rows stacked into the QP's cost (paper section III-D, eq. 23).
+
+Each task writes its own rows (core/tasks.py: J, error e, desired rate, feed-forward, drift Jdot
+alpha, and its W, kp, kv when they change) into views of the stacked arrays here; the stack then
+forms every row's objective at once,
+
+    b = kp e + kv (rate_d - J alpha) + ff - drift,
+
+the measured rate being J alpha. A posture task's J is a selection matrix S, so its part of
+A^T W^2 A is diagonal: the stack names those rows (`diag_rows`, their columns `diag_cols`) for the
+formulation to keep them out of the dense product (unless another posture task already covers one
+of its joints: then they stay dense).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import RobotDynamics
+from .tasks import PostureTask, Task, TaskRows
+
+
+def as_slice(idx: np.ndarray):
+    """A slice for consecutive indices (a view instead of a copy), else the index array."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+class TaskStack:
+    """The rows of `tasks` (in their order), bound to the tasks at construction."""
+
+    def __init__(self, tasks: dict[str, Task], nv: int):
+        self.tasks = tasks
+        m = sum(t.dim for t in tasks.values())
+        self.m = m
+        self.A = np.zeros((m, nv))  # the tasks' Jacobians
+        self.b = np.zeros(m)  # the objectives
+        self.weight, self.kp, self.kv = np.zeros(m), np.zeros(m), np.zeros(m)  # per row: W's diagonal, gains
+        self.error, self.rate_d, self.ff, self.drift = (np.zeros(m) for _ in range(4))
+        dense_rows: list[int] = []
+        diag_rows: list[int] = []
+        diag_cols: list[int] = []
+        m = 0
+        for t in tasks.values():
+            rows = slice(m, m + t.dim)
+            t.bind(
+                TaskRows(
+                    self.A[rows],
+                    self.error[rows],
+                    self.rate_d[rows],
+                    self.ff[rows],
+                    self.drift[rows],
+                    self.weight[rows],
+                    self.kp[rows],
+                    self.kv[rows],
+                )
+            )
+            if isinstance(t, PostureTask) and not set(t.v_idx) & set(diag_cols):
+                diag_rows += range(rows.start, rows.stop)
+                diag_cols += list(t.v_idx)
+            else:
+                dense_rows += range(rows.start, rows.stop)
+            m += t.dim
+        self.n_dense = len(dense_rows)
+        self.dense_rows = as_slice(np.array(dense_rows, dtype=int))
+        self.diag_rows, self.diag_cols = as_slice(np.array(diag_rows, dtype=int)), np.array(diag_cols, dtype=int)
+        self.diag_flat = self.diag_cols * (nv + 1)  # their entries in a flattened nv x nv matrix
+        self.work = np.zeros(m)  # scratch of one value per row
+        # error_norms: per task, the norm of its tracked (unmasked) error rows.
+        self._tracked_rows = np.concatenate([t.mask != 0 for t in tasks.values()] + [np.zeros(0)]).astype(float)
+        self.starts = np.cumsum([0] + [t.dim for t in tasks.values()])[:-1]  # each task's first row
+
+    def objective(self, dyn: RobotDynamics, t: float) -> None:
+        """The active tasks' rows at time t, then b of every row (an inactive task's weight is 0)."""
+        for task in self.tasks.values():
+            if task.active:
+                task.fill(dyn, t)
+        b, work = self.b, self.work
+        np.dot(self.A, dyn.v, out=b)  # the tasks' measured rates
+        np.subtract(self.rate_d, b, out=b)
+        b *= self.kv
+        np.multiply(self.kp, self.error, out=work)
+        b += work
+        b += self.ff
+        b -= self.drift
+
+    def largest_objective(self, limit: float) -> tuple[str, float] | None:
+        """(task, |objective|) of the weighted row asking the most, when that is beyond `limit`."""
+        work = np.abs(self.b, out=self.work)
+        work *= self.weight != 0.0
+        if not (work.size and work.max() > limit):  # a NaN is left to the solver's data check
+            return None
+        row = int(np.argmax(work))
+        task = list(self.tasks)[int(np.searchsorted(self.starts, row, side="right")) - 1]
+        return task, float(work[row])
+
+    def error_norms(self) -> dict[str, float]:
+        """Active task -> norm of its tracked (unmasked) error."""
+        tracked = np.multiply(self.error, self._tracked_rows)
+        tracked *= tracked
+        norms = np.sqrt(np.add.reduceat(tracked, self.starts)).tolist() if self.tasks else []
+        return {t.name: e for t, e in zip(self.tasks.values(), norms) if t.active}

@@ -1,0 +1,36 @@
+"""The torque law (paper eq. 30) from a QP solution (alpha_dot_r, rho) and the integral term:
+
+    u = M alpha_dot_r + C alpha + g - D rho + L s,      tau = actuated rows of u, clipped,
+
+-D rho being -u_e,r of (30) (D: core/formulation.py). The unactuated rows of u are ~0 when the QP
+was aware of L s (underactuation, eq. 32), and are reported as a check.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import RobotDynamics
+
+
+class TorqueLaw:
+    def __init__(self, nv: int, act_v, unact_v, torque_limits: np.ndarray):
+        """act_v, unact_v: the actuated and unactuated velocity indices (slices where consecutive)."""
+        self.act_v, self.unact_v = act_v, unact_v
+        self.limits = torque_limits
+        self._u, self._work = np.zeros(nv), np.zeros(nv)
+
+    def __call__(self, dyn: RobotDynamics, D: np.ndarray, a: np.ndarray, rho: np.ndarray, Ls: np.ndarray):
+        """(tau unclipped, unactuated rows of u), both new arrays, at the state in `dyn`."""
+        u = self._u
+        np.dot(dyn.M, a, out=u)
+        u += dyn.nle
+        u -= np.dot(D, rho, out=self._work)
+        u += Ls
+        return u[self.act_v].copy(), u[self.unact_v].copy()
+
+    def clip(self, tau_unclipped: np.ndarray) -> tuple[np.ndarray, int]:
+        """(tau within the torque limits, the number of joints clipped)."""
+        lim = self.limits
+        tau = np.minimum(np.maximum(tau_unclipped, -lim), lim)
+        return tau, int(np.count_nonzero(np.abs(tau_unclipped) > lim))
