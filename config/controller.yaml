@@ -2,47 +2,45 @@
 # Nested keys become dotted parameter names (integral.mode, tasks.com.weight, ...).
 # Task and constraint defaults are the paper's Tables III and IV; PD gains are the bowing
 # scenario's (kp 50, kv 15); scenarios override gains and references at run time.
+# Generated from CONTROLLER_PARAMS (hrp_qp_control/core/controller_params.py): edit there, then run
+# python -m hrp_qp_control.params_files
 controller:
   ros__parameters:
-    robot: hrp5p_like              # a packaged robot (hrp5p_like, talos) or a robot file
-    period: 0.005                  # s, controller tick T
-
+    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
+    period: 0.005                        # controller tick T [s, > 0]
     qp:
-      regularization: 1.0e-4       # gamma of eq. (22)
-      eps_abs: 1.0e-6
-      max_iter: 12                 # outer iterations; with max_iter_in they bound a tick's solve
-      max_iter_in: 6               # inner (Newton) iterations per outer one
-      eps_primal_inf: 1.0e-6       # infeasibility test, checked every outer iteration
-      max_task_acceleration: 1.0e+4 # a task objective beyond it (m/s^2, rad/s^2) fails the tick unsolved
-
+      regularization: 0.0001             # gamma of eq. (22) [> 0]
+      eps_abs: 1.0e-6                    # the solver's absolute tolerance [> 0]
+      eps_rel: 0.0                       # the solver's relative tolerance [>= 0]
+      max_iter: 12                       # outer iterations; with max_iter_in they bound a tick's solve [> 0]
+      max_iter_in: 6                     # inner (Newton) iterations per outer one [> 0]
+      eps_primal_inf: 1.0e-6             # infeasibility test, checked every outer iteration (the solver's 1e-4 called feasible wrench-model QPs infeasible) [> 0]
+      max_task_acceleration: 10000.0     # a task objective beyond it fails the tick unsolved [m/s^2, rad/s^2, > 0]
     integral:
-      mode: passivity              # none | decoupled | passivity
-      gain: mass                   # passivity K: mass (K = lambda M, Remark 2) | identity (K = lambda I)
-      windup_fraction: 0.5         # |L s| on each joint bounded to this fraction of its torque limit
-      reset_on_contact_change: true
-      passivity:
-        lambda: 200.0
-        aware: true                # L s inside (32)-(34)
-      decoupled:
-        lambda: 30.0
-        aware: false               # the DRC-style baseline: torque only, QP unaware
-
-    contacts:
-      soles: [left, right]         # soles in contact at start (names of the robot description)
-      model: pyramid               # pyramid (the paper's: 4 generators x 4 vertices per sole) | wrench (a 6D wrench per sole)
-      friction_coefficient: 0.3    # pyramid mu, below the simulated floor's 0.4
-      release_duration: 0.2        # s, force bound ramp to zero when a sole is released
-      kp: [0.0, 0.0, 0.0, 100.0, 100.0, 0.0]      # Table IV: [x y z roll pitch yaw]
-      kv: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0]
-
+      mode: passivity                    # the integral term L s of (30) [none | decoupled | passivity]
+      gain: mass                         # passivity K: mass (K = lambda M, Remark 2) | identity (K = lambda I) [mass | identity]
+      windup_fraction: 0.5               # |L s| on each joint bounded to this fraction of its torque limit [> 0]
+      reset_on_contact_change: true      # alpha_r <- alpha when a sole makes or breaks contact
+      passivity:                         # L = C + K (section II-B)
+        lambda: 200.0                    # lambda of the passivity term [1/s, > 0]
+        aware: true                      # L s inside (32)-(34)
+      decoupled:                         # L = lambda diag(M) on the joints (the DRC-style baseline)
+        lambda: 30.0                     # lambda of the decoupled term [1/s, > 0]
+        aware: false                     # L s inside (32)-(34) (the baseline: torque only)
+    contacts:                            # the soles, their contact model; kp, kv: Table IV (eq. 34)
+      soles: [left, right]               # soles in contact at start (names of the robot description's soles) [a list of names]
+      model: pyramid                     # pyramid (the paper's: 4 generators x 4 vertices per sole) | wrench (a 6D wrench per sole) [pyramid | wrench]
+      friction_coefficient: 0.3          # pyramid mu, below the simulated floor's 0.4 [> 0]
+      release_duration: 0.2              # force bound ramp to zero when a sole is released [s, > 0]
+      kp: [0.0, 0.0, 0.0, 100.0, 100.0, 0.0] # surface-frame stiffness [x y z roll pitch yaw] [6 numbers >= 0]
+      kv: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0] # surface-frame damping [x y z roll pitch yaw] [6 numbers >= 0]
     constraints:
-      torque_limit_fraction: 0.99  # QP torque bounds as a fraction of the limits (margin for tolerance)
-      position_horizon: 0.05       # s, joint range bound: q + qdot h + a h^2 / 2
-      velocity_horizon: 0.005      # s, joint speed bound: qdot + a h
-      velocity_limit: 6.0          # rad/s, every joint
-      position_margin: 0.0         # rad kept away from each range end
-
-    tasks:
+      torque_limit_fraction: 0.99        # QP torque bounds as a fraction of the limits (margin for tolerance) [> 0, <= 1]
+      position_horizon: 0.05             # joint range bound: q + qdot h + a h^2 / 2 [s, > 0]
+      velocity_horizon: 0.005            # joint speed bound: qdot + a h [s, > 0]
+      velocity_limit: 6.0                # every joint [rad/s, > 0]
+      position_margin: 0.0               # kept away from each range end [rad]
+    tasks:                               # Table III; each entry: type, weight, kp, kv, frame, mask, active, sole (--help)
       posture:
         type: posture
         weight: 10.0
@@ -84,7 +82,7 @@ controller:
         type: pose
         frame: right_foot
         weight: 500.0
-        sole: right                # active only while the right sole is released
+        sole: right                      # active only while the right sole is released
         kp: 50.0
         kv: 15.0
       left_foot:

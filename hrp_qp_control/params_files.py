@@ -15,9 +15,14 @@ def schemas() -> dict[str, Schema]:
     """params file name (under config/) -> the definitions it is generated from."""
     from sim_bridge.param_defs import SIM_BRIDGE_PARAMS
 
+    from .core.controller_params import CONTROLLER_PARAMS
     from .core.task_manager_params import TASK_MANAGER_PARAMS
 
-    return {"task_manager.yaml": TASK_MANAGER_PARAMS, "sim_bridge.yaml": SIM_BRIDGE_PARAMS}
+    return {
+        "controller.yaml": CONTROLLER_PARAMS,
+        "task_manager.yaml": TASK_MANAGER_PARAMS,
+        "sim_bridge.yaml": SIM_BRIDGE_PARAMS,
+    }
 
 
 def main() -> int:

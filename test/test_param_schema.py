@@ -25,7 +25,7 @@ def test_the_params_file_is_the_one_generated_from_the_definitions(file_name):
         f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params_files"
     )
     values = flatten(yaml.safe_load(text)[schema.node]["ros__parameters"])
-    defaults = schema.defaults(in_file=True)
+    defaults = schema.file_values()
     assert values == defaults and all(type(values[k]) is type(v) for k, v in defaults.items())
 
 
@@ -84,3 +84,66 @@ def test_help_shows_every_description_with_unit_and_bounds():
     for p in TASK_MANAGER_PARAMS.params:
         assert not p.in_file or p.help() in text, p.name
     assert "[m/s^2, > 0]" in text and "[s, >= 0]" in text
+
+
+def test_the_controller_config_takes_its_defaults_from_the_definitions():
+    from hrp_qp_control.core import constraints
+    from hrp_qp_control.core.controller_config import ContactConfig, ControllerConfig, LimitConfig
+    from hrp_qp_control.core.controller_params import CONTACT_MODELS, CONTROLLER_PARAMS, PACKAGED_TASKS
+    from hrp_qp_control.core.integral import IntegralSettings
+    from hrp_qp_control.core.qp import QPSettings
+
+    cfg = ControllerConfig.from_dict({})
+    assert (cfg.qp, cfg.integral, cfg.contacts, cfg.limits) == (
+        QPSettings(),
+        IntegralSettings(),
+        ContactConfig(),
+        LimitConfig(),
+    )
+    assert not cfg.tasks and cfg.failure_hold_ticks == 0 and cfg.regularization == 1e-4
+    assert cfg.contacts.soles == ["left", "right"] and ControllerConfig.defaults().contacts.soles == []
+    packaged = ControllerConfig.load()
+    assert list(packaged.tasks) == list(PACKAGED_TASKS)
+    packaged.tasks, packaged.source = {}, ""
+    assert packaged == cfg
+    assert CONTACT_MODELS == constraints.CONTACT_MODELS
+    assert CONTROLLER_PARAMS["contacts.kp"].value is not CONTROLLER_PARAMS["contacts.kp"].value  # a fresh list
+
+
+@pytest.mark.parametrize(
+    "values,named",
+    [
+        ({"constraints.torque_limit_fraction": 1.5}, "constraints.torque_limit_fraction: must be <= 1, got 1.5"),
+        ({"contacts": {"kp": [1.0, -1.0, 0.0, 0.0, 0.0, 0.0]}}, "contacts.kp: entries must be >= 0, got -1.0"),
+        ({"contacts.soles": "left"}, "contacts.soles: needs a list of names, got 'left'"),
+        ({"qp.max_iter": 2.5}, "qp.max_iter: must be an integer, got 2.5"),
+        ({"failure_hold_ticks": -1}, "failure_hold_ticks: must be >= 0, got -1"),
+        ({"integral": {"passivity": {"lambda": 0}}}, "integral.passivity.lambda: must be > 0, got 0.0"),
+        ({"qp": 3}, "qp: unknown parameter"),
+    ],
+)
+def test_bad_controller_values_name_their_parameter(values, named):
+    from hrp_qp_control.core.controller_config import ControllerConfig
+
+    with pytest.raises(ConfigError, match="^controller config: " + named.replace(".", r"\.").replace("[", r"\[")):
+        ControllerConfig.from_dict(values)
+
+
+def test_the_controller_takes_failure_hold_ticks_from_its_config(desc):
+    from hrp_qp_control.core.controller import WholeBodyController
+    from hrp_qp_control.core.controller_config import ControllerConfig
+
+    cfg = ControllerConfig.from_dict({"failure_hold_ticks": 3})
+    assert WholeBodyController(desc, cfg).failure_hold_ticks == 3
+    assert WholeBodyController(desc, ControllerConfig.load()).failure_hold_ticks == 0
+
+
+def test_controller_help_shows_every_description():
+    from hrp_qp_control.core.controller_params import CONTROLLER_PARAMS, TASK_FIELDS, descriptions, task_fields_help
+
+    text = help_text("controller", "", "controller.yaml", "controller", {}, descriptions(), task_fields_help())
+    for p in CONTROLLER_PARAMS.params:
+        assert not p.in_file or p.help() in text, p.name
+    for p in TASK_FIELDS:
+        assert f"  {p.name:<8}  {p.help()}" in text, p.name
+    assert "tasks.com.mask" in text and "[6 numbers >= 0]" in text

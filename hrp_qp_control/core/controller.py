@@ -13,7 +13,7 @@ or one wrench per sole: `contacts.model`) to generalized forces (D = sum over so
 J_sole^T G_sole), so -D rho is -u_e,r of (30).
 
 Safe command: if the QP fails (infeasible, iteration limit, non-finite data), `step` does not
-raise. For the first `failure_hold_ticks` failures in a row (0 unless set) it returns ok=False,
+raise. For the first `failure_hold_ticks` failures in a row (the config's, default 0) it returns ok=False,
 safe=False and the previous feasible solution shifted to this tick: the torque law (30) with the
 last solved (alpha_dot_r, rho) at the current state (M, C alpha + g, D of this tick). After that,
 or without a previous solution, ok=False, safe=True and the last successfully computed joint
@@ -161,7 +161,7 @@ class WholeBodyController:
         self.clip_ticks = 0
         self.clipped_joints_total = 0
         self.reset_count = 0
-        self.failure_hold_ticks = 0  # QP failures in a row answered with the previous feasible solution
+        self.failure_hold_ticks = cfg.failure_hold_ticks  # QP failures in a row answered with the previous solution
         self.failure_streak = 0
         self.held_ticks = 0
         self._last_solution: tuple | None = None  # (alpha_dot_r, rho) of the last solved tick

@@ -10,12 +10,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..resources import config_file
-from .constraints import CONTACT_MODELS
-from .integral import GAINS, MODES, IntegralSettings
-from .qp import QPSettings
+from .controller_params import (
+    CONTROLLER_PARAMS,
+    FRAME_TASKS,
+    REQUIRED_TASK_FIELDS,
+    TASK_DIMS,
+    TASK_FIELDS,
+    default,
+)
 from .errors import ConfigError, load_yaml
+from .integral import IntegralSettings
+from .qp import QPSettings
 
-TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
+__all__ = ["TASK_DIMS", "ContactConfig", "ControllerConfig", "LimitConfig", "TaskConfig"]
 
 
 @dataclass
@@ -33,34 +40,54 @@ class TaskConfig:
 
 @dataclass
 class ContactConfig:
-    soles: list[str]
-    model: str = "pyramid"  # constraints.CONTACT_MODELS
-    friction_coefficient: float = 0.3
-    release_duration: float = 0.2
-    kp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 100.0, 100.0, 0.0])
-    kv: list[float] = field(default_factory=lambda: [200.0] * 6)
+    soles: list[str] = field(default_factory=lambda: default("contacts.soles"))
+    model: str = default("contacts.model")  # constraints.CONTACT_MODELS
+    friction_coefficient: float = default("contacts.friction_coefficient")
+    release_duration: float = default("contacts.release_duration")
+    kp: list[float] = field(default_factory=lambda: default("contacts.kp"))
+    kv: list[float] = field(default_factory=lambda: default("contacts.kv"))
 
 
 @dataclass
 class LimitConfig:
-    torque_limit_fraction: float = 0.99
-    position_horizon: float = 0.05
-    velocity_horizon: float = 0.005
-    velocity_limit: float = 6.0
-    position_margin: float = 0.0
+    """The `constraints.*` parameters."""
+
+    torque_limit_fraction: float = default("constraints.torque_limit_fraction")
+    position_horizon: float = default("constraints.position_horizon")
+    velocity_horizon: float = default("constraints.velocity_horizon")
+    velocity_limit: float = default("constraints.velocity_limit")
+    position_margin: float = default("constraints.position_margin")
+
+
+# ControllerConfig's parts and the parameter group each reads (each field: `<group>.<field>`; QPSettings
+# likewise from qp.*, qp.regularization being ControllerConfig's own).
+_GROUPS = {"contacts": ContactConfig, "constraints": LimitConfig}
+_INTEGRAL = {  # IntegralSettings field -> parameter
+    "mode": "integral.mode",
+    "lambda_passivity": "integral.passivity.lambda",
+    "lambda_decoupled": "integral.decoupled.lambda",
+    "gain": "integral.gain",
+    "aware_passivity": "integral.passivity.aware",
+    "aware_decoupled": "integral.decoupled.aware",
+    "windup_fraction": "integral.windup_fraction",
+    "reset_on_contact_change": "integral.reset_on_contact_change",
+}
 
 
 @dataclass
 class ControllerConfig:
+    """The parameters of CONTROLLER_PARAMS (core/controller_params.py), checked, and the tasks."""
+
     robot: str
     period: float
-    regularization: float
+    regularization: float  # qp.regularization
     qp: QPSettings
     integral: IntegralSettings
     contacts: ContactConfig
-    limits: LimitConfig
+    limits: LimitConfig  # constraints.*
     tasks: dict[str, TaskConfig]
     source: str = ""
+    failure_hold_ticks: int = default("failure_hold_ticks")
 
     @classmethod
     def load(cls, path: str | Path = "controller.yaml") -> "ControllerConfig":
@@ -72,80 +99,41 @@ class ControllerConfig:
 
     @classmethod
     def from_dict(cls, raw: dict, source: str = "") -> "ControllerConfig":
-        """Accepts the params-file shape or the bare `ros__parameters` mapping."""
+        """Accepts the params-file shape or the bare `ros__parameters` mapping, nested or with the
+        flat dotted names ROS gives; a missing parameter takes its default."""
         if isinstance(raw, dict) and "controller" in raw:
             raw = _section(raw, "controller", "")
             raw = _section(raw, "ros__parameters", "controller.")
         raw = _nest(raw, source)
-        r = _Reader(raw, source)
-        integral_raw = r.section("integral")
-        ir = _Reader(integral_raw, source, "integral.")
-        pas = _Reader(ir.section("passivity"), source, "integral.passivity.")
-        dec = _Reader(ir.section("decoupled"), source, "integral.decoupled.")
-        integral = IntegralSettings(
-            mode=ir.choice("mode", MODES, "passivity"),
-            lambda_passivity=pas.number("lambda", 200.0, positive=True),
-            lambda_decoupled=dec.number("lambda", 30.0, positive=True),
-            gain=ir.choice("gain", GAINS, "mass"),
-            aware_passivity=pas.boolean("aware", True),
-            aware_decoupled=dec.boolean("aware", False),
-            windup_fraction=ir.number("windup_fraction", 0.5, positive=True),
-            reset_on_contact_change=ir.boolean("reset_on_contact_change", True),
-        )
-        for rr in (ir, pas, dec):
-            rr.no_unknown()
-        qr = _Reader(r.section("qp"), source, "qp.")
-        regularization = qr.number("regularization", 1e-4, positive=True)
-        qp = QPSettings(
-            eps_abs=qr.number("eps_abs", 1e-6, positive=True),
-            eps_rel=qr.number("eps_rel", 0.0),
-            max_iter=int(qr.number("max_iter", QPSettings.max_iter, positive=True)),
-            max_iter_in=int(qr.number("max_iter_in", QPSettings.max_iter_in, positive=True)),
-            eps_primal_inf=qr.number("eps_primal_inf", QPSettings.eps_primal_inf, positive=True),
-            max_task_acceleration=qr.number("max_task_acceleration", QPSettings.max_task_acceleration, positive=True),
-        )
-        qr.no_unknown()
-        cr = _Reader(r.section("contacts"), source, "contacts.")
-        contacts = ContactConfig(
-            soles=cr.strings("soles", []),
-            model=cr.choice("model", CONTACT_MODELS, "pyramid"),
-            friction_coefficient=cr.number("friction_coefficient", 0.3, positive=True),
-            release_duration=cr.number("release_duration", 0.2, positive=True),
-            kp=cr.numbers("kp", 6, [0.0, 0.0, 0.0, 100.0, 100.0, 0.0]),
-            kv=cr.numbers("kv", 6, [200.0] * 6),
-        )
-        cr.no_unknown()
-        lr = _Reader(r.section("constraints"), source, "constraints.")
-        limits = LimitConfig(
-            torque_limit_fraction=lr.number("torque_limit_fraction", 0.99, positive=True),
-            position_horizon=lr.number("position_horizon", 0.05, positive=True),
-            velocity_horizon=lr.number("velocity_horizon", 0.005, positive=True),
-            velocity_limit=lr.number("velocity_limit", 6.0, positive=True),
-            position_margin=lr.number("position_margin", 0.0),
-        )
-        lr.no_unknown()
-        if limits.torque_limit_fraction > 1.0:
-            raise ConfigError(f"{_where(source)}constraints.torque_limit_fraction: must be <= 1")
-        tasks = {name: _task_config(name, traw, source) for name, traw in r.section("tasks").items()}
-        cfg = cls(
-            robot=r.string("robot", "hrp5p_like"),
-            period=r.number("period", 0.005, positive=True),
-            regularization=regularization,
+        tasks_raw = raw.pop("tasks", {})
+        if not isinstance(tasks_raw, dict):
+            raise ConfigError(f"{_where(source)}tasks: must be a mapping")
+        v = CONTROLLER_PARAMS.read(raw, _where(source))
+        parts = {
+            group: kind(**{name.split(".", 1)[1]: value for name, value in v.items() if name.startswith(group + ".")})
+            for group, kind in _GROUPS.items()
+        }
+        qp = QPSettings(**{f: v[f"qp.{f}"] for f in QPSettings.__dataclass_fields__})
+        return cls(
+            robot=v["robot"],
+            period=v["period"],
+            regularization=v["qp.regularization"],
             qp=qp,
-            integral=integral,
-            contacts=contacts,
-            limits=limits,
-            tasks=tasks,
+            integral=IntegralSettings(**{f: v[name] for f, name in _INTEGRAL.items()}),
+            contacts=parts["contacts"],
+            limits=parts["constraints"],
+            tasks={name: _task_config(name, traw, source) for name, traw in tasks_raw.items()},
             source=source,
+            failure_hold_ticks=v["failure_hold_ticks"],
         )
-        r.no_unknown()
-        return cfg
 
     # -- building in code: the same checks as the params file's entries -----------------------------
     @classmethod
     def defaults(cls) -> "ControllerConfig":
         """The default settings with no task and no contact (add them with add_task, add_contact)."""
-        return cls.from_dict({})
+        cfg = cls.from_dict({})
+        cfg.contacts.soles = []
+        return cfg
 
     def add_task(
         self,
@@ -190,27 +178,43 @@ class ControllerConfig:
         self.contacts.soles.remove(sole)
 
 
+_TASK_FIELDS = {p.name: p for p in TASK_FIELDS}
+
+
 def _task_config(name: str, raw, source: str) -> TaskConfig:
-    """One `tasks.<name>` entry."""
-    tr = _Reader(raw, source, f"tasks.{name}.")
-    ttype = tr.choice("type", ("posture", *TASK_DIMS), None)
-    t = TaskConfig(
+    """One `tasks.<name>` entry, its fields checked against TASK_FIELDS."""
+    where = f"{_where(source)}tasks.{name}."
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where.removesuffix('.')}: must be a mapping")
+    missing = [f for f in REQUIRED_TASK_FIELDS if f not in raw]
+    if missing:
+        raise ConfigError(f"{where}{missing[0]}: missing")
+    ttype = _TASK_FIELDS["type"].check(raw["type"], where)
+    known = [*REQUIRED_TASK_FIELDS, "active", "sole"]
+    known += ["frame"] if ttype in FRAME_TASKS else []
+    known += ["mask"] if ttype in TASK_DIMS else []
+    unknown = sorted(set(raw) - set(known))
+    if unknown:
+        raise ConfigError(f"{where}{unknown[0]}: unknown key (known: {sorted(known)})")
+    v = {f: _TASK_FIELDS[f].check(raw[f], where) for f in known if f in raw}
+    if ttype in FRAME_TASKS and not v.get("frame"):
+        raise ConfigError(f"{where}frame: {'missing' if 'frame' not in raw else f'required for a {ttype} task'}")
+    mask = v.get("mask")
+    if mask is not None and len(mask) != TASK_DIMS[ttype]:
+        raise ConfigError(f"{where}mask: needs a list of {TASK_DIMS[ttype]} numbers, got {raw['mask']!r}")
+    if v.get("sole") and ttype != "pose":
+        raise ConfigError(f"{where}sole: only a pose task can replace a contact")
+    return TaskConfig(
         name=name,
         type=ttype,
-        weight=tr.number("weight", None, nonnegative=True),
-        kp=tr.number("kp", None, nonnegative=True),
-        kv=tr.number("kv", None, nonnegative=True),
-        frame=tr.string("frame", None) if ttype in ("position", "orientation", "pose") else None,
-        mask=tr.numbers("mask", TASK_DIMS[ttype], None) if ttype in TASK_DIMS else None,
-        active=tr.boolean("active", True),
-        sole=tr.string("sole", "") or None,
+        weight=v["weight"],
+        kp=v["kp"],
+        kv=v["kv"],
+        frame=v.get("frame"),
+        mask=mask,
+        active=v.get("active", True),
+        sole=v.get("sole") or None,
     )
-    if ttype in ("position", "orientation", "pose") and not t.frame:
-        raise ConfigError(f"{_where(source)}tasks.{name}.frame: required for a {ttype} task")
-    if t.sole and ttype != "pose":
-        raise ConfigError(f"{_where(source)}tasks.{name}.sole: only a pose task can replace a contact")
-    tr.no_unknown()
-    return t
 
 
 def _where(source: str) -> str:
@@ -244,88 +248,3 @@ def _section(raw, key, prefix):
     if not isinstance(v, dict):
         raise ConfigError(f"controller config: '{prefix}{key}' must be a mapping")
     return v
-
-
-class _Reader:
-    """Typed access to one mapping, recording which keys were read so leftovers are reported."""
-
-    def __init__(self, raw, source, prefix=""):
-        if raw is None:
-            raw = {}
-        if not isinstance(raw, dict):
-            raise ConfigError(f"{_where(source)}'{prefix.rstrip('.')}' must be a mapping")
-        self.raw, self.source, self.prefix = raw, source, prefix
-        self.seen: set[str] = set()
-
-    def _fail(self, key, msg):
-        raise ConfigError(f"{_where(self.source)}{self.prefix}{key}: {msg}")
-
-    def _get(self, key, default):
-        self.seen.add(key)
-        if key not in self.raw:
-            if default is None:
-                self._fail(key, "missing")
-            return default, False
-        return self.raw[key], True
-
-    def section(self, key):
-        self.seen.add(key)
-        v = self.raw.get(key, {})
-        if not isinstance(v, dict):
-            self._fail(key, "must be a mapping")
-        return v
-
-    def number(self, key, default, positive=False, nonnegative=False):
-        v, given = self._get(key, default)
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self._fail(key, f"must be a number, got {v!r}")
-        if positive and not v > 0:
-            self._fail(key, f"must be > 0, got {v}")
-        if nonnegative and v < 0:
-            self._fail(key, f"must be >= 0, got {v}")
-        return float(v)
-
-    def numbers(self, key, n, default):
-        self.seen.add(key)
-        if key not in self.raw:
-            return default
-        v = self.raw[key]
-        if (
-            not isinstance(v, list)
-            or len(v) != n
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
-        ):
-            self._fail(key, f"needs a list of {n} numbers, got {v!r}")
-        if any(x < 0 for x in v):
-            self._fail(key, "entries must be >= 0")
-        return [float(x) for x in v]
-
-    def boolean(self, key, default):
-        v, _ = self._get(key, default)
-        if not isinstance(v, bool):
-            self._fail(key, f"must be true or false, got {v!r}")
-        return v
-
-    def string(self, key, default):
-        v, _ = self._get(key, default)
-        if not isinstance(v, str):
-            self._fail(key, f"must be a string, got {v!r}")
-        return v
-
-    def strings(self, key, default):
-        self.seen.add(key)
-        v = self.raw.get(key, default)
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            self._fail(key, f"needs a list of names, got {v!r}")
-        return list(v)
-
-    def choice(self, key, options, default):
-        v, _ = self._get(key, default)
-        if v not in options:
-            self._fail(key, f"must be one of {list(options)}, got {v!r}")
-        return v
-
-    def no_unknown(self):
-        unknown = sorted(set(self.raw) - self.seen)
-        if unknown:
-            self._fail(unknown[0], f"unknown key (known: {sorted(self.seen)})")

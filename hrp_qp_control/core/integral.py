@@ -20,22 +20,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .controller_params import GAINS, MODES, default
 from .dynamics import RobotDynamics
 
-MODES = ("none", "decoupled", "passivity")
-GAINS = ("mass", "identity")
+__all__ = ["GAINS", "MODES", "IntegralSettings", "IntegralTerm"]
 
 
 @dataclass
 class IntegralSettings:
-    mode: str = "passivity"
-    lambda_passivity: float = 200.0
-    lambda_decoupled: float = 30.0
-    gain: str = "mass"  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
-    aware_passivity: bool = True
-    aware_decoupled: bool = False
-    windup_fraction: float = 0.5
-    reset_on_contact_change: bool = True
+    """The `integral.*` parameters (core/controller_params.py: their definitions)."""
+
+    mode: str = default("integral.mode")
+    lambda_passivity: float = default("integral.passivity.lambda")
+    lambda_decoupled: float = default("integral.decoupled.lambda")
+    gain: str = default("integral.gain")  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
+    aware_passivity: bool = default("integral.passivity.aware")
+    aware_decoupled: bool = default("integral.decoupled.aware")
+    windup_fraction: float = default("integral.windup_fraction")
+    reset_on_contact_change: bool = default("integral.reset_on_contact_change")
 
 
 class IntegralTerm:

@@ -20,18 +20,22 @@ from dataclasses import dataclass
 import numpy as np
 from proxsuite import proxqp
 
+from .controller_params import default
+
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 
 
 @dataclass
 class QPSettings:
-    eps_abs: float = 1e-6
-    eps_rel: float = 0.0
-    max_iter: int = 12  # outer iterations
-    max_iter_in: int = 6  # inner (Newton) iterations per outer one
+    """The `qp.*` parameters (core/controller_params.py: their definitions) but qp.regularization."""
+
+    eps_abs: float = default("qp.eps_abs")
+    eps_rel: float = default("qp.eps_rel")
+    max_iter: int = default("qp.max_iter")  # outer iterations
+    max_iter_in: int = default("qp.max_iter_in")  # inner (Newton) iterations per outer one
     # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS)
-    eps_primal_inf: float = 1e-6
-    max_task_acceleration: float = 1.0e4  # |task objective| beyond it fails the tick unsolved
+    eps_primal_inf: float = default("qp.eps_primal_inf")
+    max_task_acceleration: float = default("qp.max_task_acceleration")  # |task objective| beyond it fails the tick
 
 
 class DenseQP:

@@ -107,7 +107,7 @@ TASK_MANAGER_PARAMS = Schema(
 
 
 def _default(name: str) -> float:
-    return float(TASK_MANAGER_PARAMS[name].default)
+    return float(TASK_MANAGER_PARAMS[name].value)
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ from collections import deque
 
 import numpy as np
 
+from hrp_qp_control.core.controller_params import descriptions, task_fields_help
 from hrp_qp_control.determinism import reexec_with_aligned_heap
 from hrp_qp_control.nodes.controller_safety import SAFETY_PARAMS, ControllerSafety
 from hrp_qp_control.ros.node_params import NodeParam
@@ -91,6 +92,7 @@ class ControllerNode:
         if self.mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         cfg = ControllerConfig.from_dict({k: v for k, v in values.items() if k not in NODE_PARAMS}, "controller")
+        cfg.failure_hold_ticks = int(own["qp_hold_ticks"])  # the node's value (ControllerSafety checks it)
         self.desc = RobotDescription.load(cfg.robot)
         model = build_controller_model(self.desc, float(own["mass_error"]), int(own["seed"]))
         self.ctrl = WholeBodyController(self.desc, cfg, model)
@@ -467,7 +469,19 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         node.get_logger().info(controller.summary() + "; " + controller.safety.summary())
 
-    return run_node("controller", SUMMARY, __doc__, PARAMS_FILE, SECTION, NODE_PARAMS, ControllerNode, run, argv)
+    return run_node(
+        "controller",
+        SUMMARY,
+        __doc__,
+        PARAMS_FILE,
+        SECTION,
+        NODE_PARAMS,
+        ControllerNode,
+        run,
+        argv,
+        descriptions=descriptions(),
+        help_notes=task_fields_help(),
+    )
 
 
 if __name__ == "__main__":

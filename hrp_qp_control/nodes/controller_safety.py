@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 
+from hrp_qp_control.core.controller_params import CONTROLLER_PARAMS
 from hrp_qp_control.core.safety import FallLatch, SafeHold, StateWatch
 from hrp_qp_control.ros import validation as val
 from hrp_qp_control.ros.node_params import NodeParam
@@ -44,7 +45,7 @@ SAFETY_PARAMS = {
     ),
     "resume_blend_ticks": NodeParam(10, "ticks over which the safe command's torque fades into the QP's"),
     "qp_hold_ticks": NodeParam(
-        5, "QP failures in a row answered with the previous feasible solution, then the safe command"
+        5, "the node's failure_hold_ticks: " + CONTROLLER_PARAMS["failure_hold_ticks"].description
     ),
     "safe_full_torque_error": NodeParam(0.1, "safe command: posture error (rad) that gives a joint its full torque"),
     "safe_damping_time": NodeParam(0.01, "safe command: damping gain / stiffness (s)"),
@@ -77,8 +78,7 @@ class ControllerSafety:
         self.stream_timeout = float(own["stream_timeout"])
         self.blend_ticks = int(own["resume_blend_ticks"])
         self._blend: list | None = None  # [offset or None, ticks done] while fading into the QP
-        self.ctrl.failure_hold_ticks = int(own["qp_hold_ticks"])
-        if self.ctrl.failure_hold_ticks < 0 or self.stream_timeout <= 0:
+        if int(own["qp_hold_ticks"]) < 0 or self.stream_timeout <= 0:
             raise ValueError("qp_hold_ticks must be >= 0 and stream_timeout > 0")
         self.last_valid = None  # the latest valid paired state
         self.ever_valid = False  # a joint state with the robot's joint set has arrived

@@ -58,8 +58,10 @@ def help_text(
     section: str,
     node_params: dict[str, NodeParam],
     descriptions: dict[str, str] | None = None,
+    notes: str = "",
 ) -> str:
-    """`descriptions`: dotted name -> one line, for the params file's parameters that have one."""
+    """`descriptions`: dotted name -> one line, for the params file's parameters that have one;
+    `notes`: text after the table (e.g. the fields of a section's entries)."""
     lines = [
         f"usage: {exe} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] [-r __ns:=/NS] ...]",
         "",
@@ -75,4 +77,6 @@ def help_text(
     for name, value in packaged_defaults(file_name, section).items():
         text = (descriptions or {}).get(name)
         lines.append(f"  {name:<{width}}  " + (f"{text} (default {value!r})" if text else f"default {value!r}"))
+    if notes:
+        lines += ["", notes]
     return "\n".join(lines)

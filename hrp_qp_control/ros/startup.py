@@ -39,6 +39,7 @@ def run_node(
     run: Callable,
     argv: list[str] | None = None,
     descriptions: dict[str, str] | None = None,
+    help_notes: str = "",
 ) -> int:
     """A node executable's whole life; its exit code.
 
@@ -51,7 +52,15 @@ def run_node(
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
         print(
-            help_text(name, summary + "\n\n" + doc.split("\n\n", 1)[1], params_file, section, node_params, descriptions)
+            help_text(
+                name,
+                summary + "\n\n" + doc.split("\n\n", 1)[1],
+                params_file,
+                section,
+                node_params,
+                descriptions,
+                help_notes,
+            )
         )
         return 0
     from hrp_qp_control import ros
