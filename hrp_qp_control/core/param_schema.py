@@ -95,12 +95,7 @@ class Param:
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in value
             )
         if not ok or (n is not None and len(value) != n):
-            what = (
-                f"a list of {n} {'names' if names else 'numbers'}"
-                if n
-                else f"a list of {'names' if names else 'numbers'}"
-            )
-            raise fail(f"needs {what}, got {value!r}")
+            raise fail(f"needs a list of {f'{n} ' if n else ''}{'names' if names else 'numbers'}, got {value!r}")
         if names:
             return list(value)
         out = [float(x) for x in value]
