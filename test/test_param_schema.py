@@ -147,3 +147,20 @@ def test_controller_help_shows_every_description():
     for p in TASK_FIELDS:
         assert f"  {p.name:<8}  {p.help()}" in text, p.name
     assert "tasks.com.mask" in text and "[6 numbers >= 0]" in text
+
+
+@pytest.mark.parametrize(
+    "values,named",
+    [
+        ({"mode": "fast"}, "mode: must be one of ['lockstep', 'realtime'], got 'fast'"),
+        ({"qp_hold_ticks": -1}, "qp_hold_ticks: must be >= 0, got -1"),
+        ({"stale_periods": 0}, "stale_periods: must be >= 1, got 0"),
+        ({"mass_error": 1.0}, "mass_error: must be < 1, got 1.0"),
+    ],
+)
+def test_the_controller_nodes_own_parameters_are_checked_by_their_definitions(values, named):
+    from hrp_qp_control.nodes.controller_node import CONTROLLER_NODE_PARAMS, NODE_PARAMS
+
+    assert {k: p.default for k, p in NODE_PARAMS.items()} == CONTROLLER_NODE_PARAMS.defaults()
+    with pytest.raises(ConfigError, match="^" + named.replace(".", r"\.").replace("[", r"\[")):
+        CONTROLLER_NODE_PARAMS.read(values)

@@ -37,10 +37,12 @@ import math
 import sys
 import time
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 
 from hrp_qp_control.core.controller_params import descriptions, task_fields_help
+from hrp_qp_control.core.param_schema import Param, Schema
 from hrp_qp_control.determinism import reexec_with_aligned_heap
 from hrp_qp_control.nodes.controller_safety import SAFETY_PARAMS, ControllerSafety
 from hrp_qp_control.ros.node_params import NodeParam
@@ -48,24 +50,50 @@ from hrp_qp_control.scheduling import PRIORITY_HELP, checked_priority, node_loop
 
 SUMMARY = "Whole-body QP torque controller with integral gains (Cisneros et al., IROS 2018)."
 PARAMS_FILE, SECTION = "controller.yaml", "controller"
-NODE_PARAMS = {
-    "mode": NodeParam("lockstep", "lockstep (one step per state) | realtime (timer on ROS time)"),
-    "mass_error": NodeParam(0.10, "link-mass error of the controller's model (fraction, seeded)"),
-    "seed": NodeParam(0, "seed of the link-mass error"),
-    "diagnostics_period": NodeParam(0.1, "sim s between /diagnostics messages"),
-    "velocity": NodeParam(
-        "measured",
-        "the controller's alpha: measured (the state's velocity) | finite_difference "
-        "(backward difference of the measured configuration over the time since the "
-        "previous state, as the paper)",
+# The node's own parameters (not in the params file; the controller's are CONTROLLER_PARAMS).
+CONTROLLER_NODE_PARAMS = Schema(
+    node="controller",
+    header="",
+    params=(
+        Param(
+            "mode",
+            "lockstep",
+            "lockstep (one step per state) | realtime (timer on ROS time)",
+            choices=("lockstep", "realtime"),
+            in_file=False,
+        ),
+        Param(
+            "mass_error",
+            0.10,
+            "link-mass error of the controller's model (fraction, seeded)",
+            low=0.0,
+            below=1.0,
+            in_file=False,
+        ),
+        Param("seed", 0, "seed of the link-mass error", low=0, in_file=False),
+        Param("diagnostics_period", 0.1, "sim time between /diagnostics messages", "s", positive=True, in_file=False),
+        Param(
+            "velocity",
+            "measured",
+            "the controller's alpha: measured (the state's velocity) | finite_difference "
+            "(backward difference of the measured configuration over the time since the "
+            "previous state, as the paper)",
+            in_file=False,
+        ),
+        Param("derate_lambda", True, "realtime: lower lambda to what the measured delay tolerates", in_file=False),
+        Param("thread_priority", 50, PRIORITY_HELP, in_file=False),
+        *(replace(p, in_file=False) for p in SAFETY_PARAMS),
+        Param(
+            "task_manager_timeout",
+            0.5,
+            "lockstep: wall s to wait for a matched task manager's sync before stepping without it (logged, counted)",
+            "s",
+            positive=True,
+            in_file=False,
+        ),
     ),
-    "derate_lambda": NodeParam(True, "realtime: lower lambda to what the measured delay tolerates"),
-    "thread_priority": NodeParam(50, PRIORITY_HELP),
-    **SAFETY_PARAMS,
-    "task_manager_timeout": NodeParam(
-        0.5, "lockstep: wall s to wait for a matched task manager's sync before stepping without it (logged, counted)"
-    ),
-}
+)
+NODE_PARAMS = {p.name: NodeParam(p.default, p.help()) for p in CONTROLLER_NODE_PARAMS.params}
 REFERENCE_QOS_DEPTH = 100
 SETTINGS_QOS_DEPTH = 20
 
@@ -87,10 +115,8 @@ class ControllerNode:
 
         self.ros, self.node, self.st, self.rt = ros, node, st, rt
         self.log = node.get_logger()
-        own = {k: values[k] for k in NODE_PARAMS}
+        own = CONTROLLER_NODE_PARAMS.read({k: values[k] for k in NODE_PARAMS})  # checked (ConfigError)
         self.mode = own["mode"]
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         cfg = ControllerConfig.from_dict({k: v for k, v in values.items() if k not in NODE_PARAMS}, "controller")
         cfg.failure_hold_ticks = int(own["qp_hold_ticks"])  # the node's value (ControllerSafety checks it)
         self.desc = RobotDescription.load(cfg.robot)

@@ -33,25 +33,38 @@ import time
 import numpy as np
 
 from hrp_qp_control.core.controller_params import CONTROLLER_PARAMS
+from hrp_qp_control.core.param_schema import Param
 from hrp_qp_control.core.safety import FallLatch, SafeHold, StateWatch
 from hrp_qp_control.ros import validation as val
-from hrp_qp_control.ros.node_params import NodeParam
 
-SAFETY_PARAMS = {
-    "stale_periods": NodeParam(4, "realtime: a latest state older than this many periods of ROS time is stale"),
-    "resume_states": NodeParam(3, "valid fresh states in a row before the QP drives again"),
-    "stream_timeout": NodeParam(
-        0.5, "wall s without a valid state message before the state stream is reported lost (realtime: also untrusted)"
+SAFETY_PARAMS = (  # the controller node's (controller_node.CONTROLLER_NODE_PARAMS)
+    Param("stale_periods", 4, "realtime: a latest state older than this many periods of ROS time is stale", low=1),
+    Param("resume_states", 3, "valid fresh states in a row before the QP drives again", low=1),
+    Param(
+        "stream_timeout",
+        0.5,
+        "wall s without a valid state message before the state stream is reported lost (realtime: also untrusted)",
+        "s",
+        positive=True,
     ),
-    "resume_blend_ticks": NodeParam(10, "ticks over which the safe command's torque fades into the QP's"),
-    "qp_hold_ticks": NodeParam(
-        5, "the node's failure_hold_ticks: " + CONTROLLER_PARAMS["failure_hold_ticks"].description
+    Param("resume_blend_ticks", 10, "ticks over which the safe command's torque fades into the QP's", low=0),
+    Param(
+        "qp_hold_ticks",
+        5,
+        "the node's failure_hold_ticks: " + CONTROLLER_PARAMS["failure_hold_ticks"].description,
+        low=0,
     ),
-    "safe_full_torque_error": NodeParam(0.1, "safe command: posture error (rad) that gives a joint its full torque"),
-    "safe_damping_time": NodeParam(0.01, "safe command: damping gain / stiffness (s)"),
-    "max_joint_speed": NodeParam(50.0, "states with a faster joint (rad/s) are rejected"),
-    "joint_range_tolerance": NodeParam(0.2, "states with a joint this far (rad) outside its range are rejected"),
-}
+    Param(
+        "safe_full_torque_error",
+        0.1,
+        "safe command: posture error that gives a joint its full torque",
+        "rad",
+        positive=True,
+    ),
+    Param("safe_damping_time", 0.01, "safe command: damping gain / stiffness", "s", low=0.0),
+    Param("max_joint_speed", 50.0, "states with a faster joint are rejected", "rad/s", positive=True),
+    Param("joint_range_tolerance", 0.2, "states with a joint this far outside its range are rejected", "rad", low=0.0),
+)
 LOST_REPORT_PERIOD = 1.0  # wall s between diagnostics while the state stream is lost
 WATCH_PERIOD = 0.05  # wall s between two looks at the stream when nothing arrives
 CLOCK_MISMATCH_NS = 60 * 1_000_000_000  # a first state this far from ROS time: another clock
@@ -78,8 +91,6 @@ class ControllerSafety:
         self.stream_timeout = float(own["stream_timeout"])
         self.blend_ticks = int(own["resume_blend_ticks"])
         self._blend: list | None = None  # [offset or None, ticks done] while fading into the QP
-        if int(own["qp_hold_ticks"]) < 0 or self.stream_timeout <= 0:
-            raise ValueError("qp_hold_ticks must be >= 0 and stream_timeout > 0")
         self.last_valid = None  # the latest valid paired state
         self.ever_valid = False  # a joint state with the robot's joint set has arrived
         self.robot_mismatch: str | None = None  # the simulator runs another robot: the node stops (exit 2)
