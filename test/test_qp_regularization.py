@@ -65,14 +65,14 @@ def test_the_force_split_does_not_depend_on_the_solver_start(standing_qp):
     problem = [np.array(z, copy=True) for z in ctrl.qp.problem]
     nv = ctrl.nv
     x = _solve(problem)
-    left, right = (ctrl._rho_cols[s] for s in ("left", "right"))
+    left, right = (ctrl.formulation.rho_cols[s] for s in ("left", "right"))
     shifted = x.copy()
     moved = shifted[left] / 3.0
     shifted[left] -= moved
     shifted[right] += moved
     x_shifted = _solve(problem, shifted)
     wrenches = [
-        {s: c.wrench(z[nv:][cols]) for (s, c), cols in zip(ctrl.soles.items(), ctrl._rho_in_rho)}
+        {s: c.wrench(z[nv:][cols]) for (s, c), cols in zip(ctrl.soles.items(), ctrl.formulation.rho_in_rho)}
         for z in (x, x_shifted)
     ]
     weight = sum(w[2] for w in wrenches[0].values())
