@@ -1,6 +1,7 @@
 """The QP's regularisation gamma is defined on the normalised cost (the task cost divided by its
-largest curvature): the solution does not change with a common factor on the task weights, and
-the contact-force split is the regularised minimiser's, not wherever the solver started from."""
+largest curvature), on the accelerations and on the contact forces' internal part: the solution
+does not change with a common factor on the task weights, and the contact-force split is the
+regularised minimiser's, not wherever the solver started from."""
 
 import copy
 
@@ -40,7 +41,11 @@ def test_a_common_factor_on_the_task_weights_changes_nothing(standing_qp):
     assert cmd.ok and cmd_heavy.ok
     H, H_heavy = ctrl.qp.problem[0], ctrl_heavy.qp.problem[0]
     np.testing.assert_allclose(H_heavy, H, rtol=1e-9, atol=1e-15)
-    assert H[ctrl.nv, ctrl.nv] == ctrl.config.regularization  # the rho block is gamma I, as set
+    # the rho block is gamma P, P the projector onto the forces that leave the base's net wrench
+    gamma, H_rho, D_b = ctrl.config.regularization, H[ctrl.nv :, ctrl.nv :], ctrl._D[ctrl.unact_v]
+    np.testing.assert_allclose(H_rho @ H_rho, gamma * H_rho, atol=1e-12 * gamma)
+    np.testing.assert_allclose(D_b @ H_rho, 0.0, atol=1e-9 * gamma * np.abs(D_b).max())
+    assert np.trace(H_rho) == pytest.approx(gamma * (H_rho.shape[0] - 6))
     np.testing.assert_allclose(ctrl_heavy.qp.problem[1], ctrl.qp.problem[1], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(cmd_heavy.tau, cmd.tau, atol=1e-2)  # N m: the same QP, to the solver tolerance
 

@@ -419,7 +419,6 @@ class WholeBodyController:
         scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
         np.multiply(H_aa, scale, out=self._H[:nv, :nv])
         self._H_diag[:nv] += gamma
-        self._H_diag[nv:] = gamma  # the rho block is gamma I
         np.multiply(w, b_t, out=work)  # g = -A^T W^2 b
         np.dot(Aw.T, work[dense], out=g_a)
         g_a[diag_cols] += w_diag * work[diag_rows]
@@ -442,6 +441,7 @@ class WholeBodyController:
                     b_eq[row : row + 6] -= J @ MinvLs
                 row += 6
         act, unact = self._act_v, self._unact_v
+        self._regularise_forces(gamma)
         # Underactuation (32).
         if nb:
             A_eq[:nb, :nv] = M[unact]
@@ -473,6 +473,25 @@ class WholeBodyController:
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
         return cmd
+
+    def _regularise_forces(self, gamma: float) -> None:
+        """The rho block of H: gamma P, P the projector onto the contact forces' internal part
+        (the null space of D_B, the net contact wrench on the floating base). The net wrench is
+        set by the tasks through (32), so regularising it towards zero would bias every task
+        (measured: 6.6 mrad of posture error standing with passivity at gamma 1e-6); the internal
+        part is what only gamma determines (docs/architecture.md)."""
+        H_rho = self._H[self.nv :, self.nv :]
+        if not self._n_b or not self.soles:
+            H_rho[:] = 0.0
+            H_rho[np.diag_indices_from(H_rho)] = gamma
+            return
+        D_b = self._D[self._unact_v]
+        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is 6 x 6 and positive definite while any
+        # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
+        K = D_b @ D_b.T
+        H_rho[:] = D_b.T @ np.linalg.solve(K, D_b)
+        H_rho *= -gamma
+        H_rho[np.diag_indices_from(H_rho)] += gamma
 
     def _unsolvable_objective(self) -> str:
         """Why this tick's task objectives are not worth a solve ('' when they are): an active row
