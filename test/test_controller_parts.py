@@ -41,7 +41,10 @@ def test_each_part_holds_what_its_equations_say(desc):
     scale = 1.0 / max(1.0, H_aa.diagonal().max())
     np.testing.assert_allclose(form.H[:nv, :nv], H_aa * scale + gamma * np.eye(nv), rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(form.g[:nv], -(st.A.T @ (W2 * st.b)) * scale, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(np.diag(form.H)[nv:], gamma)
+    # the forces' block: gamma times the projector onto the null space of D_B (the internal forces)
+    D_b = form.D[ctrl.unact_v]
+    P = np.eye(D_b.shape[1]) - np.linalg.pinv(D_b) @ D_b
+    np.testing.assert_allclose(form.H[nv:, nv:], gamma * P, rtol=1e-8, atol=1e-12)
     # underactuation (32) and torque limits (33), the QP aware of L s (passivity)
     Ls, unact, act = cmd.integral_term, ctrl.unact_v, ctrl.act_v
     nb = len(unact)

@@ -303,6 +303,7 @@ class WholeBodyController:
         stack.objective(dyn, t)
         form.cost(stack, self.config.regularization)
         form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+        form.regularise_forces(self.config.regularization)
         t2 = clock()
 
         limit = self.config.qp.max_task_acceleration

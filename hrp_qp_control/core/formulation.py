@@ -1,6 +1,7 @@
 """The QP of one tick (paper eqs. 22, 32-34) over x = [alpha_dot_r; rho], as dense arrays.
 
-    min_x 1/2 s ||W (A alpha_dot_r - b)||^2 + gamma/2 ||x||^2           (22), s: 1 / the largest curvature
+    min_x 1/2 s ||W (A alpha_dot_r - b)||^2 + gamma/2 (||alpha_dot_r||^2 + ||P rho||^2)   (22), with
+          s: 1 / the task cost's largest curvature, P: the projector onto the forces' internal part
     s.t.  [M_B  -D_B] x = -(C alpha + g)_B - (L s)_B                    (32) underactuation
           -tau - (C alpha + g)_j - (L s)_j <= [M_j  -D_j] x <= tau - ...  (33) torque limits
           J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact
@@ -113,7 +114,6 @@ class Formulation:
         scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
         np.multiply(H_aa, scale, out=self.H[:nv, :nv])
         self._H_diag[:nv] += gamma
-        self._H_diag[nv:] = gamma  # the rho block is gamma I
         np.multiply(w, stack.b, out=work)  # g = -A^T W^2 b
         np.dot(Aw.T, work[dense], out=g_a)
         g_a[diag_cols] += w_diag * work[diag_rows]
@@ -158,6 +158,25 @@ class Formulation:
         self.joint_limits.bounds(q, v, self._lo_j, self._hi_j)
         self.l_box[act] = self._lo_j
         self.u_box[act] = self._hi_j
+
+    def regularise_forces(self, gamma: float) -> None:
+        """The rho block of H: gamma P, P the projector onto the contact forces' internal part
+        (the null space of D_B, the net contact wrench on the floating base), after `constraints`
+        has filled D. The net wrench is set by the tasks through (32), so regularising it towards
+        zero would bias every task (measured: 6.6 mrad of posture error standing with passivity at
+        gamma 1e-6); the internal part is what only gamma determines (docs/architecture.md)."""
+        H_rho = self.H[self.nv :, self.nv :]
+        if not self.n_b or not self.soles:
+            H_rho[:] = 0.0
+            H_rho[np.diag_indices_from(H_rho)] = gamma
+            return
+        D_b = self.D[self.unact_v]
+        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is 6 x 6 and positive definite while any
+        # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
+        K = D_b @ D_b.T
+        H_rho[:] = D_b.T @ np.linalg.solve(K, D_b)
+        H_rho *= -gamma
+        H_rho[np.diag_indices_from(H_rho)] += gamma
 
     def problem(self) -> tuple:
         """(H, g, A, b, C, l, u, l_box, u_box) of this tick, DenseQP.solve's arguments."""
