@@ -67,12 +67,15 @@ class Formulation:
         # Cost.
         self.H = np.zeros((nx, nx))
         self._H_diag = self.H.reshape(-1)[:: nx + 1]  # a view of H's diagonal
+        self._H_rho = self.H[nv:, nv:]
+        self._S_rho = np.zeros((nx - nv, nx - nv))
         self.g = np.zeros(nx)
         self._Aw = np.zeros((n_dense, nv))
         self._H_aa = np.zeros((nv, nv))
         self._g_a = np.zeros(nv)
         # Equalities: underactuation (32) on the first n_b rows, then 6 per sole in contact (34).
         self.n_b = nb = np.arange(nv)[unact_v].size
+        self._K_b = np.zeros((nb, nb))  # D_B D_B^T, for the forces' regularisation
         self.A_eq = np.zeros((nb + 6 * len(soles), nx))
         self.b_eq = np.zeros(nb + 6 * len(soles))
         self.n_eq = nb  # the rows in use this tick
@@ -165,18 +168,19 @@ class Formulation:
         has filled D. The net wrench is set by the tasks through (32), so regularising it towards
         zero would bias every task (measured: 6.6 mrad of posture error standing with passivity at
         gamma 1e-6); the internal part is what only gamma determines (docs/architecture.md)."""
-        H_rho = self.H[self.nv :, self.nv :]
+        H_rho, S = self._H_rho, self._S_rho
         if not self.n_b or not self.soles:
             H_rho[:] = 0.0
-            H_rho[np.diag_indices_from(H_rho)] = gamma
+            self._H_diag[self.nv :] = gamma
             return
         D_b = self.D[self.unact_v]
-        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is 6 x 6 and positive definite while any
+        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
         # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
-        K = D_b @ D_b.T
-        H_rho[:] = D_b.T @ np.linalg.solve(K, D_b)
-        H_rho *= -gamma
-        H_rho[np.diag_indices_from(H_rho)] += gamma
+        np.dot(D_b, D_b.T, out=self._K_b)
+        np.dot(D_b.T, np.linalg.solve(self._K_b, D_b), out=S)
+        S *= -gamma
+        H_rho[:] = S
+        self._H_diag[self.nv :] += gamma
 
     def problem(self) -> tuple:
         """(H, g, A, b, C, l, u, l_box, u_box) of this tick, DenseQP.solve's arguments."""
