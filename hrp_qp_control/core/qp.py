@@ -30,8 +30,8 @@ class QPSettings:
     max_iter: int = 12  # outer iterations
     max_iter_in: int = 6  # inner (Newton) iterations per outer one
     # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS),
-    # and so did 1e-6 in 4 ticks of the wrench model's extreme-task test once gamma was defined
-    # on the normalised cost (each solved cold, HiGHS found them feasible); 1e-7: none
+    # and so did 1e-6 in 7 ticks of the wrench model's extreme-task test once gamma was defined
+    # on the normalised cost (the first one checked: solved cold, feasible for HiGHS); 1e-7: none
     eps_primal_inf: float = 1e-7
     max_task_acceleration: float = 1.0e4  # |task objective| beyond it fails the tick unsolved
 
