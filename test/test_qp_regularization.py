@@ -42,7 +42,7 @@ def test_a_common_factor_on_the_task_weights_changes_nothing(standing_qp):
     H, H_heavy = ctrl.qp.problem[0], ctrl_heavy.qp.problem[0]
     np.testing.assert_allclose(H_heavy, H, rtol=1e-9, atol=1e-15)
     # the rho block is gamma P, P the projector onto the forces that leave the base's net wrench
-    gamma, H_rho, D_b = ctrl.config.regularization, H[ctrl.nv :, ctrl.nv :], ctrl._D[ctrl.unact_v]
+    gamma, H_rho, D_b = ctrl.config.regularization, H[ctrl.nv :, ctrl.nv :], ctrl.formulation.D[ctrl.unact_v]
     np.testing.assert_allclose(H_rho @ H_rho, gamma * H_rho, atol=1e-12 * gamma)
     np.testing.assert_allclose(D_b @ H_rho, 0.0, atol=1e-9 * gamma * np.abs(D_b).max())
     assert np.trace(H_rho) == pytest.approx(gamma * (H_rho.shape[0] - 6))
@@ -70,14 +70,14 @@ def test_the_force_split_does_not_depend_on_the_solver_start(standing_qp):
     problem = [np.array(z, copy=True) for z in ctrl.qp.problem]
     nv = ctrl.nv
     x = _solve(problem)
-    left, right = (ctrl._rho_cols[s] for s in ("left", "right"))
+    left, right = (ctrl.formulation.rho_cols[s] for s in ("left", "right"))
     shifted = x.copy()
     moved = shifted[left] / 3.0
     shifted[left] -= moved
     shifted[right] += moved
     x_shifted = _solve(problem, shifted)
     wrenches = [
-        {s: c.wrench(z[nv:][cols]) for (s, c), cols in zip(ctrl.soles.items(), ctrl._rho_in_rho)}
+        {s: c.wrench(z[nv:][cols]) for (s, c), cols in zip(ctrl.soles.items(), ctrl.formulation.rho_in_rho)}
         for z in (x, x_shifted)
     ]
     weight = sum(w[2] for w in wrenches[0].values())

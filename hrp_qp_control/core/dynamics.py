@@ -28,17 +28,32 @@ class RobotDynamics:
         self.nq, self.nv = model.nq, model.nv
         self.floating = has_floating_base(model)
         self.n_unactuated = 6 if self.floating else 0
-        self.M = np.zeros((self.nv, self.nv))
+        # M is data.M itself, a view pinocchio updates in place, taken transposed: data.M is
+        # column-major, its transpose row-major like every other matrix here (the same products,
+        # in the same order, as with a copy) and, M being symmetric, the same matrix. crba computes
+        # the upper triangle; pinocchio's Python binding mirrors it into the lower one (checked
+        # here once: if a version did not, update() mirrors it, in place).
+        self.M = self.data.M.T
         self._zero_acc = np.zeros(self.nv)
         self._strictly_lower = np.tril(np.ones((self.nv, self.nv), dtype=bool), -1)
-        # C and g on their own Data, computed only when read (C: passivity mode; g: safe command).
-        self._coriolis_data = model.createData()
+        pin.crba(model, self.data, pin.neutral(model), pin.Convention.WORLD)
+        self._mirror_M = not np.array_equal(self.M, self.M.T)
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # C and g computed only when read (C: passivity mode; g: safe command). C on the tick's own
+        # Data: computeCoriolisMatrix rewrites the kinematics it shares with update() (placements,
+        # velocities, joint Jacobians) to the same floats and leaves M, nle, the CoM terms and the
+        # drifts alone (checked bit for bit), and one Data touched per tick instead of two; g on
+        # its own (its pass at zero velocity would rewrite the velocities).
+        self._coriolis_data = self.data
         self._gravity_data = model.createData()
         self.q = pin.neutral(model)
         self.v = np.zeros(self.nv)
         self._factorised = self._coriolis_ready = self._gravity_ready = False
-        # Views into data (pinocchio updates them in place); data.com[0] would convert each read.
+        # Views into data (pinocchio updates them in place), taken once: each attribute read of a
+        # Data field is a binding call (data.com[0] would also convert).
         self._com, self._vcom, self._acom = self.data.com[0], self.data.vcom[0], self.data.acom[0]
+        self._nle, self._Jcom = self.data.nle, self.data.Jcom
+        self._C, self._g = self._coriolis_data.C, self._gravity_data.g
 
     def frame_id(self, name: str) -> int:
         fid = self.model.getFrameId(name)
@@ -52,10 +67,10 @@ class RobotDynamics:
         self.q, self.v = q, v
         # One pass at zero acceleration: placements, velocities and the classical drifts (Jdot v).
         pin.forwardKinematics(model, data, q, v, self._zero_acc)
-        # M's upper triangle (armature included); the WORLD convention also leaves the joint Jacobians.
+        # M (armature included); the WORLD convention also leaves the joint Jacobians.
         pin.crba(model, data, q, pin.Convention.WORLD)
-        np.copyto(self.M, data.M)
-        np.copyto(self.M, self.M.T, where=self._strictly_lower)
+        if self._mirror_M:
+            np.copyto(self.M, self.M.T, where=self._strictly_lower)
         pin.nonLinearEffects(model, data, q, v)
         pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, True)  # com, its velocity and drift
         pin.jacobianCenterOfMass(model, data, False)
@@ -74,21 +89,32 @@ class RobotDynamics:
         if not self._coriolis_ready:
             pin.computeCoriolisMatrix(self.model, self._coriolis_data, self.q, self.v)
             self._coriolis_ready = True
-        return self._coriolis_data.C
+        return self._C
 
     @property
     def g(self) -> np.ndarray:
         if not self._gravity_ready:
             pin.computeGeneralizedGravity(self.model, self._gravity_data, self.q)
             self._gravity_ready = True
-        return self._gravity_data.g
+        return self._g
 
     @property
     def nle(self) -> np.ndarray:
-        return self.data.nle
+        return self._nle
 
     def placement(self, fid: int) -> pin.SE3:
         return self.data.oMf[fid]
+
+    def pose(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rotation, translation) of the frame in world: views into data.oMf that every update
+        refreshes in place (made once per frame: no binding call per tick), read-only."""
+        views = self._poses.get(fid)
+        if views is None:
+            oMf = self.data.oMf[fid]
+            views = self._poses[fid] = (oMf.rotation, oMf.translation)
+            for x in views:
+                x.flags.writeable = False
+        return views
 
     def jacobian(self, fid: int) -> np.ndarray:
         return pin.getFrameJacobian(self.model, self.data, fid, LWA)
@@ -113,7 +139,7 @@ class RobotDynamics:
 
     @property
     def com_jacobian(self) -> np.ndarray:
-        return self.data.Jcom
+        return self._Jcom
 
     @property
     def com_drift(self) -> np.ndarray:
