@@ -9,7 +9,7 @@ controller:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
     period: 0.005                        # controller tick T [s, > 0]
     qp:
-      regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature [> 0]
+      regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]
       eps_abs: 1.0e-6                    # the solver's absolute tolerance [> 0]
       eps_rel: 0.0                       # the solver's relative tolerance [>= 0]
       max_iter: 12                       # outer iterations; with max_iter_in they bound a tick's solve [> 0]

@@ -77,7 +77,8 @@ CONTROLLER_PARAMS = Schema(
         Param(
             "qp.regularization",
             1.0e-6,
-            "gamma of eq. (22), on the cost divided by its largest curvature",
+            "gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations "
+            "and the contact forces' internal part (docs/architecture.md)",
             positive=True,
         ),
         Param("qp.eps_abs", 1.0e-6, "the solver's absolute tolerance", positive=True),
