@@ -66,8 +66,7 @@ def add_arguments(parser):
 
 def run(args) -> int:
     from ..report import margin as mg
-    from ..report.runs import make_executor
-    from .sweep import scheduler_problem
+    from .sweep import open_executor
 
     if args.sources:
         try:
@@ -79,17 +78,11 @@ def run(args) -> int:
     if args.seeds < 1 or any(lam <= 0 for lam in args.lambdas):
         print("hrpqp margin: --seeds must be at least 1 and every lambda > 0", file=sys.stderr)
         return 2
-    try:
-        executor = make_executor(args.jobs, args.scheduler)
-    except RuntimeError as e:  # --scheduler without dask installed
-        print(f"hrpqp margin: {e}", file=sys.stderr)
+    opened = open_executor("margin", args.jobs, args.scheduler)
+    if opened is None:
         return 2
-    problem = scheduler_problem(args.scheduler) if args.scheduler else None
-    if problem:
-        print(f"hrpqp margin: {problem}", file=sys.stderr)
-        return 2
+    executor, where = opened
     specs = mg.margin_runs(args.setups, args.modes, sorted(set(args.lambdas)), args.seeds, args.duration, args.robot)
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{executor.jobs} local worker(s)"
     print(f"hrpqp margin: {len(specs)} runs on {where}", file=sys.stderr)
 
     def done(r):

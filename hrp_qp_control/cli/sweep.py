@@ -81,6 +81,23 @@ def scheduler_problem(address: str) -> str | None:
     return None
 
 
+def open_executor(command: str, jobs: int, scheduler: str | None):
+    """(executor, where it runs) for `hrpqp <command>`, or None after a one-line error on stderr
+    (--scheduler without dask installed, or a scheduler that does not answer)."""
+    from ..report.runs import make_executor
+
+    try:
+        executor = make_executor(jobs, scheduler)
+    except RuntimeError as e:  # --scheduler without dask installed
+        print(f"hrpqp {command}: {e}", file=sys.stderr)
+        return None
+    problem = scheduler_problem(scheduler) if scheduler else None
+    if problem:
+        print(f"hrpqp {command}: {problem}", file=sys.stderr)
+        return None
+    return executor, (f"Dask scheduler {scheduler}" if scheduler else f"{executor.jobs} local worker(s)")
+
+
 def write_outputs(out: Path, sweep: dict) -> list[Path]:
     from ..report import figures, report_md
 
@@ -94,22 +111,15 @@ def write_outputs(out: Path, sweep: dict) -> list[Path]:
 
 def run(args) -> int:
     from ..report.report_md import sweep_table
-    from ..report.runs import make_executor
 
     if args.seeds < 1:
         print("hrpqp sweep: --seeds must be at least 1", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else default_out_dir()
-    try:
-        executor = make_executor(args.jobs, args.scheduler)
-    except RuntimeError as e:  # --scheduler without dask installed
-        print(f"hrpqp sweep: {e}", file=sys.stderr)
+    opened = open_executor("sweep", args.jobs, args.scheduler)
+    if opened is None:
         return 2
-    problem = scheduler_problem(args.scheduler) if args.scheduler else None
-    if problem:
-        print(f"hrpqp sweep: {problem}", file=sys.stderr)
-        return 2
-    where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{executor.jobs} local worker(s)"
+    executor, where = opened
     n = len(args.modes) * len(args.torque_scales) * args.seeds
     print(f"hrpqp sweep: {n} runs on {where} into {out}", file=sys.stderr)
     try:
