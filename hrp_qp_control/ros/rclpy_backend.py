@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import threading
 import time
 
 import rclpy
@@ -12,7 +13,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from rclpy.time import Time
 from rclpy.utilities import remove_ros_args
 
@@ -39,7 +39,7 @@ QOS_STATE, QOS_CLOCK, QOS_LATCHED = qos_of(STATE), qos_of(CLOCK), qos_of(LATCHED
 # Set by SIGINT/SIGTERM (or shutdown()): spin returns while the rcl context is still valid, so the
 # node's last log lines and publications go out; rclpy's own handlers would shut the context down
 # under the running callbacks (errors from publish, wait sets and /rosout at every exit).
-_stop: Future | None = None
+_stop: threading.Event | None = None
 
 
 # A guard condition per node spun: a stop triggers them, so a spin_once waiting on that node
@@ -49,8 +49,8 @@ _stop_guards: dict = {}
 
 def _on_signal():
     stop = _stop
-    if stop is not None and not stop.done():
-        stop.set_result(True)
+    if stop is not None and not stop.is_set():
+        stop.set()
         for guard in list(_stop_guards.values()):
             guard.trigger()
 
@@ -63,12 +63,12 @@ def init(args: list[str] | None = None):
         raise ValueError(f"unsupported ROS argument(s) {e}") from e
     except _rclpy.RCLError as e:
         raise ValueError(str(e).splitlines()[0]) from e
-    _stop = Future()
+    _stop = threading.Event()
     signals.install(_on_signal)
 
 
 def ok() -> bool:
-    return rclpy.ok() and _stop is not None and not _stop.done()
+    return rclpy.ok() and _stop is not None and not _stop.is_set()
 
 
 def shutdown():
@@ -96,13 +96,14 @@ def spin(node):
 def spin_once(node, timeout_sec: float | None = None):
     """Run at most one ready callback, waiting up to `timeout_sec` (None: until one, or a stop).
 
-    Not `spin_once_until_future_complete(_stop)`: it adds a done-callback to `_stop` at every call,
-    a list that grows at the loop's rate.
+    A stop returns it through the node's stop guard condition (not `spin_once_until_future_complete`
+    on a stop future: that adds a done-callback to the future at every call, a list that grows at
+    the loop's rate).
     """
     executor = rclpy.get_global_executor()
     if node not in _stop_guards:
         _stop_guards[node] = node.create_guard_condition(lambda: None)
-        if _stop is None or _stop.done():
+        if _stop is None or _stop.is_set():
             _stop_guards[node].trigger()
     executor.add_node(node)
     try:
