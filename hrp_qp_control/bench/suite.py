@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.constraints import CONTACT_MODELS
+from ..core.controller_params import CONTACT_MODELS
 from ..core.controller import STEP_PHASES
 from ..core.integral import MODES
 from ..core.robot import ConfigError

@@ -21,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .controller_params import CONTACT_MODELS
 from .dynamics import LWA, RobotDynamics
 
 GENERATORS_PER_VERTEX = 4
-CONTACT_MODELS = ("pyramid", "wrench")
 FZ = 2  # the normal force's index in a sole wrench [fx fy fz tx ty tz]
 
 

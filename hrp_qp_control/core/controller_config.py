@@ -41,7 +41,7 @@ class TaskConfig:
 @dataclass
 class ContactConfig:
     soles: list[str] = field(default_factory=lambda: default("contacts.soles"))
-    model: str = default("contacts.model")  # constraints.CONTACT_MODELS
+    model: str = default("contacts.model")  # controller_params.CONTACT_MODELS
     friction_coefficient: float = default("contacts.friction_coefficient")
     release_duration: float = default("contacts.release_duration")
     kp: list[float] = field(default_factory=lambda: default("contacts.kp"))

@@ -14,7 +14,7 @@ from .param_schema import Param, Schema
 
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (core/integral.py)
 GAINS = ("mass", "identity")  # the passivity term's K
-CONTACT_MODELS = ("pyramid", "wrench")  # core/constraints.py
+CONTACT_MODELS = ("pyramid", "wrench")  # each a ContactSurface model, core/constraints.py
 TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
 TASK_TYPES = ("posture", *TASK_DIMS)
 FRAME_TASKS = ("position", "orientation", "pose")
