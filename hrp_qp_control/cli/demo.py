@@ -16,5 +16,13 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    args.quick, args.duration = True, None
-    return reproduce.run(args)
+    """`reproduce --quick` with demo's options over reproduce's own defaults (so a new reproduce
+    option needs nothing here)."""
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    reproduce.add_arguments(parser)
+    full = parser.parse_args([])
+    vars(full).update(vars(args))
+    full.quick = True
+    return reproduce.run(full)
