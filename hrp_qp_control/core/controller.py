@@ -27,6 +27,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,7 +67,7 @@ class Command:
     predicted_acc: np.ndarray  # (nv,) eq. (31): alpha_dot_r + M^-1 L s
     u_unactuated: np.ndarray  # (b,) unactuated rows of u (30): ~0 when the QP is aware of L s
     integral_term: np.ndarray  # (nv,) L s as applied
-    task_errors: dict  # task -> norm of its tracked error
+    task_errors: Mapping[str, float]  # active task -> norm of its tracked error (computed when read)
     qp_status: str
     qp_iterations: int
     solve_time_s: float
@@ -102,6 +103,15 @@ class WholeBodyController:
         self.floating = dyn.floating
         self._q = pin.neutral(model)
         self._v = np.zeros(nv)
+        # A state's (q, v) (base first when floating, then the joints in description order) is
+        # already the model's order when the joints' indices follow the base's in that order.
+        nb_q, nb_v = (7, 6) if self.floating else (0, 0)
+        self._state_in_model_order = (
+            self._act_q == slice(nb_q, dyn.nq)
+            and self._act_v == slice(nb_v, nv)
+            and dyn.nq == nb_q + nj
+            and nv == nb_v + nj
+        )
 
         # Contacts (only meaningful for a floating base).
         if not self.floating and cfg.contacts.soles:
@@ -168,7 +178,10 @@ class WholeBodyController:
 
     def _load_state(self, state: RobotState) -> None:
         q, v = np.asarray(state.q, dtype=float), np.asarray(state.v, dtype=float)
-        if self.floating:
+        if self._state_in_model_order:  # the model's own order: one copy each
+            self._q[:] = q
+            self._v[:] = v
+        elif self.floating:
             self._q[:7] = q[:7]
             self._v[:6] = v[:6]
             self._q[self._act_q] = q[7:]
@@ -326,7 +339,8 @@ class WholeBodyController:
         rho_in_rho = self.formulation.rho_in_rho
         if ok or held:
             if ok:
-                a, rho = self.qp.x[:nv].copy(), self.qp.x[nv:].copy()
+                x = self.qp.x.copy()  # alpha_dot_r and rho: views of one copy
+                a, rho = x[:nv], x[nv:]
             else:  # the previous feasible solution, at this tick's state; L s is reset below
                 self.qp_failures += 1
                 self.held_ticks += 1
@@ -367,7 +381,7 @@ class WholeBodyController:
             predicted_acc=predicted,
             u_unactuated=u_unact,
             integral_term=Ls.copy(),
-            task_errors=self.stack.error_norms(),
+            task_errors=self.stack.task_errors(),
             qp_status=self.qp.status,
             qp_iterations=self.qp.iterations,
             solve_time_s=self.qp.solve_time_s,

@@ -13,6 +13,9 @@ import pinocchio as pin
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL
+_frame_jacobian = pin.getFrameJacobian
+_frame_classical_acceleration = pin.getFrameClassicalAcceleration
+_log3 = pin.log3
 
 
 def has_floating_base(model: pin.Model) -> bool:
@@ -39,6 +42,8 @@ class RobotDynamics:
         pin.crba(model, self.data, pin.neutral(model), pin.Convention.WORLD)
         self._mirror_M = not np.array_equal(self.M, self.M.T)
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._rotations_T: dict[int, np.ndarray] = {}  # fid -> R^T, a view of the pose's rotation
+        self._R_err = np.zeros((3, 3))
         # C and g computed only when read (C: passivity mode; g: safe command). C on the tick's own
         # Data: computeCoriolisMatrix rewrites the kinematics it shares with update() (placements,
         # velocities, joint Jacobians) to the same floats and leaves M, nle, the CoM terms and the
@@ -116,8 +121,32 @@ class RobotDynamics:
                 x.flags.writeable = False
         return views
 
+    def orientation_error(self, fid: int, R_d: np.ndarray, out: np.ndarray) -> None:
+        """out <- log(R_d R^T)^v, R the frame's rotation in world: the orientation error of the
+        paper's (26) and (29), in world axes (R_d R^T in a preallocated 3 x 3, then pinocchio's log3)."""
+        RT = self._rotations_T.get(fid)
+        if RT is None:
+            RT = self._rotations_T[fid] = self.pose(fid)[0].T
+        try:
+            prod = np.dot(R_d, RT, out=self._R_err)
+        except (TypeError, ValueError):  # R_d not a float (3, 3) array (a nested list, integers)
+            prod = np.asarray(R_d, dtype=float) @ RT
+        out[:] = _log3(prod)
+
     def jacobian(self, fid: int) -> np.ndarray:
-        return pin.getFrameJacobian(self.model, self.data, fid, LWA)
+        return _frame_jacobian(self.model, self.data, fid, LWA)
+
+    def write_jacobian_drift(self, fid: int, J: np.ndarray, drift: np.ndarray, rows: slice | None = None) -> None:
+        """J <- rows of the frame's Jacobian, drift <- the same rows of its classical drift (both
+        LOCAL_WORLD_ALIGNED, as `jacobian` and `drift`), written into the given arrays (e.g. a
+        task's rows of the stacked ones): the tick's fast path, one binding call per quantity."""
+        model, data = self.model, self.data
+        if rows is None:
+            J[:] = _frame_jacobian(model, data, fid, LWA)
+            drift[:] = _frame_classical_acceleration(model, data, fid, LWA).vector
+        else:
+            J[:] = _frame_jacobian(model, data, fid, LWA)[rows]
+            drift[:] = _frame_classical_acceleration(model, data, fid, LWA).vector[rows]
 
     def local_jacobian(self, fid: int) -> np.ndarray:
         """The frame Jacobian in the frame's own axes (LOCAL)."""
@@ -127,7 +156,7 @@ class RobotDynamics:
         return pin.getFrameVelocity(self.model, self.data, fid, LWA).vector
 
     def drift(self, fid: int) -> np.ndarray:
-        return pin.getFrameClassicalAcceleration(self.model, self.data, fid, LWA).vector
+        return _frame_classical_acceleration(self.model, self.data, fid, LWA).vector
 
     @property
     def com(self) -> np.ndarray:

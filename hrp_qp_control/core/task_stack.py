@@ -14,6 +14,8 @@ of its joints: then they stay dense).
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import numpy as np
 
 from .dynamics import RobotDynamics
@@ -37,12 +39,16 @@ class TaskStack:
         self.A = np.zeros((m, nv))  # the tasks' Jacobians
         self.b = np.zeros(m)  # the objectives
         self.weight, self.kp, self.kv = np.zeros(m), np.zeros(m), np.zeros(m)  # per row: W's diagonal, gains
-        self.error, self.rate_d, self.ff, self.drift = (np.zeros(m) for _ in range(4))
+        # The errors and, after them, one 1.0/0.0 per task for its activity: what a tick's task
+        # errors are computed from (`task_errors`), copied by one operation.
+        self._errors_and_activity = np.zeros(m + len(tasks))
+        self.error, self.active = self._errors_and_activity[:m], self._errors_and_activity[m:]
+        self.rate_d, self.ff, self.drift = (np.zeros(m) for _ in range(3))
         dense_rows: list[int] = []
         diag_rows: list[int] = []
         diag_cols: list[int] = []
         m = 0
-        for t in tasks.values():
+        for i, t in enumerate(tasks.values()):
             rows = slice(m, m + t.dim)
             t.bind(
                 TaskRows(
@@ -54,6 +60,7 @@ class TaskStack:
                     self.weight[rows],
                     self.kp[rows],
                     self.kv[rows],
+                    self.active[i : i + 1],
                 )
             )
             if isinstance(t, PostureTask) and not set(t.v_idx) & set(diag_cols):
@@ -70,11 +77,13 @@ class TaskStack:
         # error_norms: per task, the norm of its tracked (unmasked) error rows.
         self._tracked_rows = np.concatenate([t.mask != 0 for t in tasks.values()] + [np.zeros(0)]).astype(float)
         self.starts = np.cumsum([0] + [t.dim for t in tasks.values()])[:-1]  # each task's first row
+        self._names = list(tasks)
+        self._task_list = list(tasks.values())
 
     def objective(self, dyn: RobotDynamics, t: float) -> None:
         """The active tasks' rows at time t, then b of every row (an inactive task's weight is 0)."""
-        for task in self.tasks.values():
-            if task.active:
+        for task in self._task_list:
+            if task._active:
                 task.fill(dyn, t)
         b, work = self.b, self.work
         np.dot(self.A, dyn.v, out=b)  # the tasks' measured rates
@@ -88,16 +97,55 @@ class TaskStack:
     def largest_objective(self, limit: float) -> tuple[str, float] | None:
         """(task, |objective|) of the weighted row asking the most, when that is beyond `limit`."""
         work = np.abs(self.b, out=self.work)
+        if not work.max() > limit:  # no row beyond it, weighted or not (a NaN: the solver's data check)
+            return None
         work *= self.weight != 0.0
         if not (work.size and work.max() > limit):  # a NaN is left to the solver's data check
             return None
         row = int(np.argmax(work))
-        task = list(self.tasks)[int(np.searchsorted(self.starts, row, side="right")) - 1]
+        task = self._names[int(np.searchsorted(self.starts, row, side="right")) - 1]
         return task, float(work[row])
 
     def error_norms(self) -> dict[str, float]:
         """Active task -> norm of its tracked (unmasked) error."""
-        tracked = np.multiply(self.error, self._tracked_rows)
+        return self._norms(self._errors_and_activity)
+
+    def task_errors(self) -> TaskErrors:
+        """`error_norms` of now, computed when first read (from a copy of the error rows and the
+        tasks' activity taken here): the tick does not wait for a diagnostic."""
+        return TaskErrors(self, self._errors_and_activity.copy())
+
+    def _norms(self, errors_and_activity: np.ndarray) -> dict[str, float]:
+        m = self.m
+        tracked = np.multiply(errors_and_activity[:m], self._tracked_rows)
         tracked *= tracked
         norms = np.sqrt(np.add.reduceat(tracked, self.starts)).tolist() if self.tasks else []
-        return {t.name: e for t, e in zip(self.tasks.values(), norms) if t.active}
+        active = errors_and_activity[m:].tolist()
+        return {name: e for name, e, on in zip(self._names, norms, active) if on}
+
+
+class TaskErrors(Mapping):
+    """Task -> norm of its tracked error at one tick (the active tasks), computed on first read."""
+
+    __slots__ = ("_stack", "_snapshot", "_norms")
+
+    def __init__(self, stack: TaskStack, snapshot: np.ndarray):
+        self._stack, self._snapshot = stack, snapshot
+        self._norms: dict[str, float] | None = None
+
+    def _values(self) -> dict[str, float]:
+        if self._norms is None:
+            self._norms = self._stack._norms(self._snapshot)
+        return self._norms
+
+    def __getitem__(self, name: str) -> float:
+        return self._values()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values())
+
+    def __len__(self) -> int:
+        return len(self._values())
+
+    def __repr__(self) -> str:
+        return repr(self._values())

@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from .dynamics import RobotDynamics
 from .errors import ConfigError
@@ -37,6 +36,7 @@ class TaskRows:
     weight: np.ndarray  # (k,) W's diagonal: mask * weight, 0 while inactive
     kp: np.ndarray  # (k,)
     kv: np.ndarray  # (k,)
+    active: np.ndarray | None = None  # (1,) 1.0 while the task is active (the stack's record of it)
 
 
 def _put(dst: np.ndarray, x) -> None:
@@ -47,10 +47,7 @@ def _put(dst: np.ndarray, x) -> None:
         dst[:] = x
 
 
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_frame_jacobian = pin.getFrameJacobian
-_frame_drift = pin.getFrameClassicalAcceleration
-_log3 = pin.log3
+_LINEAR, _ANGULAR = slice(0, 3), slice(3, 6)  # rows of a frame's Jacobian and drift
 
 
 class Task:
@@ -110,6 +107,8 @@ class Task:
         if r is not None:
             np.multiply(self.mask, self._weight if self._active else 0.0, out=r.weight)
             r.kp[:], r.kv[:] = self._kp, self._kv
+            if r.active is not None:
+                r.active[0] = self._active
 
     @property
     def error(self) -> np.ndarray:
@@ -189,8 +188,7 @@ class PositionTask(Task):
             r.drift[:] = dyn.com_drift
         else:
             p = dyn.pose(self.frame_id)[1]
-            r.J[:] = dyn.jacobian(self.frame_id)[:3]
-            r.drift[:] = dyn.drift(self.frame_id)[:3]
+            dyn.write_jacobian_drift(self.frame_id, r.J, r.drift, _LINEAR)
         np.subtract(s.pos, p, out=r.error)
         _put(r.rate_d, s.vel)
         _put(r.ff, s.acc)
@@ -213,9 +211,8 @@ class OrientationTask(Task):
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
         fid = self.frame_id
-        r.error[:] = _log3(s.rot @ dyn.pose(fid)[0].T)
-        r.J[:] = dyn.jacobian(fid)[3:]
-        r.drift[:] = dyn.drift(fid)[3:]
+        dyn.orientation_error(fid, s.rot, r.error)
+        dyn.write_jacobian_drift(fid, r.J, r.drift, _ANGULAR)
         _put(r.rate_d, s.omega)
         _put(r.ff, s.domega)
 
@@ -249,19 +246,18 @@ class PoseTask(Task):
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
         fid = self.frame_id
-        R, p = dyn.pose(fid)
         (e_p, e_r), (rate_p, rate_r), (ff_p, ff_r) = self._halves
-        np.subtract(s.pos, p, out=e_p)
-        e_r[:] = _log3(s.rot @ R.T)
-        r.J[:] = _frame_jacobian(dyn.model, dyn.data, fid, LWA)
-        r.drift[:] = _frame_drift(dyn.model, dyn.data, fid, LWA).vector
-        if s.vel is not None and s.omega is not None and s.acc is not None and s.domega is not None:
-            rate_p[:], rate_r[:], ff_p[:], ff_r[:] = s.vel, s.omega, s.acc, s.domega
+        np.subtract(s.pos, dyn.pose(fid)[1], out=e_p)
+        dyn.orientation_error(fid, s.rot, e_r)
+        dyn.write_jacobian_drift(fid, r.J, r.drift)
+        vel, omega, acc, domega = s.vel, s.omega, s.acc, s.domega
+        if vel is None or omega is None or acc is None or domega is None:
+            _put(rate_p, vel)
+            _put(rate_r, omega)
+            _put(ff_p, acc)
+            _put(ff_r, domega)
         else:
-            _put(rate_p, s.vel)
-            _put(rate_r, s.omega)
-            _put(ff_p, s.acc)
-            _put(ff_r, s.domega)
+            rate_p[:], rate_r[:], ff_p[:], ff_r[:] = vel, omega, acc, domega
 
 
 FRAME_TASK_TYPES = {"position": PositionTask, "orientation": OrientationTask, "pose": PoseTask}

@@ -18,6 +18,7 @@ class TorqueLaw:
         """act_v, unact_v: the actuated and unactuated velocity indices (slices where consecutive)."""
         self.act_v, self.unact_v = act_v, unact_v
         self.limits = torque_limits
+        self._neg_limits = -np.asarray(torque_limits, dtype=float)
         self._u, self._work = np.zeros(nv), np.zeros(nv)
 
     def __call__(self, dyn: RobotDynamics, D: np.ndarray, a: np.ndarray, rho: np.ndarray, Ls: np.ndarray):
@@ -32,5 +33,5 @@ class TorqueLaw:
     def clip(self, tau_unclipped: np.ndarray) -> tuple[np.ndarray, int]:
         """(tau within the torque limits, the number of joints clipped)."""
         lim = self.limits
-        tau = np.minimum(np.maximum(tau_unclipped, -lim), lim)
+        tau = np.minimum(np.maximum(tau_unclipped, self._neg_limits), lim)
         return tau, int(np.count_nonzero(np.abs(tau_unclipped) > lim))
