@@ -9,9 +9,10 @@
 Both are timed per tick; the floor of a tick is their sum.
 
 Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (a
-RobotDynamics of its own: its update, the Coriolis matrix, the Cholesky solve, and for each active
-frame task and each sole in contact the frame Jacobian(s), classical acceleration and log3): our
-own code minus that is the Python and numpy around the calls.
+RobotDynamics of its own, through the methods the tick calls: its update, the Coriolis matrix, the
+Cholesky solve, each active frame task's Jacobian and drift and, with an orientation, its log3;
+each sole's force-map Jacobian and, in contact, its Jacobian, log3 and drift): our own code minus
+that is the Python and numpy around the calls.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from proxsuite import proxqp
 
 from ..core.controller import WholeBodyController
 from ..core.dynamics import RobotDynamics
+from ..core.tasks import OrientationTask, PoseTask, PositionTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -64,32 +66,61 @@ class PinocchioFloor:
 
 
 class OurPinocchioCalls:
-    """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own."""
+    """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own, made
+    through the RobotDynamics methods the tick uses, in the tick's order: the update; the Coriolis
+    matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
+    stack's order), for an orientation or pose task, the orientation error (log3), then the
+    Jacobian and drift (`write_jacobian_drift`: a pose task's 6 rows, a position or orientation
+    task's 3);
+    per sole its LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED
+    Jacobian, orientation error and drift. The CoM and posture tasks make none."""
 
     def __init__(self, ctrl: WholeBodyController):
         self.ctrl = ctrl
         self.dyn = RobotDynamics(ctrl.dyn.model)
-        self._eye = np.eye(3)
+        nv = self.dyn.nv
+        self._J, self._drift, self._error = np.zeros((6, nv)), np.zeros(6), np.zeros(3)
+        self._R = np.eye(3)
+        self._J3, self._drift3 = self._J[:3], self._drift[:3]  # a 3-row task's rows
+
+    def _frame_tasks(self) -> list[tuple[int, slice | None, bool]]:
+        """(frame id, rows, orientation error) of each active frame task, in the stack's order."""
+        calls: list[tuple[int, slice | None, bool]] = []
+        for t in self.ctrl.tasks.values():
+            if not t.active:
+                continue
+            if isinstance(t, PoseTask):
+                calls.append((t.frame_id, None, True))
+            elif isinstance(t, OrientationTask):
+                calls.append((t.frame_id, slice(3, 6), True))
+            elif isinstance(t, PositionTask) and t.frame_id is not None:
+                calls.append((t.frame_id, slice(0, 3), False))
+        return calls
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
-        ctrl, dyn, eye = self.ctrl, self.dyn, self._eye
-        tasks = [t.frame_id for t in ctrl.tasks.values() if t.active and getattr(t, "frame_id", None) is not None]
-        soles = [c.frame_id for c in ctrl.soles.values() if c.in_qp]
+        ctrl, dyn = self.ctrl, self.dyn
+        J, drift, J3, drift3, error, R = self._J, self._drift, self._J3, self._drift3, self._error, self._R
+        tasks = self._frame_tasks()
+        soles = [(c.frame_id, c.in_qp) for c in ctrl.soles.values()]
         t0 = time.perf_counter()
         dyn.update(q, v)
         if ctrl.integral.mode == "passivity":
             dyn.C  # noqa: B018  # computed on read
         if ctrl.integral.mode != "none":
             dyn.solve_mass(v)
-        for fid in tasks:
-            dyn.jacobian(fid)
-            dyn.drift(fid)
-            pin.log3(eye)
-        for fid in soles:
+        for fid, rows, orientation in tasks:
+            if orientation:
+                dyn.orientation_error(fid, R, error)
+            if rows is None:
+                dyn.write_jacobian_drift(fid, J, drift)
+            else:
+                dyn.write_jacobian_drift(fid, J3, drift3, rows)
+        for fid, in_qp in soles:
             dyn.local_jacobian(fid)
-            dyn.jacobian(fid)
-            dyn.drift(fid)
-            pin.log3(eye)
+            if in_qp:
+                dyn.jacobian(fid)
+                dyn.orientation_error(fid, R, error)
+                dyn.drift(fid)
         return time.perf_counter() - t0
 
 

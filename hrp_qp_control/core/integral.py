@@ -89,20 +89,20 @@ class IntegralTerm:
         self.Ls[:] = 0.0
 
     def _apply_gain(self, dyn: RobotDynamics, s: np.ndarray, out: np.ndarray) -> None:
-        """out = L s."""
-        lam = self.gain
+        """out = L s (into preallocated arrays: no temporaries)."""
+        work = self._work
         if self._mode == "decoupled":
             np.multiply(np.diagonal(dyn.M), s, out=out)
             out *= self._actuated_mask
-            out *= lam
+            out *= self.settings.lambda_decoupled
             return
         np.dot(dyn.C, s, out=out)
         if self.settings.gain == "mass":
-            np.dot(dyn.M, s, out=self._work)
-            self._work *= lam
+            np.dot(dyn.M, s, out=work)
+            work *= self.settings.lambda_passivity
         else:
-            np.multiply(s, lam, out=self._work)
-        out += self._work
+            np.multiply(s, self.settings.lambda_passivity, out=work)
+        out += work
 
     def compute(self, dyn: RobotDynamics) -> np.ndarray:
         """L s at the state in `dyn` (updated), with the anti-windup applied."""

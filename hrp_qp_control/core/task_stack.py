@@ -38,12 +38,15 @@ class TaskStack:
         self.m = m
         self.A = np.zeros((m, nv))  # the tasks' Jacobians
         self.b = np.zeros(m)  # the objectives
-        self.weight, self.kp, self.kv = np.zeros(m), np.zeros(m), np.zeros(m)  # per row: W's diagonal, gains
-        # The errors and, after them, one 1.0/0.0 per task for its activity: what a tick's task
-        # errors are computed from (`task_errors`), copied by one operation.
-        self._errors_and_activity = np.zeros(m + len(tasks))
-        self.error, self.active = self._errors_and_activity[:m], self._errors_and_activity[m:]
-        self.rate_d, self.ff, self.drift = (np.zeros(m) for _ in range(3))
+        # b's terms and their factors, as rows of two arrays (`objective`: b in two operations,
+        # their product and its sum over the rows): terms [rate_d - J alpha, e, ff, drift],
+        # factors [kv, kp, 1, -1].
+        self._terms, self._factors, self._products = np.zeros((4, m)), np.zeros((4, m)), np.zeros((4, m))
+        self._factors[2], self._factors[3] = 1.0, -1.0
+        self.kv, self.kp = self._factors[0], self._factors[1]  # per row: the gains
+        self.error, self.ff, self.drift = self._terms[1], self._terms[2], self._terms[3]
+        self.weight, self.rate_d = np.zeros(m), np.zeros(m)  # per row: W's diagonal, desired rate
+        self.active = np.zeros(len(tasks))  # per task: 1.0 while active
         dense_rows: list[int] = []
         diag_rows: list[int] = []
         diag_cols: list[int] = []
@@ -85,14 +88,12 @@ class TaskStack:
         for task in self._task_list:
             if task._active:
                 task.fill(dyn, t)
-        b, work = self.b, self.work
-        np.dot(self.A, dyn.v, out=b)  # the tasks' measured rates
-        np.subtract(self.rate_d, b, out=b)
-        b *= self.kv
-        np.multiply(self.kp, self.error, out=work)
-        b += work
-        b += self.ff
-        b -= self.drift
+        terms = self._terms
+        np.dot(self.A, dyn.v, out=self.work)  # the tasks' measured rates
+        np.subtract(self.rate_d, self.work, out=terms[0])
+        # kv (rate_d - J alpha) + kp e + ff - drift, added in that order
+        np.multiply(self._factors, terms, out=self._products)
+        self._products.sum(axis=0, out=self.b)
 
     def largest_objective(self, limit: float) -> tuple[str, float] | None:
         """(task, |objective|) of the weighted row asking the most, when that is beyond `limit`."""
@@ -108,12 +109,12 @@ class TaskStack:
 
     def error_norms(self) -> dict[str, float]:
         """Active task -> norm of its tracked (unmasked) error."""
-        return self._norms(self._errors_and_activity)
+        return self._norms(np.concatenate((self.error, self.active)))
 
     def task_errors(self) -> TaskErrors:
         """`error_norms` of now, computed when first read (from a copy of the error rows and the
-        tasks' activity taken here): the tick does not wait for a diagnostic."""
-        return TaskErrors(self, self._errors_and_activity.copy())
+        tasks' activity taken here, in one operation): the tick does not wait for a diagnostic."""
+        return TaskErrors(self, np.concatenate((self.error, self.active)))
 
     def _norms(self, errors_and_activity: np.ndarray) -> dict[str, float]:
         m = self.m

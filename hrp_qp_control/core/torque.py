@@ -19,19 +19,21 @@ class TorqueLaw:
         self.act_v, self.unact_v = act_v, unact_v
         self.limits = torque_limits
         self._neg_limits = -np.asarray(torque_limits, dtype=float)
-        self._u, self._work = np.zeros(nv), np.zeros(nv)
+        self._work = np.zeros(nv)
 
     def __call__(self, dyn: RobotDynamics, D: np.ndarray, a: np.ndarray, rho: np.ndarray, Ls: np.ndarray):
-        """(tau unclipped, unactuated rows of u), both new arrays, at the state in `dyn`."""
-        u = self._u
-        np.dot(dyn.M, a, out=u)
+        """(tau unclipped, unactuated rows of u) at the state in `dyn`: views of a new u, so
+        both new data."""
+        u = np.dot(dyn.M, a)
         u += dyn.nle
         u -= np.dot(D, rho, out=self._work)
         u += Ls
-        return u[self.act_v].copy(), u[self.unact_v].copy()
+        return u[self.act_v], u[self.unact_v]
 
     def clip(self, tau_unclipped: np.ndarray) -> tuple[np.ndarray, int]:
         """(tau within the torque limits, the number of joints clipped)."""
         lim = self.limits
         tau = np.minimum(np.maximum(tau_unclipped, self._neg_limits), lim)
+        if not np.count_nonzero(tau != tau_unclipped):  # none clipped (and no NaN): one comparison
+            return tau, 0
         return tau, int(np.count_nonzero(np.abs(tau_unclipped) > lim))

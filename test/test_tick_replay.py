@@ -1,0 +1,179 @@
+"""The tick's fast paths against the straightforward computation, on the benchmark's closed-loop
+ticks (both contact models, the three integral modes).
+
+Every tick: the task stack's rows (J, the objective b) from pinocchio's own frame Jacobians, drifts
+and log3 on a Data of the test's, b = kp e + kv (rate_d - J alpha) + ff - drift per task; the task
+errors' norms; L s = (C + K) s or lambda diag(M) s, with its anti-windup; the torque law (30) and
+its clipping. And the bench's `OurPinocchioCalls` makes the pinocchio calls of the tick, in its
+order."""
+
+from collections import Counter
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import hrp_qp_control.core.constraints as constraints_module
+import hrp_qp_control.core.dynamics as dynamics_module
+from hrp_qp_control.bench.floors import OurPinocchioCalls
+from hrp_qp_control.bench.ours import Bench, BenchSetup
+from hrp_qp_control.core.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+TICKS = 12
+
+
+def _close(actual, expected, what):
+    scale = max(1.0, float(np.max(np.abs(expected)))) if np.size(expected) else 1.0
+    np.testing.assert_allclose(actual, expected, rtol=1e-12, atol=1e-12 * scale, err_msg=what)
+
+
+def _task_rows(task, model, data, q, v, t):
+    """(J, b, tracked error) of an active task, from pinocchio directly (data: kinematics at (q, v)
+    with zero acceleration, joint Jacobians, frame placements)."""
+    s = task.reference.sample(t)
+    if isinstance(task, PostureTask):
+        J = np.zeros((task.dim, model.nv))
+        J[np.arange(task.dim), task.v_idx] = 1.0
+        e = s.pos - q[task.q_idx]
+        rate_d, ff, drift = s.vel, s.acc, np.zeros(task.dim)
+    elif isinstance(task, PositionTask) and task.frame_id is None:
+        pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
+        J = pin.jacobianCenterOfMass(model, data, q)
+        e = s.pos - data.com[0]
+        rate_d, ff, drift = s.vel, s.acc, data.acom[0].copy()
+    else:
+        fid = task.frame_id
+        J6 = pin.getFrameJacobian(model, data, fid, LWA)
+        drift6 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+        oMf = data.oMf[fid]
+        e_p = s.pos - oMf.translation if s.pos is not None else None
+        e_r = pin.log3(s.rot @ oMf.rotation.T) if s.rot is not None else None
+        if isinstance(task, PoseTask):
+            J, drift, e = J6, drift6, np.concatenate([e_p, e_r])
+            rate_d, ff = np.concatenate([s.vel, s.omega]), np.concatenate([s.acc, s.domega])
+        elif isinstance(task, OrientationTask):
+            J, drift, e, rate_d, ff = J6[3:], drift6[3:], e_r, s.omega, s.domega
+        else:
+            J, drift, e, rate_d, ff = J6[:3], drift6[:3], e_p, s.vel, s.acc
+    b = task.kp * e + task.kv * (rate_d - J @ v) + ff - drift
+    return J, b, e[task.mask != 0]
+
+
+def _integral_term(ctrl, alpha_r, dyn):
+    """L s with its anti-windup, written out (s = alpha_r - alpha at the tick's start)."""
+    integral, cfg = ctrl.integral, ctrl.integral.settings
+    s = alpha_r - dyn.v
+    if integral.mode == "none":
+        return np.zeros(ctrl.nv)
+    if integral.mode == "decoupled":
+        Ls = np.zeros(ctrl.nv)
+        Ls[ctrl.act_v] = cfg.lambda_decoupled * np.diag(dyn.M)[ctrl.act_v] * s[ctrl.act_v]
+    else:
+        data = dyn.model.createData()
+        C = pin.computeCoriolisMatrix(dyn.model, data, dyn.q, dyn.v)
+        K = cfg.lambda_passivity * (dyn.M if cfg.gain == "mass" else np.eye(ctrl.nv))
+        Ls = (C + K) @ s
+    ratio = np.max(np.abs(Ls[ctrl.act_v]) / integral.windup_limit)
+    return Ls / ratio if ratio > 1.0 else Ls
+
+
+@pytest.mark.parametrize("contact_model", ["wrench", "pyramid"])
+@pytest.mark.parametrize("mode", ["passivity", "decoupled", "none"])
+def test_tick_matches_the_straightforward_computation(mode, contact_model):
+    bench = Bench(mode, BenchSetup(contact_model=contact_model))
+    ctrl, sim, loop = bench.ctrl, bench.sim, bench.loop
+    refs = bench.start()
+    t0 = sim.state().t
+    model, data = ctrl.dyn.model, ctrl.dyn.model.createData()
+    for _ in range(TICKS):
+        state = loop.robot_state()
+        t = state.t - t0
+        refs.prepare(t)
+        alpha_r = ctrl.integral.alpha_r.copy()
+        cmd = ctrl.step(state, t)
+        assert cmd.ok
+        dyn, st = ctrl.dyn, ctrl.stack
+        q, v = dyn.q, dyn.v
+        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        norms = {}
+        for task, start in zip(ctrl.tasks.values(), st.starts):
+            if not task.active:
+                continue
+            J, b, tracked = _task_rows(task, model, data, q, v, t)
+            rows = slice(start, start + task.dim)
+            _close(st.A[rows], J, f"J of {task.name}")
+            _close(st.b[rows], b, f"b of {task.name}")
+            norms[task.name] = float(np.linalg.norm(tracked))
+        assert set(cmd.task_errors) == set(norms)
+        for name, value in norms.items():
+            assert cmd.task_errors[name] == pytest.approx(value, rel=1e-12, abs=1e-15)
+        Ls = _integral_term(ctrl, alpha_r, dyn)
+        _close(cmd.integral_term, Ls, "L s")
+        u = dyn.M @ cmd.alpha_dot_r + dyn.nle - ctrl.formulation.D @ cmd.rho + cmd.integral_term
+        _close(cmd.tau_unclipped, u[ctrl.act_v], "tau unclipped")
+        _close(cmd.u_unactuated, u[ctrl.unact_v], "u unactuated")
+        lim = ctrl.torque_limits
+        np.testing.assert_array_equal(cmd.tau, np.clip(cmd.tau_unclipped, -lim, lim))
+        assert cmd.clipped == np.count_nonzero(np.abs(cmd.tau_unclipped) > lim)
+        sim.step(cmd.tau, loop.steps_per_tick)
+        loop.tick += 1
+
+
+def _recording(monkeypatch, log):
+    """Every pinocchio call of the tick's modules appended to `log` by name."""
+    for module, names in (
+        (
+            pin,
+            [
+                "forwardKinematics",
+                "crba",
+                "nonLinearEffects",
+                "centerOfMass",
+                "jacobianCenterOfMass",
+                "updateFramePlacements",
+                "computeCoriolisMatrix",
+                "computeGeneralizedGravity",
+                "getFrameJacobian",
+                "getFrameClassicalAcceleration",
+                "log3",
+            ],
+        ),
+        (pin.cholesky, ["decompose", "solve"]),
+    ):
+        for name in names:
+            fn = getattr(module, name)
+            monkeypatch.setattr(module, name, lambda *a, _fn=fn, _name=name, **k: log.append(_name) or _fn(*a, **k))
+    # the modules' own bindings of the same functions
+    for module in (dynamics_module, constraints_module):
+        for alias in ("_frame_jacobian", "_frame_classical_acceleration", "_log3"):
+            if hasattr(module, alias):
+                fn = getattr(module, alias)
+                name = fn.__name__
+                monkeypatch.setattr(
+                    module, alias, lambda *a, _fn=fn, _name=name, **k: log.append(_name) or _fn(*a, **k)
+                )
+
+
+@pytest.mark.parametrize("contact_model", ["wrench", "pyramid"])
+@pytest.mark.parametrize("mode", ["passivity", "decoupled", "none"])
+def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model):
+    bench = Bench(mode, BenchSetup(contact_model=contact_model))
+    ctrl, loop = bench.ctrl, bench.loop
+    refs = bench.start()
+    ctrl.set_task_active("right_hand", False)  # an inactive frame task makes no call
+    calls = OurPinocchioCalls(ctrl)
+    state = loop.robot_state()
+    refs.prepare(0.0)
+    tick: list[str] = []
+    probe: list[str] = []
+    _recording(monkeypatch, tick)
+    assert ctrl.step(state, 0.0).ok
+    monkeypatch.undo()
+    _recording(monkeypatch, probe)
+    calls(ctrl.dyn.q, ctrl.dyn.v)
+    monkeypatch.undo()
+    assert "log3" in tick and Counter(tick)["getFrameJacobian"] >= len(ctrl.soles)
+    assert probe == tick
