@@ -54,7 +54,7 @@ STEP_PHASES = ("dynamics", "assembly", "solve", "torque")
 def _finite(x) -> bool:
     """No NaN or inf in x (x @ x overflows only for entries beyond 1e154, no state of a robot)."""
     x = np.asarray(x, dtype=float)
-    return math.isfinite(x @ x)
+    return math.isfinite(x.dot(x))  # (the method: the @ operator's dispatch costs more than the product)
 
 
 @dataclass

@@ -96,9 +96,9 @@ class IntegralTerm:
             out *= self._actuated_mask
             out *= self.settings.lambda_decoupled
             return
-        np.dot(dyn.C, s, out=out)
+        dyn.C.dot(s, out=out)  # (the method: np.dot's dispatch costs more than the product here)
         if self.settings.gain == "mass":
-            np.dot(dyn.M, s, out=work)
+            dyn.M.dot(s, out=work)
             work *= self.settings.lambda_passivity
         else:
             np.multiply(s, self.settings.lambda_passivity, out=work)
@@ -115,7 +115,7 @@ class IntegralTerm:
         self._apply_gain(dyn, self.s, Ls)
         ratios = np.abs(Ls, out=self._work)
         ratios *= self._inv_windup
-        ratio = float(ratios.max())
+        ratio = float(ratios[ratios.argmax()])  # the max (a NaN if any), without max()'s wrapper
         self.saturated = ratio > 1.0
         if self.saturated:
             self.windup_ticks += 1

@@ -89,21 +89,23 @@ class TaskStack:
             if task._active:
                 task.fill(dyn, t)
         terms = self._terms
-        np.dot(self.A, dyn.v, out=self.work)  # the tasks' measured rates
+        self.A.dot(dyn.v, out=self.work)  # the tasks' measured rates
         np.subtract(self.rate_d, self.work, out=terms[0])
         # kv (rate_d - J alpha) + kp e + ff - drift, added in that order
         np.multiply(self._factors, terms, out=self._products)
-        self._products.sum(axis=0, out=self.b)
+        np.add.reduce(self._products, axis=0, out=self.b)
 
     def largest_objective(self, limit: float) -> tuple[str, float] | None:
         """(task, |objective|) of the weighted row asking the most, when that is beyond `limit`."""
         work = np.abs(self.b, out=self.work)
-        if not work.max() > limit:  # no row beyond it, weighted or not (a NaN: the solver's data check)
+        # work[argmax]: the max (a NaN if any: left to the solver's data check) without max()'s
+        # wrapper. First over every row: when none is beyond the limit, no weighted one is.
+        if not (work.size and work[work.argmax()] > limit):
             return None
         work *= self.weight != 0.0
-        if not (work.size and work.max() > limit):  # a NaN is left to the solver's data check
+        row = int(work.argmax())
+        if not work[row] > limit:
             return None
-        row = int(np.argmax(work))
         task = self._names[int(np.searchsorted(self.starts, row, side="right")) - 1]
         return task, float(work[row])
 

@@ -24,9 +24,9 @@ class TorqueLaw:
     def __call__(self, dyn: RobotDynamics, D: np.ndarray, a: np.ndarray, rho: np.ndarray, Ls: np.ndarray):
         """(tau unclipped, unactuated rows of u) at the state in `dyn`: views of a new u, so
         both new data."""
-        u = np.dot(dyn.M, a)
+        u = dyn.M.dot(a)  # (the methods: np.dot's dispatch costs more than these products)
         u += dyn.nle
-        u -= np.dot(D, rho, out=self._work)
+        u -= D.dot(rho, out=self._work)
         u += Ls
         return u[self.act_v], u[self.unact_v]
 
