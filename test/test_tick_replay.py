@@ -78,6 +78,36 @@ def _integral_term(ctrl, alpha_r, dyn):
     return Ls / ratio if ratio > 1.0 else Ls
 
 
+def _check_tick(ctrl, cmd, alpha_r, t):
+    """The tick's arrays and command against the straightforward computation."""
+    dyn, st = ctrl.dyn, ctrl.stack
+    model, data = dyn.model, dyn.model.createData()
+    q, v = dyn.q, dyn.v
+    pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    norms = {}
+    for task, start in zip(ctrl.tasks.values(), st.starts):
+        if not task.active:
+            continue
+        J, b, tracked = _task_rows(task, model, data, q, v, t)
+        rows = slice(start, start + task.dim)
+        _close(st.A[rows], J, f"J of {task.name}")
+        _close(st.b[rows], b, f"b of {task.name}")
+        norms[task.name] = float(np.linalg.norm(tracked))
+    assert set(cmd.task_errors) == set(norms)
+    for name, value in norms.items():
+        assert cmd.task_errors[name] == pytest.approx(value, rel=1e-12, abs=1e-15)
+    Ls = _integral_term(ctrl, alpha_r, dyn)
+    _close(cmd.integral_term, Ls, "L s")
+    u = dyn.M @ cmd.alpha_dot_r + dyn.nle - ctrl.formulation.D @ cmd.rho + cmd.integral_term
+    _close(cmd.tau_unclipped, u[ctrl.act_v], "tau unclipped")
+    _close(cmd.u_unactuated, u[ctrl.unact_v], "u unactuated")
+    lim = ctrl.torque_limits
+    np.testing.assert_array_equal(cmd.tau, np.clip(cmd.tau_unclipped, -lim, lim))
+    assert cmd.clipped == np.count_nonzero(np.abs(cmd.tau_unclipped) > lim)
+
+
 @pytest.mark.parametrize("contact_model", ["wrench", "pyramid"])
 @pytest.mark.parametrize("mode", ["passivity", "decoupled", "none"])
 def test_tick_matches_the_straightforward_computation(mode, contact_model):
@@ -85,7 +115,6 @@ def test_tick_matches_the_straightforward_computation(mode, contact_model):
     ctrl, sim, loop = bench.ctrl, bench.sim, bench.loop
     refs = bench.start()
     t0 = sim.state().t
-    model, data = ctrl.dyn.model, ctrl.dyn.model.createData()
     for _ in range(TICKS):
         state = loop.robot_state()
         t = state.t - t0
@@ -93,33 +122,50 @@ def test_tick_matches_the_straightforward_computation(mode, contact_model):
         alpha_r = ctrl.integral.alpha_r.copy()
         cmd = ctrl.step(state, t)
         assert cmd.ok
-        dyn, st = ctrl.dyn, ctrl.stack
-        q, v = dyn.q, dyn.v
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        norms = {}
-        for task, start in zip(ctrl.tasks.values(), st.starts):
-            if not task.active:
-                continue
-            J, b, tracked = _task_rows(task, model, data, q, v, t)
-            rows = slice(start, start + task.dim)
-            _close(st.A[rows], J, f"J of {task.name}")
-            _close(st.b[rows], b, f"b of {task.name}")
-            norms[task.name] = float(np.linalg.norm(tracked))
-        assert set(cmd.task_errors) == set(norms)
-        for name, value in norms.items():
-            assert cmd.task_errors[name] == pytest.approx(value, rel=1e-12, abs=1e-15)
-        Ls = _integral_term(ctrl, alpha_r, dyn)
-        _close(cmd.integral_term, Ls, "L s")
-        u = dyn.M @ cmd.alpha_dot_r + dyn.nle - ctrl.formulation.D @ cmd.rho + cmd.integral_term
-        _close(cmd.tau_unclipped, u[ctrl.act_v], "tau unclipped")
-        _close(cmd.u_unactuated, u[ctrl.unact_v], "u unactuated")
-        lim = ctrl.torque_limits
-        np.testing.assert_array_equal(cmd.tau, np.clip(cmd.tau_unclipped, -lim, lim))
-        assert cmd.clipped == np.count_nonzero(np.abs(cmd.tau_unclipped) > lim)
+        _check_tick(ctrl, cmd, alpha_r, t)
         sim.step(cmd.tau, loop.steps_per_tick)
         loop.tick += 1
+
+
+def _arm_with_every_task_type(directory, mode):
+    """A fixed-base arm and a controller with a task of each type (posture, CoM, position,
+    orientation, pose), references away from the current values, at rest."""
+    from fixed_base_robot import FixedBaseRobot, arm_config
+
+    from hrp_qp_control.core.controller import WholeBodyController
+    from hrp_qp_control.core.controller_config import TaskConfig
+    from hrp_qp_control.core.reference import Constant
+
+    arm = FixedBaseRobot(directory)
+    cfg = arm_config(tasks=(), mode=mode)
+    cfg.tasks = {
+        t.name: t
+        for t in (
+            TaskConfig("posture", "posture", weight=10.0, kp=50.0, kv=15.0),
+            TaskConfig("com", "com", weight=10.0, kp=50.0, kv=15.0, mask=(1.0, 0.0, 1.0)),
+            TaskConfig("position", "position", weight=100.0, kp=50.0, kv=15.0, frame="right_hand"),
+            TaskConfig("orientation", "orientation", weight=100.0, kp=50.0, kv=15.0, frame="right_hand"),
+            TaskConfig("pose", "pose", weight=100.0, kp=50.0, kv=15.0, frame="R_hand"),
+        )
+    }
+    ctrl = WholeBodyController(arm.desc, cfg)
+    ctrl.reset(arm.state())
+    hand = ctrl.current_value("pose")
+    ctrl.set_reference("position", Constant(pos=hand.pos + [0.02, 0.0, -0.03]))
+    ctrl.set_reference("orientation", Constant(rot=hand.rot @ pin.utils.rotate("x", 0.2)))
+    return arm, ctrl
+
+
+@pytest.mark.parametrize("mode", ["passivity", "decoupled", "none"])
+def test_every_task_type_matches_the_straightforward_computation(tmp_path, mode):
+    arm, ctrl = _arm_with_every_task_type(tmp_path, mode)
+    for _ in range(TICKS):
+        state = arm.state()
+        alpha_r = ctrl.integral.alpha_r.copy()
+        cmd = ctrl.step(state, state.t)
+        assert cmd.ok
+        _check_tick(ctrl, cmd, alpha_r, state.t)
+        arm.apply(cmd.tau)
 
 
 def _recording(monkeypatch, log):
@@ -176,4 +222,20 @@ def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model):
     calls(ctrl.dyn.q, ctrl.dyn.v)
     monkeypatch.undo()
     assert "log3" in tick and Counter(tick)["getFrameJacobian"] >= len(ctrl.soles)
+    assert probe == tick
+
+
+@pytest.mark.parametrize("mode", ["passivity", "none"])
+def test_our_pinocchio_calls_are_the_ticks_for_every_task_type(tmp_path, monkeypatch, mode):
+    arm, ctrl = _arm_with_every_task_type(tmp_path, mode)
+    calls = OurPinocchioCalls(ctrl)
+    tick: list[str] = []
+    probe: list[str] = []
+    _recording(monkeypatch, tick)
+    assert ctrl.step(arm.state(), 0.0).ok
+    monkeypatch.undo()
+    _recording(monkeypatch, probe)
+    calls(ctrl.dyn.q, ctrl.dyn.v)
+    monkeypatch.undo()
+    assert Counter(tick)["log3"] == 2 and Counter(tick)["getFrameJacobian"] == 3
     assert probe == tick

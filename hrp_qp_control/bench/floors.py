@@ -69,9 +69,8 @@ class OurPinocchioCalls:
     """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own, made
     through the RobotDynamics methods the tick uses, in the tick's order: the update; the Coriolis
     matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
-    stack's order), for an orientation or pose task, the orientation error (log3), then the
-    Jacobian and drift (`write_jacobian_drift`: a pose task's 6 rows, a position or orientation
-    task's 3);
+    stack's order) its pinocchio terms (a pose task's `write_pose_rows`: log3, Jacobian, drift; an
+    orientation task's log3 then its Jacobian and drift, a position task's Jacobian and drift);
     per sole its LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED
     Jacobian, orientation error and drift. The CoM and posture tasks make none."""
 
@@ -79,27 +78,30 @@ class OurPinocchioCalls:
         self.ctrl = ctrl
         self.dyn = RobotDynamics(ctrl.dyn.model)
         nv = self.dyn.nv
-        self._J, self._drift, self._error = np.zeros((6, nv)), np.zeros(6), np.zeros(3)
-        self._R = np.eye(3)
-        self._J3, self._drift3 = self._J[:3], self._drift[:3]  # a 3-row task's rows
+        self._J, self._drift, self._error = np.zeros((6, nv)), np.zeros(6), np.zeros(6)
+        self._p, self._R = np.zeros(3), np.eye(3)
+        # a task's error halves, a 3-row task's rows
+        self._e_pos, self._e_rot, self._J3, self._drift3 = (
+            self._error[:3],
+            self._error[3:],
+            self._J[:3],
+            self._drift[:3],
+        )
 
-    def _frame_tasks(self) -> list[tuple[int, slice | None, bool]]:
-        """(frame id, rows, orientation error) of each active frame task, in the stack's order."""
-        calls: list[tuple[int, slice | None, bool]] = []
+    def _frame_tasks(self) -> list[tuple[int, str]]:
+        """(frame id, kind) of each active frame task, in the stack's order."""
+        kinds = ((PoseTask, "pose"), (OrientationTask, "orientation"), (PositionTask, "position"))
+        calls: list[tuple[int, str]] = []
         for t in self.ctrl.tasks.values():
-            if not t.active:
-                continue
-            if isinstance(t, PoseTask):
-                calls.append((t.frame_id, None, True))
-            elif isinstance(t, OrientationTask):
-                calls.append((t.frame_id, slice(3, 6), True))
-            elif isinstance(t, PositionTask) and t.frame_id is not None:
-                calls.append((t.frame_id, slice(0, 3), False))
+            kind = next((k for cls, k in kinds if isinstance(t, cls)), None)
+            if t.active and kind is not None and getattr(t, "frame_id", None) is not None:
+                calls.append((t.frame_id, kind))
         return calls
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
         ctrl, dyn = self.ctrl, self.dyn
-        J, drift, J3, drift3, error, R = self._J, self._drift, self._J3, self._drift3, self._error, self._R
+        J, drift, J3, drift3, p, R = self._J, self._drift, self._J3, self._drift3, self._p, self._R
+        e_pos, e_rot = self._e_pos, self._e_rot
         tasks = self._frame_tasks()
         soles = [(c.frame_id, c.in_qp) for c in ctrl.soles.values()]
         t0 = time.perf_counter()
@@ -108,18 +110,19 @@ class OurPinocchioCalls:
             dyn.C  # noqa: B018  # computed on read
         if ctrl.integral.mode != "none":
             dyn.solve_mass(v)
-        for fid, rows, orientation in tasks:
-            if orientation:
-                dyn.orientation_error(fid, R, error)
-            if rows is None:
-                dyn.write_jacobian_drift(fid, J, drift)
+        for fid, kind in tasks:
+            if kind == "pose":
+                dyn.write_pose_rows(fid, p, R, e_pos, e_rot, J, drift)
+            elif kind == "orientation":
+                dyn.orientation_error(fid, R, e_rot)
+                dyn.write_jacobian_drift(fid, J3, drift3, slice(3, 6))
             else:
-                dyn.write_jacobian_drift(fid, J3, drift3, rows)
+                dyn.write_jacobian_drift(fid, J3, drift3, slice(0, 3))
         for fid, in_qp in soles:
             dyn.local_jacobian(fid)
             if in_qp:
                 dyn.jacobian(fid)
-                dyn.orientation_error(fid, R, error)
+                dyn.orientation_error(fid, R, e_rot)
                 dyn.drift(fid)
         return time.perf_counter() - t0
 

@@ -42,7 +42,7 @@ class RobotDynamics:
         pin.crba(model, self.data, pin.neutral(model), pin.Convention.WORLD)
         self._mirror_M = not np.array_equal(self.M, self.M.T)
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._rotations_T: dict[int, np.ndarray] = {}  # fid -> R^T, a view of the pose's rotation
+        self._frame_views: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # fid -> (R^T, p): views of its pose
         self._R_err = np.zeros((3, 3))
         # C and g computed only when read (C: passivity mode; g: safe command). C on the tick's own
         # Data: computeCoriolisMatrix rewrites the kinematics it shares with update() (placements,
@@ -121,17 +121,46 @@ class RobotDynamics:
                 x.flags.writeable = False
         return views
 
+    def _views(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
+        views = self._frame_views.get(fid)
+        if views is None:
+            R, p = self.pose(fid)
+            views = self._frame_views[fid] = (R.T, p)
+        return views
+
     def orientation_error(self, fid: int, R_d: np.ndarray, out: np.ndarray) -> None:
         """out <- log(R_d R^T)^v, R the frame's rotation in world: the orientation error of the
         paper's (26) and (29), in world axes (R_d R^T in a preallocated 3 x 3, then pinocchio's log3)."""
-        RT = self._rotations_T.get(fid)
-        if RT is None:
-            RT = self._rotations_T[fid] = self.pose(fid)[0].T
+        RT = self._views(fid)[0]
         try:
-            prod = np.dot(R_d, RT, out=self._R_err)
-        except (TypeError, ValueError):  # R_d not a float (3, 3) array (a nested list, integers)
+            prod = R_d.dot(RT, out=self._R_err)
+        except (AttributeError, TypeError, ValueError):  # R_d not a float (3, 3) array (a nested list, integers)
             prod = np.asarray(R_d, dtype=float) @ RT
         out[:] = _log3(prod)
+
+    def write_pose_rows(
+        self,
+        fid: int,
+        p_d: np.ndarray,
+        R_d: np.ndarray,
+        e_pos: np.ndarray,
+        e_rot: np.ndarray,
+        J: np.ndarray,
+        drift: np.ndarray,
+    ) -> None:
+        """A pose task's frame terms in one call (the tick's fast path): e_pos <- p_d - p,
+        e_rot <- log(R_d R^T)^v (`orientation_error`), J and drift <- the frame's Jacobian and
+        classical drift (`write_jacobian_drift`), all written into the given arrays."""
+        model, data = self.model, self.data
+        RT, p = self._views(fid)
+        np.subtract(p_d, p, out=e_pos)
+        try:
+            prod = R_d.dot(RT, out=self._R_err)
+        except (AttributeError, TypeError, ValueError):  # R_d not a float (3, 3) array (a nested list, integers)
+            prod = np.asarray(R_d, dtype=float) @ RT
+        e_rot[:] = _log3(prod)
+        J[:] = _frame_jacobian(model, data, fid, LWA)
+        drift[:] = _frame_classical_acceleration(model, data, fid, LWA).vector
 
     def jacobian(self, fid: int) -> np.ndarray:
         return _frame_jacobian(self.model, self.data, fid, LWA)

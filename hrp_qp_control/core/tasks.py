@@ -245,11 +245,8 @@ class PoseTask(Task):
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
-        fid = self.frame_id
         (e_p, e_r), (rate_p, rate_r), (ff_p, ff_r) = self._halves
-        np.subtract(s.pos, dyn.pose(fid)[1], out=e_p)
-        dyn.orientation_error(fid, s.rot, e_r)
-        dyn.write_jacobian_drift(fid, r.J, r.drift)
+        dyn.write_pose_rows(self.frame_id, s.pos, s.rot, e_p, e_r, r.J, r.drift)
         vel, omega, acc, domega = s.vel, s.omega, s.acc, s.domega
         if vel is None or omega is None or acc is None or domega is None:
             _put(rate_p, vel)
