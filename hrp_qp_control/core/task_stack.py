@@ -152,3 +152,6 @@ class TaskErrors(Mapping):
 
     def __repr__(self) -> str:
         return repr(self._values())
+
+    def __reduce__(self):  # pickled and copied as the plain dict it reads as
+        return dict, (self._values(),)
