@@ -19,14 +19,9 @@ from collections.abc import Iterator, Mapping
 import numpy as np
 
 from .dynamics import RobotDynamics
-from .tasks import PostureTask, Task, TaskRows
+from .tasks import PostureTask, Task, TaskRows, as_slice
 
-
-def as_slice(idx: np.ndarray):
-    """A slice for consecutive indices (a view instead of a copy), else the index array."""
-    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
-        return slice(int(idx[0]), int(idx[0]) + idx.size)
-    return idx
+__all__ = ["TaskErrors", "TaskStack", "as_slice"]
 
 
 class TaskStack:

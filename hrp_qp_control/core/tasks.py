@@ -39,6 +39,13 @@ class TaskRows:
     active: np.ndarray | None = None  # (1,) 1.0 while the task is active (the stack's record of it)
 
 
+def as_slice(idx: np.ndarray):
+    """A slice for consecutive indices (a view instead of a copy), else the index array."""
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 def _put(dst: np.ndarray, x) -> None:
     """dst <- x, a missing (None) reference term being zero."""
     if x is None:
@@ -145,6 +152,7 @@ class PostureTask(Task):
         self.dim = len(v_idx)
         super().__init__(name, **kw)
         self.q_idx, self.v_idx = np.asarray(q_idx), np.asarray(v_idx)
+        self._q_sel = as_slice(self.q_idx)  # a view of q where the joints are consecutive
         self._J = np.zeros((self.dim, nv))
         self._J[np.arange(self.dim), self.v_idx] = 1.0
 
@@ -159,7 +167,7 @@ class PostureTask(Task):
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
-        np.subtract(s.pos, dyn.q[self.q_idx], out=r.error)
+        np.subtract(s.pos, dyn.q[self._q_sel], out=r.error)
         _put(r.rate_d, s.vel)
         _put(r.ff, s.acc)
 
