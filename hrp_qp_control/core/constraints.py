@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from .controller_params import CONTACT_MODELS
 from .dynamics import LWA, RobotDynamics
+from .kernels import joint_limit_bounds
 
 GENERATORS_PER_VERTEX = 4
 FZ = 2  # the normal force's index in a sole wrench [fx fy fz tx ty tz]
@@ -197,38 +198,29 @@ class JointLimits:
 
     def __init__(self, q_idx, v_idx, q_min, q_max, v_max, position_horizon, velocity_horizon):
         self.q_idx, self.v_idx = q_idx, v_idx  # index arrays or slices into q and v
+        self.q_index, self.v_index = _index_array(q_idx), _index_array(v_idx)  # as int64 arrays
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
         self.hp, self.hv = float(position_horizon), float(velocity_horizon)
-        n = self.q_min.shape[0]
-        self._pred = np.zeros(n)
-        # Both sides at once, row 0 the lower, row 1 the upper: the position side k (q_lim - pred),
-        # the speed side (v_max +- vj) (-+1 / hv) (v_max - vj as v_max + (-vj): the same float).
-        self._q_lim = np.array([self.q_min, self.q_max])
-        self._v_sign = np.array([[1.0], [-1.0]])
-        self._v_scale = np.array([[-1.0 / self.hv], [1.0 / self.hv]])
-        self._pos, self._speed = np.zeros((2, n)), np.zeros((2, n))
         self.v_max = v_max
 
     @property
     def v_max(self) -> np.ndarray:
-        return self._v_max[0]
+        return self._v_max
 
     @v_max.setter
     def v_max(self, value) -> None:
-        self._v_max = np.broadcast_to(np.asarray(value, float), self.q_min.shape) * np.ones((2, 1))
+        self._v_max = np.array(np.broadcast_to(np.asarray(value, float), self.q_min.shape))
 
     def bounds(self, q: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
-        qj, vj = q[self.q_idx], v[self.v_idx]
-        k = 2.0 / (self.hp * self.hp)
-        pred, pos, speed = self._pred, self._pos, self._speed
-        np.multiply(vj, self.hp, out=pred)
-        pred += qj
-        # lo = max(k (q_min - pred), (-v_max - vj) / hv), hi = min(k (q_max - pred), (v_max - vj) / hv)
-        np.subtract(self._q_lim, pred, out=pos)
-        pos *= k
-        np.multiply(self._v_sign, vj, out=speed)
-        speed += self._v_max
-        speed *= self._v_scale
-        np.maximum(pos[0], speed[0], out=lo)
-        np.minimum(pos[1], speed[1], out=hi)
-        np.minimum(lo, hi, out=lo)
+        """lo = max(k (q_min - pred), (-v_max - vj) / hv), hi = min(k (q_max - pred), (v_max - vj) / hv),
+        k = 2 / h_p^2, pred = qj + vj h_p (core/kernels.py)."""
+        joint_limit_bounds(q[self.q_idx], v[self.v_idx], self.q_min, self.q_max, self._v_max, self.hp, self.hv, lo, hi)
+
+
+def _index_array(idx) -> np.ndarray:
+    """A slice (with its stop) or an index array as an int64 index array."""
+    if isinstance(idx, slice):
+        if idx.stop is None:
+            raise ValueError("a joint-limit slice needs its stop")
+        return np.arange(idx.start or 0, idx.stop, idx.step or 1, dtype=np.int64)
+    return np.ascontiguousarray(idx, dtype=np.int64)

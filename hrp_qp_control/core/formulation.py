@@ -10,17 +10,25 @@
 A and b are the task stack's (core/task_stack.py); D maps the contact variables rho to
 generalized forces (D = sum over soles of J_sole^T G_sole); the L s terms are left out when the
 QP is not aware of the integral term (core/constraints.py has the sign conventions). Every array
-is allocated once and filled in place each tick; `problem()` hands them to the solver
-(core/qp.py) in its argument order.
+is allocated once and filled in place each tick, by one kernel call per phase (core/kernels.py:
+compiled when numba is installed) after the few pinocchio calls per sole; `problem()` hands them
+to the solver (core/qp.py) in its argument order.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
+from . import kernels
 from .constraints import ContactSurface, JointLimits
-from .dynamics import RobotDynamics
+from .dynamics import LWA, RobotDynamics
 from .task_stack import TaskStack
+
+
+def _indices(idx, n: int) -> np.ndarray:
+    """A slice or index array over range(n) as an int64 index array (the kernels' form)."""
+    return np.ascontiguousarray(np.arange(n)[idx], dtype=np.int64)
 
 
 def contact_surfaces(desc, jm, dyn: RobotDynamics, contacts) -> dict[str, ContactSurface]:
@@ -68,14 +76,10 @@ class Formulation:
         self.H = np.zeros((nx, nx))
         self._H_diag = self.H.reshape(-1)[:: nx + 1]  # a view of H's diagonal
         self._H_rho = self.H[nv:, nv:]
-        self._S_rho = np.zeros((nx - nv, nx - nv))
         self.g = np.zeros(nx)
         self._Aw = np.zeros((n_dense, nv))
-        self._H_aa = np.zeros((nv, nv))
-        self._g_a = np.zeros(nv)
         # Equalities: underactuation (32) on the first n_b rows, then 6 per sole in contact (34).
         self.n_b = nb = np.arange(nv)[unact_v].size
-        self._K_b = np.zeros((nb, nb))  # D_B D_B^T, for the forces' regularisation
         self.A_eq = np.zeros((nb + 6 * len(soles), nx))
         self.b_eq = np.zeros(nb + 6 * len(soles))
         self.n_eq = nb  # the rows in use this tick
@@ -98,6 +102,28 @@ class Formulation:
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
         self.D = np.zeros((nv, nx - nv))
+        # The kernels' inputs: index arrays, and the soles' per-tick terms stacked (sole s in row s),
+        # with a view of each row taken once.
+        self._act, self._unact = _indices(act_v, nv), _indices(unact_v, nv)
+        self._stack_idx: tuple | None = None  # (stack, dense rows, diagonal rows), at the first cost()
+        ns = len(soles)
+        self._sole_list = list(soles.values())
+        self._J_local = np.zeros((ns, 6, nv))
+        self._R = np.zeros((ns, 3, 3))
+        self._e = np.zeros((ns, 6))
+        self._acc = np.zeros((ns, 6))
+        self._kp, self._kv = np.zeros((ns, 6)), np.zeros((ns, 6))
+        self._in_qp = np.zeros(ns, dtype=bool)
+        self._pyramid = np.array([c.model == "pyramid" for c in self._sole_list], dtype=bool)
+        self._fz_max = np.zeros(ns)
+        self._G_T = np.ascontiguousarray(
+            np.concatenate([c.G_local.T for c in self._sole_list]) if ns else np.zeros((0, 6))
+        )
+        self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
+        self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
+        self._sole_views = [
+            (self._J_local[s], self._R[s], self._e[s, :3], self._e[s, 3:], self._acc[s]) for s in range(ns)
+        ]
 
     def cost(self, stack: TaskStack, gamma: float) -> None:
         """H, g of (22) from the stack's rows and objectives. The task cost is divided by its largest
@@ -105,62 +131,73 @@ class Formulation:
         whatever the task weights, squared up to 1e6), and gamma regularises that normalised cost:
         relative to the heaviest task, so that a common factor on the weights does not change the
         solution (docs/architecture.md, math notes)."""
-        nv = self.nv
-        A_t, w, work = stack.A, stack.weight, stack.work
-        Aw, H_aa, g_a = self._Aw, self._H_aa, self._g_a
-        dense, diag_rows, diag_cols = stack.dense_rows, stack.diag_rows, stack.diag_cols
-        np.multiply(A_t[dense], w[dense, None], out=Aw)
-        np.dot(Aw.T, Aw, out=H_aa)
-        w_diag = w[diag_rows]
-        H_flat = H_aa.reshape(-1)
-        H_flat[stack.diag_flat] += w_diag * w_diag
-        scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
-        np.multiply(H_aa, scale, out=self.H[:nv, :nv])
-        self._H_diag[:nv] += gamma
-        np.multiply(w, stack.b, out=work)  # g = -A^T W^2 b
-        np.dot(Aw.T, work[dense], out=g_a)
-        g_a[diag_cols] += w_diag * work[diag_rows]
-        np.multiply(g_a, -scale, out=self.g[:nv])
+        idx = self._stack_idx
+        if idx is None or idx[0] is not stack:
+            idx = self._stack_idx = (stack, _indices(stack.dense_rows, stack.m), _indices(stack.diag_rows, stack.m))
+        kernels.fill_cost(
+            stack.A, stack.weight, stack.b, idx[1], idx[2], stack.diag_cols, gamma, self._Aw, self.H, self.g
+        )
 
     def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
         pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
-        nv, nb, nj = self.nv, self.n_b, self.nj
-        M, nle = dyn.M, dyn.nle
-        A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
-        # Contact force map D and the surface constraints (29)/(34).
-        row = nb
-        for name, c in self.soles.items():
-            cols = self.rho_cols[name]
-            D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
-            c.bounds(self.l_box[cols], self.u_box[cols])
-            self.u_in[self._in_rows[name]] = c.inequality_upper
-            if c.in_qp:
-                J = dyn.jacobian(c.frame_id)
-                c.fill(dyn, J, A_eq[row : row + 6, :nv], b_eq[row : row + 6])  # the rho columns stay 0
-                if aware:
-                    b_eq[row : row + 6] -= J @ MinvLs
-                row += 6
-        self.n_eq = row
-        act, unact = self.act_v, self.unact_v
-        # Underactuation (32).
-        if nb:
-            A_eq[:nb, :nv] = M[unact]
-            np.negative(D[unact], out=A_eq[:nb, nv:])
-            np.negative(nle[unact], out=b_eq[:nb])
-            if aware:
-                b_eq[:nb] -= Ls[unact]
-        # Torque limits (33).
-        C_in = self.C_in
-        C_in[:nj, :nv] = M[act]
-        np.negative(D[act], out=C_in[:nj, nv:])
-        bias = nle[act] + Ls[act] if aware else nle[act]
-        np.subtract(-self.tau_qp, bias, out=self.l_in[:nj])
-        np.subtract(self.tau_qp, bias, out=self.u_in[:nj])
-        # Joint range and speed limits as bounds on the joint accelerations.
-        self.joint_limits.bounds(q, v, self._lo_j, self._hi_j)
-        self.l_box[act] = self._lo_j
-        self.u_box[act] = self._hi_j
+        model, data = dyn.model, dyn.data
+        in_qp, fz_max, kp, kv = self._in_qp, self._fz_max, self._kp, self._kv
+        for s, (c, (J, R, e_pos, e_rot, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
+            fid = c.frame_id
+            J[:] = dyn.local_jacobian(fid)
+            in_qp[s] = live = c.in_qp
+            fz_max[s] = c.fz_max
+            if live:  # the terms of (29)/(34)
+                R_s, p = dyn.pose(fid)
+                R[:] = R_s
+                np.subtract(c.p_d, p, out=e_pos)
+                e_rot[:] = pin.log3(c.R_d @ R_s.T)
+                acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+                kp[s], kv[s] = c.kp, c.kv
+        jl = self.joint_limits
+        self.n_eq = kernels.fill_constraints(
+            dyn.M,
+            dyn.nle,
+            dyn.v,
+            Ls,
+            MinvLs,
+            aware,
+            self._act,
+            self._unact,
+            self.tau_qp,
+            self._J_local,
+            self._R,
+            self._e,
+            self._acc,
+            kp,
+            kv,
+            in_qp,
+            self._pyramid,
+            fz_max,
+            self._G_T,
+            self._rho_start,
+            self._in_start,
+            q,
+            v,
+            jl.q_index,
+            jl.v_index,
+            jl.q_min,
+            jl.q_max,
+            jl.v_max,
+            jl.hp,
+            jl.hv,
+            self.D,
+            self.A_eq,
+            self.b_eq,
+            self.C_in,
+            self.l_in,
+            self.u_in,
+            self.l_box,
+            self.u_box,
+            self._lo_j,
+            self._hi_j,
+        )
 
     def regularise_forces(self, gamma: float) -> None:
         """The rho block of H: gamma P, P the projector onto the contact forces' internal part
@@ -168,19 +205,13 @@ class Formulation:
         has filled D. The net wrench is set by the tasks through (32), so regularising it towards
         zero would bias every task (measured: 6.6 mrad of posture error standing with passivity at
         gamma 1e-6); the internal part is what only gamma determines (docs/architecture.md)."""
-        H_rho, S = self._H_rho, self._S_rho
         if not self.n_b or not self.soles:
-            H_rho[:] = 0.0
+            self._H_rho[:] = 0.0
             self._H_diag[self.nv :] = gamma
             return
-        D_b = self.D[self.unact_v]
         # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
         # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
-        np.dot(D_b, D_b.T, out=self._K_b)
-        np.dot(D_b.T, np.linalg.solve(self._K_b, D_b), out=S)
-        S *= -gamma
-        H_rho[:] = S
-        self._H_diag[self.nv :] += gamma
+        kernels.fill_force_regularisation(self.D, self._unact, gamma, self.H, self.nv)
 
     def problem(self) -> tuple:
         """(H, g, A, b, C, l, u, l_box, u_box) of this tick, DenseQP.solve's arguments."""

@@ -1,0 +1,211 @@
+"""The numeric part of the QP's per-tick fill (core/formulation.py), as a few compiled kernels.
+
+A tick's assembly is hundreds of small array operations whose cost is Python's and numpy's
+dispatch (about 1 us each), not arithmetic. Each function here does one phase's arithmetic in one
+call: compiled by numba (`numba.njit(cache=True)`: machine code cached on disk beside this file,
+compiled once per machine and numba version) when numba imports, else the same function run by
+Python on numpy, with the same results (test/test_formulation_kernels.py runs both). numba is an
+optional dependency (`pip install .[fast]`); `NUMBA_DISABLE_JIT=1` runs the plain functions with
+numba installed. The functions are written in the part of numpy that numba compiles: whole-array
+operations (so that the plain path stays close to the per-operation numpy it replaces) and loops
+only over a handful of items (soles, the base's 6 rows).
+
+Integer index arrays stand for the slices the callers may hold (int64, made once).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _numba_njit():
+    try:
+        import numba
+    except ImportError:  # the plain functions
+        return None
+    return numba.njit
+
+
+_njit = _numba_njit()
+COMPILED = _njit is not None
+
+
+def kernel(fn):
+    """fn compiled by numba, cached on disk, when numba imports; fn itself otherwise. The plain
+    function is `.py_func` either way."""
+    if _njit is None:
+        fn.py_func = fn
+        return fn
+    return _njit(cache=True)(fn)
+
+
+@kernel
+def fill_cost(A, w, b, dense, diag_rows, diag_cols, gamma, Aw, H, g):
+    """H[:nv, :nv], g[:nv] of (22) (Formulation.cost): the stack's rows A, weights w, objectives
+    b; `dense` the rows in the product, `diag_rows` the selection rows whose columns are
+    `diag_cols`; Aw: (len(dense), nv) scratch."""
+    nv = A.shape[1]
+    nx = H.shape[1]
+    w_dense = w[dense]
+    Aw[:, :] = A[dense] * w_dense.reshape(-1, 1)
+    H_aa = np.dot(Aw.T, Aw)
+    w_diag = w[diag_rows]
+    H_flat = H_aa.reshape(-1)
+    H_flat[diag_cols * (nv + 1)] += w_diag * w_diag
+    scale = 1.0 / max(1.0, np.diag(H_aa).max())
+    H[:nv, :nv] = H_aa * scale
+    H.reshape(-1)[: nv * (nx + 1) : nx + 1] += gamma
+    work = w * b  # g = -A^T W^2 b
+    g_a = np.dot(Aw.T, work[dense])
+    g_a[diag_cols] += w_diag * work[diag_rows]
+    g[:nv] = g_a * -scale
+
+
+@kernel
+def joint_limit_bounds(qj, vj, q_min, q_max, v_max, hp, hv, lo, hi):
+    """JointLimits.bounds at the joints' positions qj and speeds vj, into lo, hi."""
+    k = 2.0 / (hp * hp)
+    pred = vj * hp + qj
+    lo[:] = np.maximum((q_min - pred) * k, (vj + v_max) * (-1.0 / hv))
+    hi[:] = np.minimum((q_max - pred) * k, (-vj + v_max) * (1.0 / hv))
+    lo[:] = np.minimum(lo, hi)
+
+
+@kernel
+def fill_constraints(
+    M,
+    nle,
+    v,
+    Ls,
+    MinvLs,
+    aware,
+    act,
+    unact,
+    tau_qp,
+    J_local,
+    R,
+    e,
+    acc,
+    kp,
+    kv,
+    in_qp,
+    pyramid,
+    fz_max,
+    G_T,
+    rho_start,
+    in_start,
+    q,
+    v_all,
+    q_idx,
+    v_idx,
+    q_min,
+    q_max,
+    v_max,
+    hp,
+    hv,
+    D,
+    A_eq,
+    b_eq,
+    C_in,
+    l_in,
+    u_in,
+    l_box,
+    u_box,
+    lo_j,
+    hi_j,
+):
+    """D and (32)-(34), the soles' bounds and the joint bounds (Formulation.constraints); returns
+    the equality rows in use. Per sole s (in the formulation's order): J_local[s] its LOCAL
+    Jacobian, R[s] its rotation (world), e[s] its pose error [p_d - p; log3(R_d R^T)], acc[s] its
+    classical acceleration (LOCAL_WORLD_ALIGNED), kp[s], kv[s] its gains, in_qp[s], pyramid[s]
+    (else the wrench model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and
+    stacked, sole s on the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its
+    contact-model rows of C_in in_start[s]:in_start[s + 1]. q, v_all: the configuration and
+    velocity of the joint limits, q_idx, v_idx: the limited joints' entries (JointLimits)."""
+    nv = M.shape[0]
+    nb = unact.size
+    nj = act.size
+    row = nb
+    for s in range(J_local.shape[0]):
+        c0, c1 = rho_start[s], rho_start[s + 1]
+        Js = J_local[s]
+        # D's block J^T G: rho -> generalized force (J and the wrench in the sole's axes).
+        D[:, c0:c1] = np.dot(Js.T, G_T[c0:c1].T)
+        x0, x1 = nv + c0, nv + c1
+        r0, r1 = in_start[s], in_start[s + 1]
+        if not in_qp[s]:
+            l_box[x0:x1] = 0.0
+            u_box[x0:x1] = 0.0
+            if pyramid[s]:
+                u_in[r0] = np.inf
+            else:
+                u_in[r0:r1] = 0.0
+            continue
+        if pyramid[s]:
+            l_box[x0:x1] = 0.0
+            u_box[x0:x1] = np.inf
+            u_in[r0] = fz_max[s]
+        else:
+            l_box[x0:x1] = -np.inf
+            u_box[x0:x1] = np.inf
+            l_box[x0 + 2] = 0.0
+            u_box[x0 + 2] = fz_max[s]
+            u_in[r0:r1] = 0.0
+        # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), J in
+        # LOCAL_WORLD_ALIGNED: the LOCAL rows turned to world axes.
+        J = np.empty((6, nv))
+        J[:3] = np.dot(R[s], Js[:3])
+        J[3:] = np.dot(R[s], Js[3:])
+        A_eq[row : row + 6, :nv] = J
+        bs = np.dot(J, v) * -kv[s] + kp[s] * e[s] - acc[s]
+        if aware:
+            bs -= np.dot(J, MinvLs)
+        b_eq[row : row + 6] = bs
+        row += 6
+    # Underactuation (32).
+    if nb:
+        A_eq[:nb, :nv] = M[unact]
+        A_eq[:nb, nv:] = -D[unact]
+        b_eq[:nb] = -nle[unact]
+        if aware:
+            b_eq[:nb] -= Ls[unact]
+    # Torque limits (33).
+    C_in[:nj, :nv] = M[act]
+    C_in[:nj, nv:] = -D[act]
+    bias = nle[act] + Ls[act] if aware else nle[act]
+    l_in[:nj] = -tau_qp - bias
+    u_in[:nj] = tau_qp - bias
+    # Joint range and speed limits as bounds on the joint accelerations.
+    joint_limit_bounds(q[q_idx], v_all[v_idx], q_min, q_max, v_max, hp, hv, lo_j, hi_j)
+    l_box[act] = lo_j
+    u_box[act] = hi_j
+    return row
+
+
+@kernel
+def fill_force_regularisation(D, unact, gamma, H, nv):
+    """H[nv:, nv:] = gamma P, P = I - D_B^T (D_B D_B^T)^-1 D_B the projector onto the null space
+    of D_B (Formulation.regularise_forces): with D_B D_B^T = L L^T (Cholesky, n_b x n_b) and
+    Y = L^-1 D_B, P = I - Y^T Y. H: (nx, nx), C-contiguous."""
+    D_b = D[unact]
+    nb = D_b.shape[0]
+    K = np.dot(D_b, D_b.T)
+    L = np.zeros((nb, nb))
+    Y = D_b.copy()
+    for i in range(nb):
+        for j in range(i + 1):
+            s = K[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if j < i:
+                L[i, j] = s / L[j, j]
+            elif s > 0.0:
+                L[i, i] = np.sqrt(s)
+            else:
+                raise ValueError("D_B D_B^T is not positive definite: the soles' maps do not span the base wrenches")
+        for k in range(i):
+            Y[i] -= L[i, k] * Y[k]
+        Y[i] /= L[i, i]
+    nx = H.shape[1]
+    H[nv:, nv:] = np.dot(Y.T, Y) * -gamma
+    H.reshape(-1)[nv * (nx + 1) :: nx + 1] += gamma
