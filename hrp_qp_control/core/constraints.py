@@ -98,8 +98,8 @@ class ContactSurface:
             self.inequalities = wrench_inequalities(vertices, mu)
         self.inequality_upper = np.zeros(self.inequalities.shape[0])
         self.n_rho = self.G_local.shape[1]
-        self.kp = np.asarray(kp, dtype=float)
-        self.kv = np.asarray(kv, dtype=float)
+        self._gains = np.zeros((2, 6))  # rows kp, kv (share_gains: the formulation's buffer)
+        self.kp, self.kv = kp, kv
         self.state = "active"
         self.p_d = np.zeros(3)
         self.R_d = np.eye(3)
@@ -109,13 +109,27 @@ class ContactSurface:
         self._e_pos, self._e_rot, self._work6 = self.error[:3], self.error[3:], np.zeros(6)
 
     @property
+    def kp(self) -> np.ndarray:
+        return self._gains[0]
+
+    @kp.setter
+    def kp(self, value) -> None:
+        self._gains[0] = value
+
+    @property
     def kv(self) -> np.ndarray:
-        return self._kv
+        return self._gains[1]
 
     @kv.setter
     def kv(self, value) -> None:
-        self._kv = np.asarray(value, dtype=float)
-        self._neg_kv = -self._kv  # fill's factor, negated once
+        self._gains[1] = value
+        self._neg_kv = -self._gains[1]  # fill's factor, negated once
+
+    def share_gains(self, buffer: np.ndarray) -> None:
+        """Keep kp, kv in `buffer` (2 x 6, rows kp, kv; the formulation's, which reads them each
+        tick without a copy), from their current values."""
+        buffer[:] = self._gains
+        self._gains = buffer
 
     @property
     def in_qp(self) -> bool:

@@ -112,7 +112,9 @@ class Formulation:
         self._R = np.zeros((ns, 3, 3))
         self._e = np.zeros((ns, 6))
         self._acc = np.zeros((ns, 6))
-        self._kp, self._kv = np.zeros((ns, 6)), np.zeros((ns, 6))
+        self._gains = np.zeros((ns, 2, 6))  # each sole's kp, kv, kept here (ContactSurface.share_gains)
+        for s, c in enumerate(self._sole_list):
+            c.share_gains(self._gains[s])
         self._in_qp = np.zeros(ns, dtype=bool)
         self._pyramid = np.array([c.model == "pyramid" for c in self._sole_list], dtype=bool)
         self._fz_max = np.zeros(ns)
@@ -124,6 +126,63 @@ class Formulation:
         self._sole_views = [
             (self._J_local[s], self._R[s], self._e[s, :3], self._e[s, 3:], self._acc[s]) for s in range(ns)
         ]
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Each kernel run once on scratch arrays of the tick's types: its compilation (or its
+        load from numba's disk cache) happens here, at construction, not in the first tick."""
+        nv, nx, jl = self.nv, self.nx, self.joint_limits
+        z = np.zeros
+        m = self._Aw.shape[0]
+        kernels.fill_cost(
+            z((m, nv)), z(m), z(m), np.arange(m), np.arange(0), np.arange(0), 0.0, z((m, nv)), z((nx, nx)), z(nx)
+        )
+        D = z((nv, nx - nv))
+        if self.n_b and nx - nv >= self.n_b:  # a map that spans the base wrenches: D_B D_B^T = I
+            D[self._unact, np.arange(self.n_b)] = 1.0
+            kernels.fill_force_regularisation(D, self._unact, 0.0, z((nx, nx)), nv)
+        q = z(int(jl.q_index.max(initial=0)) + 1)
+        kernels.fill_constraints(
+            z((nv, nv)),
+            z(nv),
+            z(nv),
+            z(nv),
+            z(nv),
+            True,
+            self._act,
+            self._unact,
+            self.tau_qp.copy(),
+            self._J_local.copy(),
+            self._R.copy(),
+            self._e.copy(),
+            self._acc.copy(),
+            self._gains.copy(),
+            self._in_qp.copy(),
+            self._pyramid,
+            self._fz_max.copy(),
+            self._G_T,
+            self._rho_start,
+            self._in_start,
+            q,
+            z(nv),
+            jl.q_index,
+            jl.v_index,
+            jl.q_min,
+            jl.q_max,
+            jl.v_max,
+            jl.hp,
+            jl.hv,
+            D,
+            self.A_eq.copy(),
+            self.b_eq.copy(),
+            self.C_in.copy(),
+            self.l_in.copy(),
+            self.u_in.copy(),
+            self.l_box.copy(),
+            self.u_box.copy(),
+            z(self.nj),
+            z(self.nj),
+        )
 
     def cost(self, stack: TaskStack, gamma: float) -> None:
         """H, g of (22) from the stack's rows and objectives. The task cost is divided by its largest
@@ -142,7 +201,7 @@ class Formulation:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
         pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
         model, data = dyn.model, dyn.data
-        in_qp, fz_max, kp, kv = self._in_qp, self._fz_max, self._kp, self._kv
+        in_qp, fz_max = self._in_qp, self._fz_max
         for s, (c, (J, R, e_pos, e_rot, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
             fid = c.frame_id
             J[:] = dyn.local_jacobian(fid)
@@ -154,7 +213,6 @@ class Formulation:
                 np.subtract(c.p_d, p, out=e_pos)
                 e_rot[:] = pin.log3(c.R_d @ R_s.T)
                 acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
-                kp[s], kv[s] = c.kp, c.kv
         jl = self.joint_limits
         self.n_eq = kernels.fill_constraints(
             dyn.M,
@@ -170,8 +228,7 @@ class Formulation:
             self._R,
             self._e,
             self._acc,
-            kp,
-            kv,
+            self._gains,
             in_qp,
             self._pyramid,
             fz_max,

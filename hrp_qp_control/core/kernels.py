@@ -56,7 +56,7 @@ def fill_cost(A, w, b, dense, diag_rows, diag_cols, gamma, Aw, H, g):
     H[:nv, :nv] = H_aa * scale
     H.reshape(-1)[: nv * (nx + 1) : nx + 1] += gamma
     work = w * b  # g = -A^T W^2 b
-    g_a = np.dot(Aw.T, work[dense])
+    g_a = (Aw * work[dense].reshape(-1, 1)).sum(axis=0)
     g_a[diag_cols] += w_diag * work[diag_rows]
     g[:nv] = g_a * -scale
 
@@ -86,8 +86,7 @@ def fill_constraints(
     R,
     e,
     acc,
-    kp,
-    kv,
+    gains,
     in_qp,
     pyramid,
     fz_max,
@@ -117,7 +116,7 @@ def fill_constraints(
     """D and (32)-(34), the soles' bounds and the joint bounds (Formulation.constraints); returns
     the equality rows in use. Per sole s (in the formulation's order): J_local[s] its LOCAL
     Jacobian, R[s] its rotation (world), e[s] its pose error [p_d - p; log3(R_d R^T)], acc[s] its
-    classical acceleration (LOCAL_WORLD_ALIGNED), kp[s], kv[s] its gains, in_qp[s], pyramid[s]
+    classical acceleration (LOCAL_WORLD_ALIGNED), gains[s] its kp, kv (rows), in_qp[s], pyramid[s]
     (else the wrench model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and
     stacked, sole s on the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its
     contact-model rows of C_in in_start[s]:in_start[s + 1]. q, v_all: the configuration and
@@ -130,7 +129,12 @@ def fill_constraints(
         c0, c1 = rho_start[s], rho_start[s + 1]
         Js = J_local[s]
         # D's block J^T G: rho -> generalized force (J and the wrench in the sole's axes).
-        D[:, c0:c1] = np.dot(Js.T, G_T[c0:c1].T)
+        for i in range(nv):
+            for c in range(c0, c1):
+                x = 0.0
+                for k in range(6):
+                    x += Js[k, i] * G_T[c, k]
+                D[i, c] = x
         x0, x1 = nv + c0, nv + c1
         r0, r1 = in_start[s], in_start[s + 1]
         if not in_qp[s]:
@@ -153,32 +157,42 @@ def fill_constraints(
             u_in[r0:r1] = 0.0
         # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), J in
         # LOCAL_WORLD_ALIGNED: the LOCAL rows turned to world axes.
-        J = np.empty((6, nv))
-        J[:3] = np.dot(R[s], Js[:3])
-        J[3:] = np.dot(R[s], Js[3:])
-        A_eq[row : row + 6, :nv] = J
-        bs = np.dot(J, v) * -kv[s] + kp[s] * e[s] - acc[s]
-        if aware:
-            bs -= np.dot(J, MinvLs)
-        b_eq[row : row + 6] = bs
+        Rs = R[s]
+        for h in range(2):  # linear, angular rows
+            for a in range(3):
+                r = row + 3 * h + a
+                Jv = JM = 0.0
+                for i in range(nv):
+                    x = Rs[a, 0] * Js[3 * h, i] + Rs[a, 1] * Js[3 * h + 1, i] + Rs[a, 2] * Js[3 * h + 2, i]
+                    A_eq[r, i] = x
+                    Jv += x * v[i]
+                    JM += x * MinvLs[i]
+                k = 3 * h + a
+                b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e[s, k] - acc[s, k]
+                if aware:
+                    b_eq[r] -= JM
         row += 6
     # Underactuation (32).
-    if nb:
-        A_eq[:nb, :nv] = M[unact]
-        A_eq[:nb, nv:] = -D[unact]
-        b_eq[:nb] = -nle[unact]
-        if aware:
-            b_eq[:nb] -= Ls[unact]
+    for r in range(nb):
+        u = unact[r]
+        A_eq[r, :nv] = M[u]
+        for c in range(D.shape[1]):
+            A_eq[r, nv + c] = -D[u, c]
+        b_eq[r] = -nle[u] - Ls[u] if aware else -nle[u]
     # Torque limits (33).
-    C_in[:nj, :nv] = M[act]
-    C_in[:nj, nv:] = -D[act]
-    bias = nle[act] + Ls[act] if aware else nle[act]
-    l_in[:nj] = -tau_qp - bias
-    u_in[:nj] = tau_qp - bias
+    for r in range(nj):
+        j = act[r]
+        C_in[r, :nv] = M[j]
+        for c in range(D.shape[1]):
+            C_in[r, nv + c] = -D[j, c]
+        bias = nle[j] + Ls[j] if aware else nle[j]
+        l_in[r] = -tau_qp[r] - bias
+        u_in[r] = tau_qp[r] - bias
     # Joint range and speed limits as bounds on the joint accelerations.
     joint_limit_bounds(q[q_idx], v_all[v_idx], q_min, q_max, v_max, hp, hv, lo_j, hi_j)
-    l_box[act] = lo_j
-    u_box[act] = hi_j
+    for r in range(nj):
+        l_box[act[r]] = lo_j[r]
+        u_box[act[r]] = hi_j[r]
     return row
 
 
@@ -186,15 +200,21 @@ def fill_constraints(
 def fill_force_regularisation(D, unact, gamma, H, nv):
     """H[nv:, nv:] = gamma P, P = I - D_B^T (D_B D_B^T)^-1 D_B the projector onto the null space
     of D_B (Formulation.regularise_forces): with D_B D_B^T = L L^T (Cholesky, n_b x n_b) and
-    Y = L^-1 D_B, P = I - Y^T Y. H: (nx, nx), C-contiguous."""
-    D_b = D[unact]
-    nb = D_b.shape[0]
-    K = np.dot(D_b, D_b.T)
+    Y = L^-1 D_B, P = I - Y^T Y. H: (nx, nx). Element loops: n_b is 6 and D_B has a few dozen
+    columns, where a compiled loop takes well under a microsecond and an array operation's
+    allocation more."""
+    nb = unact.size
+    nr = D.shape[1]
     L = np.zeros((nb, nb))
-    Y = D_b.copy()
+    Y = np.empty((nb, nr))
+    for i in range(nb):
+        for c in range(nr):
+            Y[i, c] = D[unact[i], c]
     for i in range(nb):
         for j in range(i + 1):
-            s = K[i, j]
+            s = 0.0
+            for c in range(nr):
+                s += D[unact[i], c] * D[unact[j], c]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             if j < i:
@@ -204,8 +224,14 @@ def fill_force_regularisation(D, unact, gamma, H, nv):
             else:
                 raise ValueError("D_B D_B^T is not positive definite: the soles' maps do not span the base wrenches")
         for k in range(i):
-            Y[i] -= L[i, k] * Y[k]
-        Y[i] /= L[i, i]
-    nx = H.shape[1]
-    H[nv:, nv:] = np.dot(Y.T, Y) * -gamma
-    H.reshape(-1)[nv * (nx + 1) :: nx + 1] += gamma
+            for c in range(nr):
+                Y[i, c] -= L[i, k] * Y[k, c]
+        for c in range(nr):
+            Y[i, c] /= L[i, i]
+    for a in range(nr):
+        for b in range(a, nr):
+            s = 0.0
+            for k in range(nb):
+                s += Y[k, a] * Y[k, b]
+            H[nv + a, nv + b] = H[nv + b, nv + a] = s * -gamma
+        H[nv + a, nv + a] += gamma
