@@ -13,8 +13,21 @@ venv: $(STAMP)
 $(STAMP): setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,lint]'
+	$(BIN)/python -m pip install --quiet -e '.[test,lint,fast]'
+	$(BIN)/python -c "$$WARM_UP"
 	touch $(STAMP)
+
+# A controller constructed once: numba compiles the QP kernels (core/kernels.py) into its disk
+# cache here, once, rather than in the first controller process (tens of seconds).
+define WARM_UP
+import hrp_qp_control as h
+robot = h.RobotDescription.load()
+config = h.ControllerConfig.defaults()
+for sole in robot.soles:
+    config.add_contact(sole)
+h.WholeBodyController(robot, config)
+endef
+export WARM_UP
 
 demo: $(STAMP)
 	$(BIN)/hrpqp demo
