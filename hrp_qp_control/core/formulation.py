@@ -77,7 +77,7 @@ class Formulation:
         self._H_diag = self.H.reshape(-1)[:: nx + 1]  # a view of H's diagonal
         self._H_rho = self.H[nv:, nv:]
         self.g = np.zeros(nx)
-        self._Aw = np.zeros((n_dense, nv))
+        self._n_dense = n_dense
         # Equalities: underactuation (32) on the first n_b rows, then 6 per sole in contact (34).
         self.n_b = nb = np.arange(nv)[unact_v].size
         self.A_eq = np.zeros((nb + 6 * len(soles), nx))
@@ -133,10 +133,8 @@ class Formulation:
         load from numba's disk cache) happens here, at construction, not in the first tick."""
         nv, nx, jl = self.nv, self.nx, self.joint_limits
         z = np.zeros
-        m = self._Aw.shape[0]
-        kernels.fill_cost(
-            z((m, nv)), z(m), z(m), np.arange(m), np.arange(0), np.arange(0), 0.0, z((m, nv)), z((nx, nx)), z(nx)
-        )
+        m = self._n_dense
+        kernels.fill_cost(z((m, nv)), z(m), z(m), np.arange(m), np.arange(0), np.arange(0), 0.0, z((nx, nx)), z(nx))
         D = z((nv, nx - nv))
         if self.n_b and nx - nv >= self.n_b:  # a map that spans the base wrenches: D_B D_B^T = I
             D[self._unact, np.arange(self.n_b)] = 1.0
@@ -193,9 +191,7 @@ class Formulation:
         idx = self._stack_idx
         if idx is None or idx[0] is not stack:
             idx = self._stack_idx = (stack, _indices(stack.dense_rows, stack.m), _indices(stack.diag_rows, stack.m))
-        kernels.fill_cost(
-            stack.A, stack.weight, stack.b, idx[1], idx[2], stack.diag_cols, gamma, self._Aw, self.H, self.g
-        )
+        kernels.fill_cost(stack.A, stack.weight, stack.b, idx[1], idx[2], stack.diag_cols, gamma, self.H, self.g)
 
     def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the

@@ -40,25 +40,46 @@ def kernel(fn):
 
 
 @kernel
-def fill_cost(A, w, b, dense, diag_rows, diag_cols, gamma, Aw, H, g):
+def fill_cost(A, w, b, dense, diag_rows, diag_cols, gamma, H, g):
     """H[:nv, :nv], g[:nv] of (22) (Formulation.cost): the stack's rows A, weights w, objectives
     b; `dense` the rows in the product, `diag_rows` the selection rows whose columns are
-    `diag_cols`; Aw: (len(dense), nv) scratch."""
+    `diag_cols`. A^T W^2 A as a sum of each row's outer product over its nonzero entries: a
+    task's Jacobian is zero off the joints that move its frame (the bench's stack: 368 nonzeros
+    in its 39 x 41 dense rows, 4.4k products instead of a dense product's 34k)."""
     nv = A.shape[1]
-    nx = H.shape[1]
-    w_dense = w[dense]
-    Aw[:, :] = A[dense] * w_dense.reshape(-1, 1)
-    H_aa = np.dot(Aw.T, Aw)
-    w_diag = w[diag_rows]
-    H_flat = H_aa.reshape(-1)
-    H_flat[diag_cols * (nv + 1)] += w_diag * w_diag
-    scale = 1.0 / max(1.0, np.diag(H_aa).max())
-    H[:nv, :nv] = H_aa * scale
-    H.reshape(-1)[: nv * (nx + 1) : nx + 1] += gamma
-    work = w * b  # g = -A^T W^2 b
-    g_a = (Aw * work[dense].reshape(-1, 1)).sum(axis=0)
-    g_a[diag_cols] += w_diag * work[diag_rows]
-    g[:nv] = g_a * -scale
+    H_aa = np.zeros((nv, nv))
+    g_a = np.zeros(nv)
+    cols = np.empty(nv, dtype=np.int64)
+    vals = np.empty(nv)
+    for k in range(dense.size):
+        r = dense[k]
+        wr = w[r]
+        work = wr * b[r]  # g = -A^T W^2 b
+        n = 0
+        for i in range(nv):
+            x = A[r, i] * wr
+            if x != 0.0:
+                cols[n] = i
+                vals[n] = x
+                n += 1
+        for p in range(n):
+            i, x = cols[p], vals[p]
+            g_a[i] += x * work
+            for q in range(p, n):
+                H_aa[i, cols[q]] += x * vals[q]
+    for k in range(diag_rows.size):
+        c, wd = diag_cols[k], w[diag_rows[k]]
+        H_aa[c, c] += wd * wd
+        g_a[c] += wd * (wd * b[diag_rows[k]])
+    largest = 1.0
+    for i in range(nv):
+        largest = max(largest, H_aa[i, i])
+    scale = 1.0 / largest
+    for i in range(nv):
+        for j in range(i, nv):
+            H[i, j] = H[j, i] = H_aa[i, j] * scale
+        H[i, i] += gamma
+        g[i] = g_a[i] * -scale
 
 
 @kernel
