@@ -108,13 +108,18 @@ class Formulation:
         self._stack_idx: tuple | None = None  # (stack, dense rows, diagonal rows), at the first cost()
         ns = len(soles)
         self._sole_list = list(soles.values())
-        self._J_local = np.zeros((ns, 6, nv))
+        self._support = np.zeros((ns, nv), dtype=bool)  # the columns of each sole's Jacobian (bind)
+        self._J_world: np.ndarray | None = None  # pinocchio's joint Jacobians (data.J, read in place)
+        self._dyn: RobotDynamics | None = None
         self._R = np.zeros((ns, 3, 3))
-        self._e = np.zeros((ns, 6))
+        self._p = np.zeros((ns, 3))
+        self._e_rot = np.zeros((ns, 3))
+        self._p_d = np.zeros((ns, 3))  # each sole's anchor position, kept here (share_targets)
         self._acc = np.zeros((ns, 6))
         self._gains = np.zeros((ns, 2, 6))  # each sole's kp, kv, kept here (ContactSurface.share_gains)
         for s, c in enumerate(self._sole_list):
             c.share_gains(self._gains[s])
+            c.share_target(self._p_d[s])
         self._in_qp = np.zeros(ns, dtype=bool)
         self._pyramid = np.array([c.model == "pyramid" for c in self._sole_list], dtype=bool)
         self._fz_max = np.zeros(ns)
@@ -123,9 +128,7 @@ class Formulation:
         )
         self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
         self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
-        self._sole_views = [
-            (self._J_local[s], self._R[s], self._e[s, :3], self._e[s, 3:], self._acc[s]) for s in range(ns)
-        ]
+        self._sole_views = [(self._R[s], self._p[s], self._e_rot[s], self._acc[s]) for s in range(ns)]
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -150,9 +153,12 @@ class Formulation:
             self._act,
             self._unact,
             self.tau_qp.copy(),
-            self._J_local.copy(),
+            np.zeros((6, nv), order="F"),  # data.J's layout
+            self._support,
             self._R.copy(),
-            self._e.copy(),
+            self._p.copy(),
+            self._p_d.copy(),
+            self._e_rot.copy(),
             self._acc.copy(),
             self._gains.copy(),
             self._in_qp.copy(),
@@ -182,6 +188,19 @@ class Formulation:
             z(self.nj),
         )
 
+    def _bind(self, dyn: RobotDynamics) -> None:
+        """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
+        filled by each update): each sole's columns are those of the joints that support its frame."""
+        model = dyn.model
+        self._support[:] = False
+        for s, c in enumerate(self._sole_list):
+            for j in model.supports[model.frames[c.frame_id].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    self._support[s, joint.idx_v : joint.idx_v + joint.nv] = True
+        self._J_world = dyn.data.J
+        self._dyn = dyn
+
     def cost(self, stack: TaskStack, gamma: float) -> None:
         """H, g of (22) from the stack's rows and objectives. The task cost is divided by its largest
         curvature (same minimiser; proxsuite's absolute dual tolerance then means the same thing
@@ -196,17 +215,18 @@ class Formulation:
     def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
         pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
+        if dyn is not self._dyn:
+            self._bind(dyn)
         model, data = dyn.model, dyn.data
         in_qp, fz_max = self._in_qp, self._fz_max
-        for s, (c, (J, R, e_pos, e_rot, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
+        for s, (c, (R, p, e_rot, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
             fid = c.frame_id
-            J[:] = dyn.local_jacobian(fid)
             in_qp[s] = live = c.in_qp
             fz_max[s] = c.fz_max
+            R_s, p_s = dyn.pose(fid)
+            R[:] = R_s
+            p[:] = p_s
             if live:  # the terms of (29)/(34)
-                R_s, p = dyn.pose(fid)
-                R[:] = R_s
-                np.subtract(c.p_d, p, out=e_pos)
                 e_rot[:] = pin.log3(c.R_d @ R_s.T)
                 acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
         jl = self.joint_limits
@@ -220,9 +240,12 @@ class Formulation:
             self._act,
             self._unact,
             self.tau_qp,
-            self._J_local,
+            self._J_world,
+            self._support,
             self._R,
-            self._e,
+            self._p,
+            self._p_d,
+            self._e_rot,
             self._acc,
             self._gains,
             in_qp,

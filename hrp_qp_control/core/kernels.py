@@ -103,9 +103,12 @@ def fill_constraints(
     act,
     unact,
     tau_qp,
-    J_local,
+    J_world,
+    support,
     R,
-    e,
+    p,
+    p_d,
+    e_rot,
     acc,
     gains,
     in_qp,
@@ -135,26 +138,44 @@ def fill_constraints(
     hi_j,
 ):
     """D and (32)-(34), the soles' bounds and the joint bounds (Formulation.constraints); returns
-    the equality rows in use. Per sole s (in the formulation's order): J_local[s] its LOCAL
-    Jacobian, R[s] its rotation (world), e[s] its pose error [p_d - p; log3(R_d R^T)], acc[s] its
-    classical acceleration (LOCAL_WORLD_ALIGNED), gains[s] its kp, kv (rows), in_qp[s], pyramid[s]
-    (else the wrench model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and
-    stacked, sole s on the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its
-    contact-model rows of C_in in_start[s]:in_start[s + 1]. q, v_all: the configuration and
-    velocity of the joint limits, q_idx, v_idx: the limited joints' entries (JointLimits)."""
+    the equality rows in use. J_world: the joints' Jacobians (pinocchio's data.J: world frame,
+    about the world origin), sole s's Jacobian on the columns where support[s]; per sole s (in the
+    formulation's order): R[s], p[s] its rotation and position (world), p_d[s] its anchor,
+    e_rot[s] its orientation error log3(R_d R^T), acc[s] its classical acceleration
+    (LOCAL_WORLD_ALIGNED), gains[s] its kp, kv (rows), in_qp[s], pyramid[s] (else the wrench
+    model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and stacked, sole s on
+    the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its contact-model rows of
+    C_in in_start[s]:in_start[s + 1]. q, v_all: the configuration and velocity of the joint
+    limits, q_idx, v_idx: the limited joints' entries (JointLimits)."""
     nv = M.shape[0]
     nb = unact.size
     nj = act.size
     row = nb
-    for s in range(J_local.shape[0]):
+    J = np.empty((6, nv))  # a sole's Jacobian, LOCAL_WORLD_ALIGNED
+    J_local = np.empty((6, nv))  # and in its own axes
+    for s in range(R.shape[0]):
         c0, c1 = rho_start[s], rho_start[s + 1]
-        Js = J_local[s]
+        Rs, ps = R[s], p[s]
+        for i in range(nv):
+            if not support[s, i]:
+                J[:, i] = 0.0
+                J_local[:, i] = 0.0
+                continue
+            # the frame origin's velocity v + w x p, and w; then turned to the sole's axes (R^T)
+            wx, wy, wz = J_world[3, i], J_world[4, i], J_world[5, i]
+            lx = J_world[0, i] + (wy * ps[2] - wz * ps[1])
+            ly = J_world[1, i] + (wz * ps[0] - wx * ps[2])
+            lz = J_world[2, i] + (wx * ps[1] - wy * ps[0])
+            J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i] = lx, ly, lz, wx, wy, wz
+            for a in range(3):
+                J_local[a, i] = Rs[0, a] * lx + Rs[1, a] * ly + Rs[2, a] * lz
+                J_local[3 + a, i] = Rs[0, a] * wx + Rs[1, a] * wy + Rs[2, a] * wz
         # D's block J^T G: rho -> generalized force (J and the wrench in the sole's axes).
         for i in range(nv):
             for c in range(c0, c1):
                 x = 0.0
                 for k in range(6):
-                    x += Js[k, i] * G_T[c, k]
+                    x += J_local[k, i] * G_T[c, k]
                 D[i, c] = x
         x0, x1 = nv + c0, nv + c1
         r0, r1 = in_start[s], in_start[s + 1]
@@ -176,22 +197,19 @@ def fill_constraints(
             l_box[x0 + 2] = 0.0
             u_box[x0 + 2] = fz_max[s]
             u_in[r0:r1] = 0.0
-        # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), J in
-        # LOCAL_WORLD_ALIGNED: the LOCAL rows turned to world axes.
-        Rs = R[s]
-        for h in range(2):  # linear, angular rows
-            for a in range(3):
-                r = row + 3 * h + a
-                Jv = JM = 0.0
-                for i in range(nv):
-                    x = Rs[a, 0] * Js[3 * h, i] + Rs[a, 1] * Js[3 * h + 1, i] + Rs[a, 2] * Js[3 * h + 2, i]
-                    A_eq[r, i] = x
-                    Jv += x * v[i]
-                    JM += x * MinvLs[i]
-                k = 3 * h + a
-                b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e[s, k] - acc[s, k]
-                if aware:
-                    b_eq[r] -= JM
+        # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), e = [p_d - p; e_rot].
+        for k in range(6):
+            r = row + k
+            Jv = JM = 0.0
+            for i in range(nv):
+                x = J[k, i]
+                A_eq[r, i] = x
+                Jv += x * v[i]
+                JM += x * MinvLs[i]
+            e = p_d[s, k] - ps[k] if k < 3 else e_rot[s, k - 3]
+            b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e - acc[s, k]
+            if aware:
+                b_eq[r] -= JM
         row += 6
     # Underactuation (32).
     for r in range(nb):
