@@ -214,3 +214,31 @@ def test_no_compilation_inside_a_tick(desc):
     assert min(counts.values()) >= 1
     run_releasing(ctrl, loop, 0.1, lambda *a: None)
     assert {name: len(getattr(kernels, name).signatures) for name in KERNELS} == counts
+
+
+def rotations():
+    """Rotations about random axes at angles from 0 to pi, the two ends and their neighbourhoods
+    (Taylor expansion at 0, the axis from the symmetric part near pi) included."""
+    rng = np.random.default_rng(3)
+    angles = [0.0, 1e-9, 1e-5, 1e-4 * (1 - 1e-9), 1e-4 * (1 + 1e-9), 0.3, 1.0, 2.5, np.pi - 1e-2, np.pi - 1e-3]
+    angles += [np.pi - 1e-6, np.pi - 1e-9, *rng.uniform(0, np.pi, 40)]
+    for theta in angles:
+        for axis in (*np.eye(3), *rng.normal(size=(3, 3))):
+            yield theta, axis / np.linalg.norm(axis)
+
+
+@pytest.mark.parametrize("plain", [False, True])
+def test_log3_is_pinocchios(plain):
+    log3 = kernels.log3.py_func if plain else kernels.log3
+    out = np.zeros(3)
+    for theta, axis in rotations():
+        R = pin.exp3(theta * axis)
+        log3(R, out)
+        ref = pin.log3(R)
+        # near pi both answers are logs of R: pinocchio and the kernel may pick opposite signs at pi
+        assert np.abs(out - ref).max() <= 1e-10 * max(theta, 1e-300) or np.abs(out + ref).max() <= 1e-6, (
+            theta,
+            out,
+            ref,
+        )
+        np.testing.assert_allclose(pin.exp3(out), R, atol=1e-12)

@@ -125,10 +125,10 @@ class ContactSurface:
         self._gains[1] = value
         self._neg_kv = -self._gains[1]  # fill's factor, negated once
 
-    def share_target(self, buffer: np.ndarray) -> None:
-        """Keep p_d in `buffer` (3; the formulation's), from its current value."""
-        buffer[:] = self.p_d
-        self.p_d = buffer
+    def share_target(self, p_d: np.ndarray, R_d: np.ndarray) -> None:
+        """Keep p_d, R_d in these buffers (the formulation's), from their current values."""
+        p_d[:], R_d[:] = self.p_d, self.R_d
+        self.p_d, self.R_d = p_d, R_d
 
     def share_gains(self, buffer: np.ndarray) -> None:
         """Keep kp, kv in `buffer` (2 x 6, rows kp, kv; the formulation's, which reads them each

@@ -113,13 +113,12 @@ class Formulation:
         self._dyn: RobotDynamics | None = None
         self._R = np.zeros((ns, 3, 3))
         self._p = np.zeros((ns, 3))
-        self._e_rot = np.zeros((ns, 3))
-        self._p_d = np.zeros((ns, 3))  # each sole's anchor position, kept here (share_targets)
+        self._p_d, self._R_d = np.zeros((ns, 3)), np.zeros((ns, 3, 3))  # the anchors, kept here (share_target)
         self._acc = np.zeros((ns, 6))
         self._gains = np.zeros((ns, 2, 6))  # each sole's kp, kv, kept here (ContactSurface.share_gains)
         for s, c in enumerate(self._sole_list):
             c.share_gains(self._gains[s])
-            c.share_target(self._p_d[s])
+            c.share_target(self._p_d[s], self._R_d[s])
         self._in_qp = np.zeros(ns, dtype=bool)
         self._pyramid = np.array([c.model == "pyramid" for c in self._sole_list], dtype=bool)
         self._fz_max = np.zeros(ns)
@@ -128,7 +127,7 @@ class Formulation:
         )
         self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
         self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
-        self._sole_views = [(self._R[s], self._p[s], self._e_rot[s], self._acc[s]) for s in range(ns)]
+        self._sole_views = [(self._R[s], self._p[s], self._acc[s]) for s in range(ns)]
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -158,7 +157,7 @@ class Formulation:
             self._R.copy(),
             self._p.copy(),
             self._p_d.copy(),
-            self._e_rot.copy(),
+            self._R_d.copy(),
             self._acc.copy(),
             self._gains.copy(),
             self._in_qp.copy(),
@@ -219,15 +218,14 @@ class Formulation:
             self._bind(dyn)
         model, data = dyn.model, dyn.data
         in_qp, fz_max = self._in_qp, self._fz_max
-        for s, (c, (R, p, e_rot, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
+        for s, (c, (R, p, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
             fid = c.frame_id
             in_qp[s] = live = c.in_qp
             fz_max[s] = c.fz_max
             R_s, p_s = dyn.pose(fid)
             R[:] = R_s
             p[:] = p_s
-            if live:  # the terms of (29)/(34)
-                e_rot[:] = pin.log3(c.R_d @ R_s.T)
+            if live:  # the drift of (29)/(34)
                 acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
         jl = self.joint_limits
         self.n_eq = kernels.fill_constraints(
@@ -245,7 +243,7 @@ class Formulation:
             self._R,
             self._p,
             self._p_d,
-            self._e_rot,
+            self._R_d,
             self._acc,
             self._gains,
             in_qp,

@@ -93,6 +93,36 @@ def joint_limit_bounds(qj, vj, q_min, q_max, v_max, hp, hv, lo, hi):
 
 
 @kernel
+def log3(R, out):
+    """out = log(R), the rotation vector of the rotation matrix R (as pinocchio.log3): w =
+    (R - R^T)^vee = 2 sin(theta) axis, cos(theta) = (tr R - 1) / 2, theta from both by atan2
+    (accurate at 0 and at pi, where acos alone is not); below pi - 0.01, theta / (2 sin theta) w
+    (Taylor expanded under 1e-4 rad); nearer pi, the axis from the symmetric part (its largest
+    diagonal entry) and its sign from w."""
+    c = min(max((R[0, 0] + R[1, 1] + R[2, 2] - 1.0) * 0.5, -1.0), 1.0)
+    wx, wy, wz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    theta = np.arctan2(0.5 * np.sqrt(wx * wx + wy * wy + wz * wz), c)
+    if theta < np.pi - 1e-2:
+        t = theta / np.sin(theta) if theta > 1e-4 else 1.0 + theta * theta / 6.0
+        out[0], out[1], out[2] = 0.5 * t * wx, 0.5 * t * wy, 0.5 * t * wz
+        return
+    i0 = 0
+    if R[1, 1] > R[i0, i0]:
+        i0 = 1
+    if R[2, 2] > R[i0, i0]:
+        i0 = 2
+    i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
+    d = 1.0 - c
+    a0 = np.sqrt(max((R[i0, i0] - c) / d, 0.0))
+    w = (wx, wy, wz)
+    if w[i0] < 0.0:
+        a0 = -a0
+    out[i0] = theta * a0
+    out[i1] = theta * (R[i0, i1] + R[i1, i0]) / (2.0 * d * a0)
+    out[i2] = theta * (R[i0, i2] + R[i2, i0]) / (2.0 * d * a0)
+
+
+@kernel
 def fill_constraints(
     M,
     nle,
@@ -108,7 +138,7 @@ def fill_constraints(
     R,
     p,
     p_d,
-    e_rot,
+    R_d,
     acc,
     gains,
     in_qp,
@@ -140,8 +170,8 @@ def fill_constraints(
     """D and (32)-(34), the soles' bounds and the joint bounds (Formulation.constraints); returns
     the equality rows in use. J_world: the joints' Jacobians (pinocchio's data.J: world frame,
     about the world origin), sole s's Jacobian on the columns where support[s]; per sole s (in the
-    formulation's order): R[s], p[s] its rotation and position (world), p_d[s] its anchor,
-    e_rot[s] its orientation error log3(R_d R^T), acc[s] its classical acceleration
+    formulation's order): R[s], p[s] its rotation and position (world), p_d[s], R_d[s] its
+    anchor (the pose error [p_d - p; log3(R_d R^T)]), acc[s] its classical acceleration
     (LOCAL_WORLD_ALIGNED), gains[s] its kp, kv (rows), in_qp[s], pyramid[s] (else the wrench
     model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and stacked, sole s on
     the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its contact-model rows of
@@ -152,6 +182,8 @@ def fill_constraints(
     nj = act.size
     row = nb
     J = np.empty((6, nv))  # a sole's Jacobian, LOCAL_WORLD_ALIGNED
+    R_err = np.empty((3, 3))
+    e = np.empty(6)
     J_local = np.empty((6, nv))  # and in its own axes
     for s in range(R.shape[0]):
         c0, c1 = rho_start[s], rho_start[s + 1]
@@ -197,7 +229,12 @@ def fill_constraints(
             l_box[x0 + 2] = 0.0
             u_box[x0 + 2] = fz_max[s]
             u_in[r0:r1] = 0.0
-        # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), e = [p_d - p; e_rot].
+        # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), e = [p_d - p; log3(R_d R^T)].
+        for a in range(3):
+            e[a] = p_d[s, a] - ps[a]
+            for b in range(3):
+                R_err[a, b] = R_d[s, a, 0] * Rs[b, 0] + R_d[s, a, 1] * Rs[b, 1] + R_d[s, a, 2] * Rs[b, 2]
+        log3(R_err, e[3:])
         for k in range(6):
             r = row + k
             Jv = JM = 0.0
@@ -206,8 +243,7 @@ def fill_constraints(
                 A_eq[r, i] = x
                 Jv += x * v[i]
                 JM += x * MinvLs[i]
-            e = p_d[s, k] - ps[k] if k < 3 else e_rot[s, k - 3]
-            b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e - acc[s, k]
+            b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e[k] - acc[s, k]
             if aware:
                 b_eq[r] -= JM
         row += 6
