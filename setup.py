@@ -51,9 +51,8 @@ setup(
             "dask[distributed]>=2024.1",
         ],
         "cluster": ["dask[distributed]>=2024.1"],
-        # The QP assembly's kernels compiled (core/kernels.py); without it they run as Python.
-        # numba's np.dot calls scipy's BLAS.
-        "fast": ["numba>=0.60", "scipy>=1.10"],
+        # The QP assembly's kernels compiled (core/kernels.py); without it, its numpy version.
+        "fast": ["numba>=0.60"],
         "lint": ["ruff==0.17.*", "mypy==2.4.*"],
     },
     zip_safe=True,

@@ -1,7 +1,8 @@
-"""The QP of replayed closed-loop ticks (core/formulation.py, its kernels in core/kernels.py)
-against the straightforward numpy expressions of (22) and (32)-(34), in both contact models and
-the three integral modes, through a sole's release (active, releasing, released); the kernels'
-compiled and plain-Python runs on the same inputs; and no compilation inside a tick."""
+"""The QP of replayed closed-loop ticks (core/formulation.py: its kernels in core/kernels.py, and
+its numpy version, the one without numba) against the straightforward numpy expressions of (22)
+and (32)-(34), in both contact models and the three integral modes, through a sole's release
+(active, releasing, released); the kernels compiled and run as Python on the same inputs;
+pinocchio's log3 against the kernels'; and no compilation inside a tick."""
 
 import copy
 
@@ -21,12 +22,21 @@ KERNELS = ("fill_cost", "fill_constraints", "fill_force_regularisation")
 RELEASED_SOLE = "left"
 
 
-def controller(desc, model, mode):
+def controller(desc, model, mode, compiled=None):
+    """The controller and its closed loop; compiled False: the formulation's numpy version."""
     cfg = ControllerConfig.load()
     cfg.contacts.model = model
     cfg.contacts.release_duration = 0.05
     cfg.integral.mode = mode
-    ctrl = WholeBodyController(desc, cfg)
+    if compiled is None or compiled == kernels.COMPILED:
+        ctrl = WholeBodyController(desc, cfg)
+    else:
+        saved, kernels.COMPILED = kernels.COMPILED, compiled
+        try:
+            ctrl = WholeBodyController(desc, cfg)
+        finally:
+            kernels.COMPILED = saved
+    assert ctrl.formulation.compiled == (kernels.COMPILED if compiled is None else compiled)
     loop = ClosedLoop(Simulator(desc, SimParams()), ctrl)
     loop.start()
     return ctrl, loop
@@ -162,10 +172,13 @@ def formulation_arrays(ctrl):
     }
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernels", "numpy"])
 @pytest.mark.parametrize("mode", ["none", "decoupled", "passivity"])
 @pytest.mark.parametrize("model", ["pyramid", "wrench"])
-def test_replayed_ticks_match_the_equations(desc, model, mode):
-    ctrl, loop = controller(desc, model, mode)
+def test_replayed_ticks_match_the_equations(desc, model, mode, compiled):
+    if compiled and not kernels.COMPILED:
+        pytest.skip("kernels not compiled (numba missing or NUMBA_DISABLE_JIT)")
+    ctrl, loop = controller(desc, model, mode, compiled)
     states = []
 
     def check(c, Ls, MinvLs, aware):
@@ -181,7 +194,8 @@ def test_replayed_ticks_match_the_equations(desc, model, mode):
 
 def test_compiled_and_plain_kernels_agree(desc, monkeypatch):
     """Each kernel's inputs on replayed ticks, run compiled and as Python (its py_func)."""
-    pytest.importorskip("numba")
+    if not kernels.COMPILED:
+        pytest.skip("kernels not compiled (numba missing or NUMBA_DISABLE_JIT)")
     calls = []
     for name in KERNELS:
         compiled = getattr(kernels, name)
@@ -207,7 +221,7 @@ def test_compiled_and_plain_kernels_agree(desc, monkeypatch):
 
 def test_no_compilation_inside_a_tick(desc):
     """The controller's construction compiled (or loaded) every kernel its ticks call."""
-    if not kernels.COMPILED or not hasattr(kernels.fill_cost, "signatures"):
+    if not kernels.COMPILED:
         pytest.skip("kernels not compiled (numba missing or NUMBA_DISABLE_JIT)")
     ctrl, loop = controller(desc, "wrench", "passivity")
     counts = {name: len(getattr(kernels, name).signatures) for name in KERNELS}

@@ -101,6 +101,12 @@ class Formulation:
         self.u_box = np.full(nx, np.inf)
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
+        self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
+        self._S_rho = np.zeros((nx - nv, nx - nv))
+        self._Aw = np.zeros((n_dense, nv))
+        self._H_aa = np.zeros((nv, nv))
+        self._g_a = np.zeros(nv)
+        self._K_b = np.zeros((self.n_b, self.n_b))
         self.D = np.zeros((nv, nx - nv))
         # The kernels' inputs: index arrays, and the soles' per-tick terms stacked (sole s in row s),
         # with a view of each row taken once.
@@ -128,7 +134,8 @@ class Formulation:
         self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
         self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
         self._sole_views = [(self._R[s], self._p[s], self._acc[s]) for s in range(ns)]
-        self._warm_up()
+        if self.compiled:
+            self._warm_up()
 
     def _warm_up(self) -> None:
         """Each kernel run once on scratch arrays of the tick's types: its compilation (or its
@@ -206,6 +213,8 @@ class Formulation:
         whatever the task weights, squared up to 1e6), and gamma regularises that normalised cost:
         relative to the heaviest task, so that a common factor on the weights does not change the
         solution (docs/architecture.md, math notes)."""
+        if not self.compiled:
+            return self._cost_numpy(stack, gamma)
         idx = self._stack_idx
         if idx is None or idx[0] is not stack:
             idx = self._stack_idx = (stack, _indices(stack.dense_rows, stack.m), _indices(stack.diag_rows, stack.m))
@@ -214,6 +223,8 @@ class Formulation:
     def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
         pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
+        if not self.compiled:
+            return self._constraints_numpy(dyn, q, v, Ls, MinvLs, aware)
         if dyn is not self._dyn:
             self._bind(dyn)
         model, data = dyn.model, dyn.data
@@ -283,9 +294,85 @@ class Formulation:
             self._H_rho[:] = 0.0
             self._H_diag[self.nv :] = gamma
             return
+        if not self.compiled:
+            return self._regularise_forces_numpy(gamma)
         # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
         # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
         kernels.fill_force_regularisation(self.D, self._unact, gamma, self.H, self.nv)
+
+    def _cost_numpy(self, stack: TaskStack, gamma: float) -> None:
+        """cost() without numba (main's numpy version, tested against the kernel)."""
+        nv = self.nv
+        A_t, w, work = stack.A, stack.weight, stack.work
+        Aw, H_aa, g_a = self._Aw, self._H_aa, self._g_a
+        dense, diag_rows, diag_cols = stack.dense_rows, stack.diag_rows, stack.diag_cols
+        np.multiply(A_t[dense], w[dense, None], out=Aw)
+        np.dot(Aw.T, Aw, out=H_aa)
+        w_diag = w[diag_rows]
+        H_flat = H_aa.reshape(-1)
+        H_flat[stack.diag_flat] += w_diag * w_diag
+        scale = 1.0 / max(1.0, float(H_flat[:: nv + 1].max()))
+        np.multiply(H_aa, scale, out=self.H[:nv, :nv])
+        self._H_diag[:nv] += gamma
+        np.multiply(w, stack.b, out=work)  # g = -A^T W^2 b
+        np.dot(Aw.T, work[dense], out=g_a)
+        g_a[diag_cols] += w_diag * work[diag_rows]
+        np.multiply(g_a, -scale, out=self.g[:nv])
+
+    def _constraints_numpy(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
+        """constraints() without numba."""
+        nv, nb, nj = self.nv, self.n_b, self.nj
+        M, nle = dyn.M, dyn.nle
+        A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
+        # Contact force map D and the surface constraints (29)/(34).
+        row = nb
+        for name, c in self.soles.items():
+            cols = self.rho_cols[name]
+            D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
+            c.bounds(self.l_box[cols], self.u_box[cols])
+            self.u_in[self._in_rows[name]] = c.inequality_upper
+            if c.in_qp:
+                J = dyn.jacobian(c.frame_id)
+                c.fill(dyn, J, A_eq[row : row + 6, :nv], b_eq[row : row + 6])  # the rho columns stay 0
+                if aware:
+                    b_eq[row : row + 6] -= J @ MinvLs
+                row += 6
+        self.n_eq = row
+        act, unact = self.act_v, self.unact_v
+        # Underactuation (32).
+        if nb:
+            A_eq[:nb, :nv] = M[unact]
+            np.negative(D[unact], out=A_eq[:nb, nv:])
+            np.negative(nle[unact], out=b_eq[:nb])
+            if aware:
+                b_eq[:nb] -= Ls[unact]
+        # Torque limits (33).
+        C_in = self.C_in
+        C_in[:nj, :nv] = M[act]
+        np.negative(D[act], out=C_in[:nj, nv:])
+        bias = nle[act] + Ls[act] if aware else nle[act]
+        np.subtract(-self.tau_qp, bias, out=self.l_in[:nj])
+        np.subtract(self.tau_qp, bias, out=self.u_in[:nj])
+        # Joint range and speed limits as bounds on the joint accelerations.
+        self.joint_limits.bounds(q, v, self._lo_j, self._hi_j)
+        self.l_box[act] = self._lo_j
+        self.u_box[act] = self._hi_j
+
+    def _regularise_forces_numpy(self, gamma: float) -> None:
+        """regularise_forces() without numba."""
+        H_rho, S = self._H_rho, self._S_rho
+        if not self.n_b or not self.soles:
+            H_rho[:] = 0.0
+            self._H_diag[self.nv :] = gamma
+            return
+        D_b = self.D[self.unact_v]
+        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
+        # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
+        np.dot(D_b, D_b.T, out=self._K_b)
+        np.dot(D_b.T, np.linalg.solve(self._K_b, D_b), out=S)
+        S *= -gamma
+        H_rho[:] = S
+        self._H_diag[self.nv :] += gamma
 
     def problem(self) -> tuple:
         """(H, g, A, b, C, l, u, l_box, u_box) of this tick, DenseQP.solve's arguments."""

@@ -3,12 +3,13 @@
 A tick's assembly is hundreds of small array operations whose cost is Python's and numpy's
 dispatch (about 1 us each), not arithmetic. Each function here does one phase's arithmetic in one
 call: compiled by numba (`numba.njit(cache=True)`: machine code cached on disk beside this file,
-compiled once per machine and numba version) when numba imports, else the same function run by
-Python on numpy, with the same results (test/test_formulation_kernels.py runs both). numba is an
-optional dependency (`pip install .[fast]`); `NUMBA_DISABLE_JIT=1` runs the plain functions with
-numba installed. The functions are written in the part of numpy that numba compiles: whole-array
-operations (so that the plain path stays close to the per-operation numpy it replaces) and loops
-only over a handful of items (soles, the base's 6 rows).
+compiled once per machine and numba version) when numba imports. numba is an optional dependency
+(`pip install .[fast]`); without it (or with `NUMBA_DISABLE_JIT=1`) the formulation runs its numpy
+version of the same fill (`COMPILED` says which). Each function also runs as Python (`.py_func`):
+test/test_formulation_kernels.py checks compiled, Python and numpy fills against each other and
+against the equations on replayed ticks. Written for the compiler: element loops over the
+nonzero work, no temporaries (a compiled array operation allocates; an allocation costs more
+than the few hundred products a sole's block takes).
 
 Integer index arrays stand for the slices the callers may hold (int64, made once).
 """
@@ -27,16 +28,29 @@ def _numba_njit():
 
 
 _njit = _numba_njit()
-COMPILED = _njit is not None
+
+
+def _jit_enabled() -> bool:
+    if _njit is None:
+        return False
+    from numba.core import config
+
+    return not getattr(config, "DISABLE_JIT", False)
+
+
+# The kernels run compiled (numba imports, NUMBA_DISABLE_JIT unset). When they do not, the
+# formulation fills the QP with its numpy version instead (core/formulation.py): these functions'
+# element loops, written for the compiler, take several ms a tick as Python.
+COMPILED = _jit_enabled()
 
 
 def kernel(fn):
     """fn compiled by numba, cached on disk, when numba imports; fn itself otherwise. The plain
     function is `.py_func` either way."""
-    if _njit is None:
-        fn.py_func = fn
-        return fn
-    return _njit(cache=True)(fn)
+    compiled = fn if _njit is None else _njit(cache=True)(fn)
+    if not hasattr(compiled, "py_func"):  # numba missing, or NUMBA_DISABLE_JIT
+        compiled.py_func = fn
+    return compiled
 
 
 @kernel
