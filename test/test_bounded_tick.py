@@ -1,11 +1,15 @@
 """A tick's QP work is bounded whatever the references or the QP's feasibility (checked by
-iteration counts, never by wall time): pathological references are refused before the solve,
-an infeasible QP stops at proxsuite's caps, and both take the failure path (the previous solution
-held for failure_hold_ticks, then the safe command)."""
+iteration counts and calls, never by wall time): pathological or non-finite objectives are refused
+before the cost and the constraints are assembled and before the solve, an infeasible QP stops at
+proxsuite's caps, and both take the failure path (the previous solution held for
+failure_hold_ticks, then the safe command). The bench's worst-tick episodes (bench/worst_tick.py)
+are driven as the bench drives them."""
 
 import numpy as np
 import pytest
 
+from hrp_qp_control.bench.ours import Bench, BenchSetup
+from hrp_qp_control.bench.worst_tick import EPISODE_TICKS, EPISODES, Episode
 from hrp_qp_control.core.controller import WholeBodyController
 from hrp_qp_control.core.controller_config import ControllerConfig
 from hrp_qp_control.core.model import build_controller_model
@@ -99,3 +103,71 @@ def test_the_objective_guard_is_far_from_a_legitimate_tick():
     assert cmd.ok
     worst = np.abs(loop.ctrl.stack.b[loop.ctrl.stack.weight != 0]).max()
     assert 50 < worst < loop.cfg.qp.max_task_acceleration / 50
+
+
+def test_a_non_finite_objective_is_refused_without_solving():
+    loop = Loop()
+    assert all(loop.tick()[0].ok for _ in range(10))
+    loop.ctrl.set_reference("com", Constant(pos=np.array([np.nan, 0.0, 0.9])))
+    cmds = [loop.tick() for _ in range(6)]
+    for cmd, outer in cmds:
+        assert cmd.qp_iterations == 0 and outer == 0
+        assert cmd.qp_status == "task 'com' objective not finite"
+    assert_failure_path([c for c, _ in cmds], loop.ctrl.torque_limits)
+
+
+class Calls:
+    def __init__(self, obj, name):
+        self.n, self.f = 0, getattr(obj, name)
+        setattr(obj, name, self)
+
+    def __call__(self, *a, **k):
+        self.n += 1
+        return self.f(*a, **k)
+
+
+def test_a_refused_tick_assembles_no_cost_and_holds_at_this_ticks_contact_map():
+    loop = Loop()
+    ctrl, form = loop.ctrl, loop.ctrl.formulation
+    assert all(loop.tick()[0].ok for _ in range(10))
+    cost, constraints, solve = Calls(form, "cost"), Calls(form, "constraints"), Calls(ctrl.qp, "solve")
+    pathological(ctrl, "com far")
+    held = [loop.tick()[0] for _ in range(HOLD)]
+    assert [c.safe for c in held] == [False] * HOLD
+    assert cost.n == 0 and solve.n == 0 and constraints.n == HOLD  # D of this tick for the held solution
+    for name, c in ctrl.soles.items():
+        cols = form.rho_cols[name]
+        np.testing.assert_array_equal(form.D[:, cols.start - ctrl.nv : cols.stop - ctrl.nv], c.force_map(ctrl.dyn))
+    safe = [loop.tick()[0] for _ in range(3)]
+    assert all(c.safe for c in safe)
+    assert cost.n == 0 and solve.n == 0 and constraints.n == HOLD  # the safe command needs neither
+
+
+@pytest.mark.parametrize("model", ["pyramid", "wrench"])
+def test_the_bench_worst_tick_episodes_stop_at_the_caps(model):
+    """The episodes of `hrpqp bench`'s worst tick, as it drives them: the CoM target 1000 km away and
+    the gains of 1e12 are refused unsolved, the infeasible QP stops within the caps, every tick
+    (the episode's and the recovery after it) within max_iter outer and
+    max_iter * (max_iter_in + 1) counted inner iterations."""
+    bench = Bench("passivity", BenchSetup(contact_model=model))
+    qp = bench.ctrl.config.qp
+    start, steps = 20, 20 + EPISODE_TICKS + 20
+    for name in EPISODES:
+        episode, ticks = Episode(bench, name, start), []
+
+        def on_tick(k, state, episode=episode, ticks=ticks):
+            ticks.append((bench.ctrl.qp.iterations, bench.ctrl.qp.outer_iterations, bench.ctrl.qp.status))
+            episode(k, state)
+
+        run = bench.run(steps, on_tick=on_tick)
+        assert run["steps"] == steps and not run["fell"]
+        for inner, outer, _ in ticks:
+            assert outer <= qp.max_iter and inner <= qp.max_iter * (qp.max_iter_in + 1)
+        during = ticks[start : start + EPISODE_TICKS]
+        if name == "infeasible":
+            assert all(status != "solved" and outer >= 1 for _, outer, status in during)
+        else:
+            assert all(
+                inner == outer == 0 and "beyond qp.max_task_acceleration" in status for inner, outer, status in during
+            )
+        assert ticks[-1][2] == "solved"  # the scenario again after the episode

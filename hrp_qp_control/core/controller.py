@@ -301,27 +301,50 @@ class WholeBodyController:
 
         form, stack = self.formulation, self.stack
         stack.objective(dyn, t)
-        form.cost(stack, self.config.regularization)
-        form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
-        form.regularise_forces(self.config.regularization)
-        t2 = clock()
-
-        limit = self.config.qp.max_task_acceleration
-        beyond = stack.largest_objective(limit)
-        if beyond is not None:  # a QP proxsuite cannot solve to tolerance: it churns its active set to the cap
-            name, value = beyond
-            ok = self.qp.refuse(f"task '{name}' objective {value:.3g} beyond qp.max_task_acceleration {limit:g}")
-        else:
+        refusal = self._refusal()
+        if refusal is None:
+            form.cost(stack, self.config.regularization)
+            form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+            form.regularise_forces(self.config.regularization)
+            t2 = clock()
             ok = self.qp.solve(*form.problem())
+        else:  # refused on the objective alone: no cost, no solve; the constraints only for D when
+            # the previous solution is held (the torque law at this tick's D)
+            if self._holds_on_failure():
+                form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+            t2 = clock()
+            ok = self.qp.refuse(refusal)
         t3 = clock()
         cmd = self._command(state, ok, Ls, MinvLs, use_L)
         phase[0], phase[1], phase[2], phase[3] = t1 - t0, t2 - t1, t3 - t2, clock() - t3
         return cmd
 
+    def _refusal(self) -> str | None:
+        """Why this tick's QP is not worth solving, from the task objectives alone (before the cost
+        and the constraints are assembled): an objective beyond qp.max_task_acceleration (proxsuite
+        cannot solve such a QP to tolerance and churns its active set to the caps) or a non-finite
+        one in the cost (a NaN reference or gain)."""
+        stack = self.stack
+        limit = self.config.qp.max_task_acceleration
+        beyond = stack.largest_objective(limit)
+        if beyond is not None:
+            name, value = beyond
+            return f"task '{name}' objective {value:.3g} beyond qp.max_task_acceleration {limit:g}"
+        finite = np.isfinite(stack.b)
+        if not finite.all():  # every row: the cost takes W b, and 0 * NaN is NaN
+            row = int(np.argmin(finite))
+            name = list(stack.tasks)[int(np.searchsorted(stack.starts, row, side="right")) - 1]
+            return f"task '{name}' objective not finite"
+        return None
+
+    def _holds_on_failure(self, loaded: bool = True) -> bool:
+        """A failure of this tick is answered with the previous solution (else the safe command)."""
+        return loaded and self._last_solution is not None and self.failure_streak < self.failure_hold_ticks
+
     def _command(self, state, ok, Ls, MinvLs, use_L, loaded: bool = True) -> Command:
         dyn, nv = self.dyn, self.nv
         self.ticks += 1
-        held = not ok and loaded and self._last_solution is not None and self.failure_streak < self.failure_hold_ticks
+        held = not ok and self._holds_on_failure(loaded)
         self.failure_streak = 0 if ok else self.failure_streak + 1
         rho_in_rho = self.formulation.rho_in_rho
         if ok or held:
