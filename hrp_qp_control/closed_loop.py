@@ -33,6 +33,8 @@ class TickLog:
     com: np.ndarray
     cycle_s: np.ndarray  # controller step time
     ok: np.ndarray
+    qp_iterations: np.ndarray  # the solve's inner (Newton) iterations, proxsuite's count; 0 when refused
+    qp_outer_iterations: np.ndarray
     sole_names: tuple
     task_names: tuple
     n: int = 0
@@ -52,6 +54,8 @@ class TickLog:
             com=z((ticks, 3)),
             cycle_s=z(ticks),
             ok=np.zeros(ticks, dtype=bool),
+            qp_iterations=np.zeros(ticks, dtype=int),
+            qp_outer_iterations=np.zeros(ticks, dtype=int),
             sole_names=tuple(sole_names),
             task_names=tuple(task_names),
         )
@@ -72,6 +76,8 @@ class TickLog:
                 "com",
                 "cycle_s",
                 "ok",
+                "qp_iterations",
+                "qp_outer_iterations",
             )
         }
         return TickLog(**cut, sole_names=self.sole_names, task_names=self.task_names, n=n)
@@ -146,6 +152,7 @@ class ClosedLoop:
             log.com[k] = cmd.com
             log.cycle_s[k] = cycle
             log.ok[k] = cmd.ok
+            log.qp_iterations[k], log.qp_outer_iterations[k] = cmd.qp_iterations, ctrl.qp.outer_iterations
             log.n = k + 1
             if progress is not None:
                 progress(k + 1, ticks)
@@ -184,4 +191,21 @@ class ClosedLoop:
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),
             "qp_status_last": ctrl.qp.status,
+            "qp_iterations": qp_iteration_stats(log, ctrl.config.qp.max_iter),
         }
+
+
+def qp_iteration_stats(log: TickLog, max_iter: int) -> dict:
+    """The solved ticks' QP iterations (what the caps qp.max_iter, qp.max_iter_in must leave room
+    for): inner (Newton, proxsuite's count) and outer, max and 99.9th percentile, and the solved
+    ticks that needed every one of the max_iter outer iterations."""
+    inner, outer = log.qp_iterations[log.ok], log.qp_outer_iterations[log.ok]
+    if not inner.size:
+        return {"inner_max": 0, "inner_p99_9": 0.0, "outer_max": 0, "outer_p99_9": 0.0, "solved_at_outer_cap": 0}
+    return {
+        "inner_max": int(inner.max()),
+        "inner_p99_9": float(np.percentile(inner, 99.9)),
+        "outer_max": int(outer.max()),
+        "outer_p99_9": float(np.percentile(outer, 99.9)),
+        "solved_at_outer_cap": int(np.count_nonzero(outer >= max_iter)),
+    }

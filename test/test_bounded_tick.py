@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.bench.ours import Bench, BenchSetup
+from hrp_qp_control.closed_loop import ClosedLoop
 from hrp_qp_control.bench.worst_tick import EPISODE_TICKS, EPISODES, Episode
 from hrp_qp_control.core.controller import WholeBodyController
 from hrp_qp_control.core.controller_config import ControllerConfig
@@ -171,3 +172,18 @@ def test_the_bench_worst_tick_episodes_stop_at_the_caps(model):
                 inner == outer == 0 and "beyond qp.max_task_acceleration" in status for inner, outer, status in during
             )
         assert ticks[-1][2] == "solved"  # the scenario again after the episode
+
+
+def test_the_closed_loop_summary_reports_the_solved_ticks_iterations():
+    """What the caps must leave room for, per run: `hrpqp simulate --json`'s qp_iterations."""
+    desc = RobotDescription.load()
+    cfg = ControllerConfig.load()
+    ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.1, 0))
+    loop = ClosedLoop(Simulator(desc, load_sim_params("sim_bridge.yaml")), ctrl)
+    summary = loop.run(0.2)
+    stats, log = summary["qp_iterations"], loop.log
+    assert log.ok.all() and log.n == 40
+    assert stats["outer_max"] == log.qp_outer_iterations.max() <= cfg.qp.max_iter
+    assert stats["inner_max"] == log.qp_iterations.max() <= cfg.qp.max_iter * (cfg.qp.max_iter_in + 1)
+    assert 0 < stats["outer_p99_9"] <= stats["outer_max"] and stats["solved_at_outer_cap"] == 0
+    assert log.qp_outer_iterations[-1] == ctrl.qp.outer_iterations and log.qp_iterations[-1] == ctrl.qp.iterations
