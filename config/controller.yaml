@@ -14,7 +14,7 @@ controller:
       eps_rel: 0.0                       # the solver's relative tolerance [>= 0]
       max_iter: 12                       # outer iterations; with max_iter_in they bound a tick's solve [> 0]
       max_iter_in: 6                     # inner (Newton) iterations per outer one [> 0]
-      eps_primal_inf: 1.0e-7             # infeasibility test, checked every outer iteration (1e-4, the solver's, and 1e-6 called feasible wrench-model QPs infeasible) [> 0]
+      eps_primal_inf: 1.0e-7             # infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called feasible wrench-model QPs infeasible) [> 0]
       max_task_acceleration: 10000.0     # a task objective beyond it fails the tick unsolved [m/s^2, rad/s^2, > 0]
     integral:
       mode: passivity                    # the integral term L s of (30) [none | decoupled | passivity]

@@ -88,7 +88,7 @@ CONTROLLER_PARAMS = Schema(
         Param(
             "qp.eps_primal_inf",
             1.0e-7,
-            "infeasibility test, checked every outer iteration (1e-4, the solver's, and 1e-6 called "
+            "infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called "
             "feasible wrench-model QPs infeasible)",
             positive=True,
         ),

@@ -7,8 +7,14 @@ on first use and then `update`d every tick and warm-started from its previous re
 
 Bounded work: proxsuite has no time limit, so a solve is bounded by its iteration caps, outer
 (`max_iter`, multiplier updates) and inner (`max_iter_in`, Newton steps per outer iteration): at
-most max_iter * (max_iter_in + 1) Newton steps. Primal infeasibility is checked at every outer
-iteration (proxsuite's `eps_primal_inf` test), so an infeasible QP usually ends before the cap.
+most max_iter * max_iter_in Newton steps, which proxsuite counts as up to
+max_iter * (max_iter_in + 1) (an outer iteration stopped by the inner cap counts one more).
+Primal infeasibility is tested at every Newton step (proxsuite's `eps_primal_inf` test on the
+step), but the test does not catch every infeasible QP: the benchmark's (no joint may move) runs
+to the outer cap on 11 of its 20 ticks with the pyramid model. The caps bound counts, not time: Newton
+steps that change many active constraints, and multiplier (mu) updates, each a rank update of
+the factorisation, make a failing solve's outer iteration cost up to 3x a legitimate one's (README,
+"Bounded solve").
 """
 
 from __future__ import annotations
