@@ -138,7 +138,11 @@ def test_a_refused_tick_assembles_no_cost_and_holds_at_this_ticks_contact_map():
     assert cost.n == 0 and solve.n == 0 and constraints.n == HOLD  # D of this tick for the held solution
     for name, c in ctrl.soles.items():
         cols = form.rho_cols[name]
-        np.testing.assert_array_equal(form.D[:, cols.start - ctrl.nv : cols.stop - ctrl.nv], c.force_map(ctrl.dyn))
+        # the kernel forms J^T G from pinocchio's joint Jacobians: the same map to rounding
+        expected = c.force_map(ctrl.dyn)
+        np.testing.assert_allclose(
+            form.D[:, cols.start - ctrl.nv : cols.stop - ctrl.nv], expected, rtol=0, atol=1e-12 * np.abs(expected).max()
+        )
     safe = [loop.tick()[0] for _ in range(3)]
     assert all(c.safe for c in safe)
     assert cost.n == 0 and solve.n == 0 and constraints.n == HOLD  # the safe command needs neither
