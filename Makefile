@@ -13,12 +13,13 @@ venv: $(STAMP)
 $(STAMP): setup.py setup.cfg package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,lint,fast]'
+	$(BIN)/python -m pip install --quiet -e '.[test,lint]'
+	$(BIN)/python -m pip install --quiet -e '.[fast]' || echo "numba did not install: the QP is assembled by numpy (slower)"
 	$(BIN)/python -c "$$WARM_UP"
 	touch $(STAMP)
 
 # A controller constructed once: numba compiles the QP kernels (core/kernels.py) into its disk
-# cache here, once, rather than in the first controller process (tens of seconds).
+# cache here, once, rather than in the first controller process (about 11 s on a 2-core machine).
 define WARM_UP
 import hrp_qp_control as h
 robot = h.RobotDescription.load()
