@@ -15,6 +15,8 @@ import pytest
 
 import hrp_qp_control.core.constraints as constraints_module
 import hrp_qp_control.core.dynamics as dynamics_module
+import hrp_qp_control.core.formulation as formulation_module
+from hrp_qp_control.core import kernels
 from hrp_qp_control.bench.floors import OurPinocchioCalls
 from hrp_qp_control.bench.ours import Bench, BenchSetup
 from hrp_qp_control.core.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
@@ -193,7 +195,7 @@ def _recording(monkeypatch, log):
             fn = getattr(module, name)
             monkeypatch.setattr(module, name, lambda *a, _fn=fn, _name=name, **k: log.append(_name) or _fn(*a, **k))
     # the modules' own bindings of the same functions
-    for module in (dynamics_module, constraints_module):
+    for module in (dynamics_module, constraints_module, formulation_module):
         for alias in ("_frame_jacobian", "_frame_classical_acceleration", "_log3"):
             if hasattr(module, alias):
                 fn = getattr(module, alias)
@@ -203,11 +205,16 @@ def _recording(monkeypatch, log):
                 )
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("contact_model", ["wrench", "pyramid"])
 @pytest.mark.parametrize("mode", ["passivity", "decoupled", "none"])
-def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model):
+def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model, compiled):
+    """Either formulation (the compiled one reads the soles' Jacobians in place)."""
+    if compiled and not kernels.COMPILED:
+        pytest.skip("numba not installed")
     bench = Bench(mode, BenchSetup(contact_model=contact_model))
     ctrl, loop = bench.ctrl, bench.loop
+    ctrl.formulation.compiled = compiled
     refs = bench.start()
     ctrl.set_task_active("right_hand", False)  # an inactive frame task makes no call
     calls = OurPinocchioCalls(ctrl)
@@ -221,7 +228,7 @@ def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model):
     _recording(monkeypatch, probe)
     calls(ctrl.dyn.q, ctrl.dyn.v)
     monkeypatch.undo()
-    assert "log3" in tick and Counter(tick)["getFrameJacobian"] >= len(ctrl.soles)
+    assert "log3" in tick and Counter(tick)["getFrameClassicalAcceleration"] >= len(ctrl.soles)
     assert probe == tick
 
 

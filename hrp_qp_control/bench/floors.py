@@ -11,8 +11,9 @@ Both are timed per tick; the floor of a tick is their sum.
 Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (a
 RobotDynamics of its own, through the methods the tick calls: its update, the Coriolis matrix, the
 Cholesky solve, each active frame task's Jacobian and drift and, with an orientation, its log3;
-each sole's force-map Jacobian and, in contact, its Jacobian, log3 and drift): our own code minus
-that is the Python and numpy around the calls.
+each sole in contact its drift, and without the compiled formulation each sole's force-map
+Jacobian and, in contact, its Jacobian and log3 too): our own code minus that is the Python and
+numpy around the calls.
 """
 
 from __future__ import annotations
@@ -71,8 +72,10 @@ class OurPinocchioCalls:
     matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
     stack's order) its pinocchio terms (a pose task's `write_pose_rows`: log3, Jacobian, drift; an
     orientation task's log3 then its Jacobian and drift, a position task's Jacobian and drift);
-    per sole its LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED
-    Jacobian, orientation error and drift. The CoM and posture tasks make none."""
+    per sole in contact its drift with the compiled formulation (core/kernels.py: the Jacobians
+    from the joint ones in place, its own log3), else per sole its LOCAL Jacobian (the force map)
+    and, in contact, its LOCAL_WORLD_ALIGNED Jacobian, orientation error and drift. The CoM and
+    posture tasks make none."""
 
     def __init__(self, ctrl: WholeBodyController):
         self.ctrl = ctrl
@@ -104,6 +107,7 @@ class OurPinocchioCalls:
         e_pos, e_rot = self._e_pos, self._e_rot
         tasks = self._frame_tasks()
         soles = [(c.frame_id, c.in_qp) for c in ctrl.soles.values()]
+        compiled = ctrl.formulation.compiled
         t0 = time.perf_counter()
         dyn.update(q, v)
         if ctrl.integral.mode == "passivity":
@@ -118,12 +122,17 @@ class OurPinocchioCalls:
                 dyn.write_jacobian_drift(fid, J3, drift3, slice(3, 6))
             else:
                 dyn.write_jacobian_drift(fid, J3, drift3, slice(0, 3))
-        for fid, in_qp in soles:
-            dyn.local_jacobian(fid)
-            if in_qp:
-                dyn.jacobian(fid)
-                dyn.orientation_error(fid, R, e_rot)
-                dyn.drift(fid)
+        if compiled:  # the kernel reads the joint Jacobians in place and takes its own log3
+            for fid, in_qp in soles:
+                if in_qp:
+                    dyn.drift(fid)
+        else:
+            for fid, in_qp in soles:
+                dyn.local_jacobian(fid)
+                if in_qp:
+                    dyn.jacobian(fid)
+                    dyn.orientation_error(fid, R, e_rot)
+                    dyn.drift(fid)
         return time.perf_counter() - t0
 
 

@@ -10,17 +10,25 @@
 A and b are the task stack's (core/task_stack.py); D maps the contact variables rho to
 generalized forces (D = sum over soles of J_sole^T G_sole); the L s terms are left out when the
 QP is not aware of the integral term (core/constraints.py has the sign conventions). Every array
-is allocated once and filled in place each tick; `problem()` hands them to the solver
-(core/qp.py) in its argument order.
+is allocated once and filled in place each tick, by one kernel call per phase (core/kernels.py:
+compiled when numba is installed) after the few pinocchio calls per sole; `problem()` hands them
+to the solver (core/qp.py) in its argument order.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
+from . import kernels
 from .constraints import ContactSurface, JointLimits
-from .dynamics import RobotDynamics
+from .dynamics import LWA, RobotDynamics
 from .task_stack import TaskStack
+
+
+def _indices(idx, n: int) -> np.ndarray:
+    """A slice or index array over range(n) as an int64 index array (the kernels' form)."""
+    return np.ascontiguousarray(np.arange(n)[idx], dtype=np.int64)
 
 
 def contact_surfaces(desc, jm, dyn: RobotDynamics, contacts) -> dict[str, ContactSurface]:
@@ -68,14 +76,10 @@ class Formulation:
         self.H = np.zeros((nx, nx))
         self._H_diag = self.H.reshape(-1)[:: nx + 1]  # a view of H's diagonal
         self._H_rho = self.H[nv:, nv:]
-        self._S_rho = np.zeros((nx - nv, nx - nv))
         self.g = np.zeros(nx)
-        self._Aw = np.zeros((n_dense, nv))
-        self._H_aa = np.zeros((nv, nv))
-        self._g_a = np.zeros(nv)
+        self._n_dense = n_dense
         # Equalities: underactuation (32) on the first n_b rows, then 6 per sole in contact (34).
         self.n_b = nb = np.arange(nv)[unact_v].size
-        self._K_b = np.zeros((nb, nb))  # D_B D_B^T, for the forces' regularisation
         self.A_eq = np.zeros((nb + 6 * len(soles), nx))
         self.b_eq = np.zeros(nb + 6 * len(soles))
         self.n_eq = nb  # the rows in use this tick
@@ -97,7 +101,111 @@ class Formulation:
         self.u_box = np.full(nx, np.inf)
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
+        self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
+        self._S_rho = np.zeros((nx - nv, nx - nv))
+        self._Aw = np.zeros((n_dense, nv))
+        self._H_aa = np.zeros((nv, nv))
+        self._g_a = np.zeros(nv)
+        self._K_b = np.zeros((self.n_b, self.n_b))
         self.D = np.zeros((nv, nx - nv))
+        # The kernels' inputs: index arrays, and the soles' per-tick terms stacked (sole s in row s),
+        # with a view of each row taken once.
+        self._act, self._unact = _indices(act_v, nv), _indices(unact_v, nv)
+        self._stack_idx: tuple | None = None  # (stack, dense rows, diagonal rows), at the first cost()
+        ns = len(soles)
+        self._sole_list = list(soles.values())
+        self._support = np.zeros((ns, nv), dtype=bool)  # the columns of each sole's Jacobian (bind)
+        self._J_world: np.ndarray | None = None  # pinocchio's joint Jacobians (data.J, read in place)
+        self._dyn: RobotDynamics | None = None
+        self._R = np.zeros((ns, 3, 3))
+        self._p = np.zeros((ns, 3))
+        self._p_d, self._R_d = np.zeros((ns, 3)), np.zeros((ns, 3, 3))  # the anchors, kept here (share_target)
+        self._acc = np.zeros((ns, 6))
+        self._gains = np.zeros((ns, 2, 6))  # each sole's kp, kv, kept here (ContactSurface.share_gains)
+        for s, c in enumerate(self._sole_list):
+            c.share_gains(self._gains[s])
+            c.share_target(self._p_d[s], self._R_d[s])
+        self._in_qp = np.zeros(ns, dtype=bool)
+        self._pyramid = np.array([c.model == "pyramid" for c in self._sole_list], dtype=bool)
+        self._fz_max = np.zeros(ns)
+        self._G_T = np.ascontiguousarray(
+            np.concatenate([c.G_local.T for c in self._sole_list]) if ns else np.zeros((0, 6))
+        )
+        self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
+        self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
+        self._sole_views = [(self._R[s], self._p[s], self._acc[s]) for s in range(ns)]
+        if self.compiled:
+            self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Each kernel run once on scratch arrays of the tick's types: its compilation (or its
+        load from numba's disk cache) happens here, at construction, not in the first tick."""
+        nv, nx, jl = self.nv, self.nx, self.joint_limits
+        z = np.zeros
+        m = self._n_dense
+        kernels.fill_cost(z((m, nv)), z(m), z(m), np.arange(m), np.arange(0), np.arange(0), 0.0, z((nx, nx)), z(nx))
+        D = z((nv, nx - nv))
+        if self.n_b and nx - nv >= self.n_b:  # a map that spans the base wrenches: D_B D_B^T = I
+            D[self._unact, np.arange(self.n_b)] = 1.0
+            kernels.fill_force_regularisation(D, self._unact, 0.0, z((nx, nx)), nv)
+        q = z(int(jl.q_index.max(initial=0)) + 1)
+        kernels.fill_constraints(
+            z((nv, nv)),
+            z(nv),
+            z(nv),
+            z(nv),
+            z(nv),
+            True,
+            self._act,
+            self._unact,
+            self.tau_qp.copy(),
+            np.zeros((6, nv), order="F"),  # data.J's layout
+            self._support,
+            self._R.copy(),
+            self._p.copy(),
+            self._p_d.copy(),
+            self._R_d.copy(),
+            self._acc.copy(),
+            self._gains.copy(),
+            self._in_qp.copy(),
+            self._pyramid,
+            self._fz_max.copy(),
+            self._G_T,
+            self._rho_start,
+            self._in_start,
+            q,
+            z(nv),
+            jl.q_index,
+            jl.v_index,
+            jl.q_min,
+            jl.q_max,
+            jl.v_max,
+            jl.hp,
+            jl.hv,
+            D,
+            self.A_eq.copy(),
+            self.b_eq.copy(),
+            self.C_in.copy(),
+            self.l_in.copy(),
+            self.u_in.copy(),
+            self.l_box.copy(),
+            self.u_box.copy(),
+            z(self.nj),
+            z(self.nj),
+        )
+
+    def _bind(self, dyn: RobotDynamics) -> None:
+        """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
+        filled by each update): each sole's columns are those of the joints that support its frame."""
+        model = dyn.model
+        self._support[:] = False
+        for s, c in enumerate(self._sole_list):
+            for j in model.supports[model.frames[c.frame_id].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    self._support[s, joint.idx_v : joint.idx_v + joint.nv] = True
+        self._J_world = dyn.data.J
+        self._dyn = dyn
 
     def cost(self, stack: TaskStack, gamma: float) -> None:
         """H, g of (22) from the stack's rows and objectives. The task cost is divided by its largest
@@ -105,6 +213,95 @@ class Formulation:
         whatever the task weights, squared up to 1e6), and gamma regularises that normalised cost:
         relative to the heaviest task, so that a common factor on the weights does not change the
         solution (docs/architecture.md, math notes)."""
+        if not self.compiled:
+            return self._cost_numpy(stack, gamma)
+        idx = self._stack_idx
+        if idx is None or idx[0] is not stack:
+            idx = self._stack_idx = (stack, _indices(stack.dense_rows, stack.m), _indices(stack.diag_rows, stack.m))
+        kernels.fill_cost(stack.A, stack.weight, stack.b, idx[1], idx[2], stack.diag_cols, gamma, self.H, self.g)
+
+    def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
+        """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
+        pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
+        if not self.compiled:
+            return self._constraints_numpy(dyn, q, v, Ls, MinvLs, aware)
+        if dyn is not self._dyn:
+            self._bind(dyn)
+        model, data = dyn.model, dyn.data
+        in_qp, fz_max = self._in_qp, self._fz_max
+        for s, (c, (R, p, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
+            fid = c.frame_id
+            in_qp[s] = live = c.in_qp
+            fz_max[s] = c.fz_max
+            R_s, p_s = dyn.pose(fid)
+            R[:] = R_s
+            p[:] = p_s
+            if live:  # the drift of (29)/(34)
+                acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
+        jl = self.joint_limits
+        self.n_eq = kernels.fill_constraints(
+            dyn.M,
+            dyn.nle,
+            dyn.v,
+            Ls,
+            MinvLs,
+            aware,
+            self._act,
+            self._unact,
+            self.tau_qp,
+            self._J_world,
+            self._support,
+            self._R,
+            self._p,
+            self._p_d,
+            self._R_d,
+            self._acc,
+            self._gains,
+            in_qp,
+            self._pyramid,
+            fz_max,
+            self._G_T,
+            self._rho_start,
+            self._in_start,
+            q,
+            v,
+            jl.q_index,
+            jl.v_index,
+            jl.q_min,
+            jl.q_max,
+            jl.v_max,
+            jl.hp,
+            jl.hv,
+            self.D,
+            self.A_eq,
+            self.b_eq,
+            self.C_in,
+            self.l_in,
+            self.u_in,
+            self.l_box,
+            self.u_box,
+            self._lo_j,
+            self._hi_j,
+        )
+
+    def regularise_forces(self, gamma: float) -> None:
+        """The rho block of H: gamma P, P the projector onto the contact forces' internal part
+        (the null space of D_B, the net contact wrench on the floating base), after `constraints`
+        has filled D. The net wrench is set by the tasks through (32), so regularising it towards
+        zero would bias every task (measured: 6.6 mrad of posture error standing with passivity at
+        gamma 1e-6); the internal part is what only gamma determines (docs/architecture.md)."""
+        if not self.n_b or not self.soles:
+            self._H_rho[:] = 0.0
+            self._H_diag[self.nv :] = gamma
+            return
+        if not self.compiled:
+            return self._regularise_forces_numpy(gamma)
+        # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
+        # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).
+        kernels.fill_force_regularisation(self.D, self._unact, gamma, self.H, self.nv)
+
+    def _cost_numpy(self, stack: TaskStack, gamma: float) -> None:
+        """cost() without numba (main's numpy version, tested against the kernel)."""
         nv = self.nv
         A_t, w, work = stack.A, stack.weight, stack.work
         Aw, H_aa, g_a = self._Aw, self._H_aa, self._g_a
@@ -122,9 +319,8 @@ class Formulation:
         g_a[diag_cols] += w_diag * work[diag_rows]
         np.multiply(g_a, -scale, out=self.g[:nv])
 
-    def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
-        """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
-        pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
+    def _constraints_numpy(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
+        """constraints() without numba."""
         nv, nb, nj = self.nv, self.n_b, self.nj
         M, nle = dyn.M, dyn.nle
         A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
@@ -162,12 +358,8 @@ class Formulation:
         self.l_box[act] = self._lo_j
         self.u_box[act] = self._hi_j
 
-    def regularise_forces(self, gamma: float) -> None:
-        """The rho block of H: gamma P, P the projector onto the contact forces' internal part
-        (the null space of D_B, the net contact wrench on the floating base), after `constraints`
-        has filled D. The net wrench is set by the tasks through (32), so regularising it towards
-        zero would bias every task (measured: 6.6 mrad of posture error standing with passivity at
-        gamma 1e-6); the internal part is what only gamma determines (docs/architecture.md)."""
+    def _regularise_forces_numpy(self, gamma: float) -> None:
+        """regularise_forces() without numba."""
         H_rho, S = self._H_rho, self._S_rho
         if not self.n_b or not self.soles:
             H_rho[:] = 0.0
