@@ -8,9 +8,9 @@
   a fresh solver object with `compute_preconditioner=False`, default initial guess, our settings.
 Both are timed per tick; the floor of a tick is their sum.
 
-Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (a
-RobotDynamics of its own, through the methods the tick calls: its update, the Coriolis matrix, the
-Cholesky solve, each active frame task's Jacobian and drift and, with an orientation, its log3;
+Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (the
+same functions in the same order on a RobotDynamics of its own: its update, the Coriolis matrix,
+the Cholesky solve, each active frame task's log3 (with an orientation), Jacobian and drift;
 each sole in contact its drift, and without the compiled formulation each sole's force-map
 Jacobian and, in contact, its Jacobian and log3 too): our own code minus that is the Python and
 numpy around the calls.
@@ -29,6 +29,7 @@ from ..core.dynamics import RobotDynamics
 from ..core.tasks import OrientationTask, PoseTask, PositionTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+LOCAL = pin.ReferenceFrame.LOCAL
 
 
 def controller_frames(ctrl: WholeBodyController) -> list[int]:
@@ -67,44 +68,34 @@ class PinocchioFloor:
 
 
 class OurPinocchioCalls:
-    """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own, made
-    through the RobotDynamics methods the tick uses, in the tick's order: the update; the Coriolis
+    """Seconds of the pinocchio calls of our tick at (q, v), on a RobotDynamics of its own: the
+    same functions in the tick's order, without the tick's own array work around them (placing
+    the results in the task rows, the orientation error's product): the update; the Coriolis
     matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
-    stack's order) its pinocchio terms (a pose task's `write_pose_rows`: log3, Jacobian, drift; an
-    orientation task's log3 then its Jacobian and drift, a position task's Jacobian and drift);
-    per sole in contact its drift with the compiled formulation (core/kernels.py: the Jacobians
-    from the joint ones in place, its own log3), else per sole its LOCAL Jacobian (the force map)
-    and, in contact, its LOCAL_WORLD_ALIGNED Jacobian, orientation error and drift. The CoM and
-    posture tasks make none."""
+    stack's order) log3 for an orientation or pose task, then its Jacobian and drift
+    (LOCAL_WORLD_ALIGNED); per sole in contact its drift with the compiled formulation
+    (core/kernels.py: the Jacobians from the joint ones in place, its own log3), else per sole its
+    LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED Jacobian, log3 and
+    drift. The CoM and posture tasks make none."""
 
     def __init__(self, ctrl: WholeBodyController):
         self.ctrl = ctrl
         self.dyn = RobotDynamics(ctrl.dyn.model)
-        nv = self.dyn.nv
-        self._J, self._drift, self._error = np.zeros((6, nv)), np.zeros(6), np.zeros(6)
-        self._p, self._R = np.zeros(3), np.eye(3)
-        # a task's error halves, a 3-row task's rows
-        self._e_pos, self._e_rot, self._J3, self._drift3 = (
-            self._error[:3],
-            self._error[3:],
-            self._J[:3],
-            self._drift[:3],
-        )
+        self._R = np.eye(3)
 
-    def _frame_tasks(self) -> list[tuple[int, str]]:
-        """(frame id, kind) of each active frame task, in the stack's order."""
-        kinds = ((PoseTask, "pose"), (OrientationTask, "orientation"), (PositionTask, "position"))
-        calls: list[tuple[int, str]] = []
+    def _frame_tasks(self) -> list[tuple[int, bool]]:
+        """(frame id, orientation) of each active frame task, in the stack's order."""
+        calls: list[tuple[int, bool]] = []
         for t in self.ctrl.tasks.values():
-            kind = next((k for cls, k in kinds if isinstance(t, cls)), None)
-            if t.active and kind is not None and getattr(t, "frame_id", None) is not None:
-                calls.append((t.frame_id, kind))
+            if t.active and isinstance(t, (PoseTask, OrientationTask)):
+                calls.append((t.frame_id, True))
+            elif t.active and isinstance(t, PositionTask) and t.frame_id is not None:
+                calls.append((t.frame_id, False))
         return calls
 
     def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
-        ctrl, dyn = self.ctrl, self.dyn
-        J, drift, J3, drift3, p, R = self._J, self._drift, self._J3, self._drift3, self._p, self._R
-        e_pos, e_rot = self._e_pos, self._e_rot
+        ctrl, dyn, R = self.ctrl, self.dyn, self._R
+        model, data = dyn.model, dyn.data
         tasks = self._frame_tasks()
         soles = [(c.frame_id, c.in_qp) for c in ctrl.soles.values()]
         compiled = ctrl.formulation.compiled
@@ -114,25 +105,19 @@ class OurPinocchioCalls:
             dyn.C  # noqa: B018  # computed on read
         if ctrl.integral.mode != "none":
             dyn.solve_mass(v)
-        for fid, kind in tasks:
-            if kind == "pose":
-                dyn.write_pose_rows(fid, p, R, e_pos, e_rot, J, drift)
-            elif kind == "orientation":
-                dyn.orientation_error(fid, R, e_rot)
-                dyn.write_jacobian_drift(fid, J3, drift3, slice(3, 6))
-            else:
-                dyn.write_jacobian_drift(fid, J3, drift3, slice(0, 3))
-        if compiled:  # the kernel reads the joint Jacobians in place and takes its own log3
-            for fid, in_qp in soles:
-                if in_qp:
-                    dyn.drift(fid)
-        else:
-            for fid, in_qp in soles:
-                dyn.local_jacobian(fid)
-                if in_qp:
-                    dyn.jacobian(fid)
-                    dyn.orientation_error(fid, R, e_rot)
-                    dyn.drift(fid)
+        for fid, orientation in tasks:
+            if orientation:
+                pin.log3(R)
+            pin.getFrameJacobian(model, data, fid, LWA)
+            pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
+        for fid, in_qp in soles:
+            if not compiled:
+                pin.getFrameJacobian(model, data, fid, LOCAL)
+            if in_qp:
+                if not compiled:
+                    pin.getFrameJacobian(model, data, fid, LWA)
+                    pin.log3(R)
+                pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
         return time.perf_counter() - t0
 
 
