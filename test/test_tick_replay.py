@@ -211,7 +211,7 @@ def _recording(monkeypatch, log):
 def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model, compiled):
     """Either formulation (the compiled one reads the soles' Jacobians in place)."""
     if compiled and not kernels.COMPILED:
-        pytest.skip("numba not installed")
+        pytest.skip("the formulation is not compiled (numba missing, or NUMBA_DISABLE_JIT)")
     bench = Bench(mode, BenchSetup(contact_model=contact_model))
     ctrl, loop = bench.ctrl, bench.loop
     ctrl.formulation.compiled = compiled
@@ -246,3 +246,45 @@ def test_our_pinocchio_calls_are_the_ticks_for_every_task_type(tmp_path, monkeyp
     monkeypatch.undo()
     assert Counter(tick)["log3"] == 2 and Counter(tick)["getFrameJacobian"] == 3
     assert probe == tick
+
+
+@pytest.mark.parametrize("gain", ["mass", "identity"])
+def test_integral_kernel_equals_the_numpy_term(monkeypatch, gain):
+    """core/tick_kernels.passivity_gain (compiled, and as Python) against IntegralTerm's numpy
+    path: L s and the anti-windup, saturated or not, a NaN propagated."""
+    from hrp_qp_control.core import tick_kernels
+    from hrp_qp_control.core.integral import IntegralSettings, IntegralTerm
+
+    rng = np.random.default_rng(7)
+    nv, act = 12, np.arange(6, 12)
+
+    class Dyn:
+        pass
+
+    for scale in (1e-3, 1e3, np.nan):
+        dyn = Dyn()
+        X = rng.normal(size=(nv, nv))
+        dyn.M, dyn.C = X @ X.T + nv * np.eye(nv), np.asfortranarray(rng.normal(size=(nv, nv)))
+        dyn.v = rng.normal(size=nv)
+        results = []
+        for compiled in (True, False):
+            monkeypatch.setattr(tick_kernels, "COMPILED", compiled and kernels.COMPILED)
+            term = IntegralTerm(nv, act, np.full(6, 50.0), 0.005, IntegralSettings(mode="passivity", gain=gain))
+            # the same alpha_r for both paths: drawn for the first, reused for the second
+            term.alpha_r[:] = dyn.v + scale * rng.normal(size=nv) if compiled else results[0][2]
+            alpha_r = term.alpha_r.copy()
+            Ls = term.compute(dyn).copy()
+            results.append((Ls, term.alpha_r.copy(), alpha_r, term.saturated))
+        (Ls_k, ar_k, _, sat_k), (Ls_n, ar_n, _, sat_n) = results
+        assert sat_k == sat_n == (scale == 1e3)
+        finite = Ls_n[np.isfinite(Ls_n)]
+        np.testing.assert_allclose(Ls_k, Ls_n, rtol=1e-12, atol=1e-12 * max([1.0, *np.abs(finite)]))
+        np.testing.assert_allclose(ar_k, ar_n, rtol=1e-12, atol=1e-12)
+        s = results[0][2] - dyn.v
+        args = (dyn.C, dyn.M, results[0][2], dyn.v, 0.5, gain == "mass", np.ones(nv), np.zeros(nv), np.zeros(nv))
+        assert np.isnan(tick_kernels.passivity_gain.py_func(*args)) == np.isnan(scale)
+        if not np.isnan(scale):
+            out = np.zeros(nv)
+            tick_kernels.passivity_gain.py_func(*args[:7], np.zeros(nv), out)
+            K = 0.5 * (dyn.M if gain == "mass" else np.eye(nv))
+            np.testing.assert_allclose(out, (dyn.C + K) @ s, rtol=1e-12, atol=1e-12)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import tick_kernels
 from .controller_params import GAINS, MODES, default
 from .dynamics import RobotDynamics
 
@@ -104,6 +105,10 @@ class IntegralTerm:
             np.multiply(s, self.settings.lambda_passivity, out=work)
         out += work
 
+    def warm_up(self, dyn: RobotDynamics) -> None:
+        """The compiled kernel made ready for `dyn`'s arrays (at construction, not in a tick)."""
+        tick_kernels.warm_up(dyn.C, dyn.M)
+
     def compute(self, dyn: RobotDynamics) -> np.ndarray:
         """L s at the state in `dyn` (updated), with the anti-windup applied."""
         Ls = self.Ls
@@ -111,11 +116,25 @@ class IntegralTerm:
             Ls[:] = 0.0
             self.saturated = False
             return Ls
-        np.subtract(self.alpha_r, dyn.v, out=self.s)
-        self._apply_gain(dyn, self.s, Ls)
-        ratios = np.abs(Ls, out=self._work)
-        ratios *= self._inv_windup
-        ratio = float(ratios[ratios.argmax()])  # the max (a NaN if any), without max()'s wrapper
+        if self._mode == "passivity" and tick_kernels.COMPILED:  # the same in one compiled call
+            cfg = self.settings
+            ratio = tick_kernels.passivity_gain(
+                dyn.C,
+                dyn.M,
+                self.alpha_r,
+                dyn.v,
+                cfg.lambda_passivity,
+                cfg.gain == "mass",
+                self._inv_windup,
+                self.s,
+                Ls,
+            )
+        else:
+            np.subtract(self.alpha_r, dyn.v, out=self.s)
+            self._apply_gain(dyn, self.s, Ls)
+            ratios = np.abs(Ls, out=self._work)
+            ratios *= self._inv_windup
+            ratio = float(ratios[ratios.argmax()])  # the max (a NaN if any), without max()'s wrapper
         self.saturated = ratio > 1.0
         if self.saturated:
             self.windup_ticks += 1
