@@ -288,3 +288,41 @@ def test_integral_kernel_equals_the_numpy_term(monkeypatch, gain):
             tick_kernels.passivity_gain.py_func(*args[:7], np.zeros(nv), out)
             K = 0.5 * (dyn.M if gain == "mass" else np.eye(nv))
             np.testing.assert_allclose(out, (dyn.C + K) @ s, rtol=1e-12, atol=1e-12)
+
+
+def test_torque_kernels_equal_the_numpy_law(monkeypatch):
+    """core/tick_kernels.torque_law and clip (compiled, and as Python) against TorqueLaw's numpy
+    path: u = M a + nle - D rho + L s, the clip and its count, a NaN kept."""
+    from hrp_qp_control.core import tick_kernels
+    from hrp_qp_control.core.torque import TorqueLaw
+
+    rng = np.random.default_rng(11)
+    nv, nrho, act, unact = 12, 8, slice(6, 12), slice(0, 6)
+
+    class Dyn:
+        pass
+
+    dyn = Dyn()
+    dyn.M, dyn.nle = rng.normal(size=(nv, nv)), rng.normal(size=nv)
+    D, a, rho, Ls = rng.normal(size=(nv, nrho)), rng.normal(size=nv), rng.normal(size=nrho), rng.normal(size=nv)
+    lim = np.full(6, 1.0)
+    outs = []
+    for compiled in (True, False):
+        monkeypatch.setattr(tick_kernels, "COMPILED", compiled and kernels.COMPILED)
+        law = TorqueLaw(nv, act, unact, lim)
+        tau_u, u_un = law(dyn, D, a, rho, Ls)
+        x = np.array([0.5, -3.0, 2.0, np.nan, -0.25, 1.0])
+        outs.append((tau_u, u_un, *law.clip(tau_u), *law.clip(x)))
+    (t1, u1, c1, n1, x1, m1), (t2, u2, c2, n2, x2, m2) = outs
+    u = dyn.M @ a + dyn.nle - D @ rho + Ls
+    for t, un in ((t1, u1), (t2, u2)):
+        np.testing.assert_allclose(t, u[act], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(un, u[unact], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(c1, c2, rtol=1e-12, atol=1e-12)
+    assert n1 == n2 == np.count_nonzero(np.abs(t2) > lim)
+    np.testing.assert_array_equal(x1, x2)
+    np.testing.assert_array_equal(x1, [0.5, -1.0, 1.0, np.nan, -0.25, 1.0])
+    assert m1 == m2 == 2
+    out = np.zeros(6)
+    assert tick_kernels.clip.py_func(np.array([2.0, -2.0, 0.0, np.nan, 0.5, -1.5]), lim, out) == 3
+    np.testing.assert_array_equal(out, [1.0, -1.0, 0.0, np.nan, 0.5, -1.0])

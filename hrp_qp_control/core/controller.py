@@ -159,6 +159,7 @@ class WholeBodyController:
         self.nx = form.nx
         self.qp = DenseQP(self.nx, form.n_in, cfg.qp)
         self.torque_law = TorqueLaw(nv, self._act_v, self._unact_v, self.torque_limits)
+        self.torque_law.warm_up(dyn, form.D)
         self.integral = IntegralTerm(nv, self.act_v, self.torque_limits, cfg.period, cfg.integral)
         self.integral.warm_up(dyn)
         self._zeros_nv = np.zeros(nv)
