@@ -19,6 +19,7 @@ import hrp_qp_control.core.formulation as formulation_module
 from hrp_qp_control.core import kernels
 from hrp_qp_control.bench.floors import OurPinocchioCalls
 from hrp_qp_control.bench.ours import Bench, BenchSetup
+from hrp_qp_control.core.state import RobotState
 from hrp_qp_control.core.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -326,3 +327,20 @@ def test_torque_kernels_equal_the_numpy_law(monkeypatch):
     out = np.zeros(6)
     assert tick_kernels.clip.py_func(np.array([2.0, -2.0, 0.0, np.nan, 0.5, -1.5]), lim, out) == 3
     np.testing.assert_array_equal(out, [1.0, -1.0, 0.0, np.nan, 0.5, -1.0])
+
+
+@pytest.mark.skipif(not kernels.COMPILED, reason="the kernels are not compiled (numba missing, or NUMBA_DISABLE_JIT)")
+@pytest.mark.parametrize("mode", ["passivity", "none"])
+def test_no_tick_kernel_compiles_inside_a_tick(mode):
+    """The integral term's and the torque law's kernels are compiled (or loaded) at construction."""
+    from hrp_qp_control.core import tick_kernels
+
+    names = ("passivity_gain", "torque_law", "clip")
+    bench = Bench(mode, BenchSetup(contact_model="wrench"))
+    counts = {name: len(getattr(tick_kernels, name).signatures) for name in names}
+    assert all(counts.values())
+    bench.run(10)
+    state = bench.loop.robot_state()
+    bad = RobotState(t=state.t, q=np.full_like(state.q, np.nan), v=state.v)
+    assert not bench.ctrl.step(bad, 1.0).ok  # refused: the safe command, clipped
+    assert {name: len(getattr(tick_kernels, name).signatures) for name in names} == counts
