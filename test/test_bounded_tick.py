@@ -117,6 +117,21 @@ def test_a_non_finite_objective_is_refused_without_solving():
     assert_failure_path([c for c, _ in cmds], loop.ctrl.torque_limits)
 
 
+def test_a_task_switched_off_after_a_non_finite_reference_leaves_nothing_behind():
+    """Its rows are no longer filled: what its last fill left (a NaN) must not keep every later tick
+    refused (nor reach the cost as W b, 0 * NaN being NaN)."""
+    loop = Loop()
+    assert all(loop.tick()[0].ok for _ in range(10))
+    rot = loop.ctrl.current_value("left_hand").rot
+    loop.ctrl.set_reference("left_hand", Constant(pos=np.array([np.nan, 0.0, 0.9]), rot=rot))
+    cmd, _ = loop.tick()
+    assert cmd.qp_status == "task 'left_hand' objective not finite"
+    loop.ctrl.set_task_active("left_hand", False)
+    cmds = [loop.tick()[0] for _ in range(5)]
+    assert all(c.ok for c in cmds), [c.qp_status for c in cmds]
+    assert np.isfinite(loop.ctrl.stack.b).all()
+
+
 class Calls:
     def __init__(self, obj, name):
         self.n, self.f = 0, getattr(obj, name)

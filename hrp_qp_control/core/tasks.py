@@ -116,6 +116,9 @@ class Task:
             r.kp[:], r.kv[:] = self._kp, self._kv
             if r.active is not None:
                 r.active[0] = self._active
+            if not self._active:  # rows the tick no longer fills: nothing stale (a NaN) may stay in b
+                for x in (r.error, r.rate_d, r.ff, r.drift):
+                    x[:] = 0.0
 
     @property
     def error(self) -> np.ndarray:
