@@ -18,7 +18,7 @@ from hrp_qp_control.core.dynamics import LOCAL, LWA
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 
-KERNELS = ("fill_cost", "fill_constraints", "fill_force_regularisation")
+KERNELS = ("fill_cost", "fill_constraints", "fill_force_regularisation", "fill_frame_tasks")
 RELEASED_SOLE = "left"
 
 

@@ -216,6 +216,8 @@ def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model, com
     bench = Bench(mode, BenchSetup(contact_model=contact_model))
     ctrl, loop = bench.ctrl, bench.loop
     ctrl.formulation.compiled = compiled
+    if not compiled:  # the frame tasks' rows by their own pinocchio calls too
+        ctrl.stack.frame_tasks = None
     refs = bench.start()
     ctrl.set_task_active("right_hand", False)  # an inactive frame task makes no call
     calls = OurPinocchioCalls(ctrl)
@@ -229,7 +231,8 @@ def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model, com
     _recording(monkeypatch, probe)
     calls(ctrl.dyn.q, ctrl.dyn.v)
     monkeypatch.undo()
-    assert "log3" in tick and Counter(tick)["getFrameClassicalAcceleration"] >= len(ctrl.soles)
+    # compiled: no log3 (the soles' and the frame tasks' in the kernels), a drift per sole in contact
+    assert ("log3" in tick) != compiled and Counter(tick)["getFrameClassicalAcceleration"] >= len(ctrl.soles)
     assert probe == tick
 
 
@@ -245,7 +248,9 @@ def test_our_pinocchio_calls_are_the_ticks_for_every_task_type(tmp_path, monkeyp
     _recording(monkeypatch, probe)
     calls(ctrl.dyn.q, ctrl.dyn.v)
     monkeypatch.undo()
-    assert Counter(tick)["log3"] == 2 and Counter(tick)["getFrameJacobian"] == 3
+    frames_compiled = ctrl.stack.frame_tasks is not None  # then no call of the frame tasks' own
+    assert Counter(tick)["log3"] == (0 if frames_compiled else 2)
+    assert Counter(tick)["getFrameJacobian"] == (0 if frames_compiled else 3)
     assert probe == tick
 
 

@@ -73,7 +73,8 @@ class OurPinocchioCalls:
     the results in the task rows, the orientation error's product): the update; the Coriolis
     matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
     stack's order) log3 for an orientation or pose task, then its Jacobian and drift
-    (LOCAL_WORLD_ALIGNED); per sole in contact its drift with the compiled formulation
+    (LOCAL_WORLD_ALIGNED), unless the stack's frame tasks are compiled (TaskStack.frame_tasks:
+    their rows from the joint Jacobians in place, no call of their own); per sole in contact its drift with the compiled formulation
     (core/kernels.py: the Jacobians from the joint ones in place, its own log3), else per sole its
     LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED Jacobian, log3 and
     drift. The CoM and posture tasks make none."""
@@ -96,7 +97,7 @@ class OurPinocchioCalls:
     def __call__(self, q: np.ndarray, v: np.ndarray) -> float:
         ctrl, dyn, R = self.ctrl, self.dyn, self._R
         model, data = dyn.model, dyn.data
-        tasks = self._frame_tasks()
+        tasks = self._frame_tasks() if ctrl.stack.frame_tasks is None else []
         soles = [(c.frame_id, c.in_qp) for c in ctrl.soles.values()]
         compiled = ctrl.formulation.compiled
         t0 = time.perf_counter()

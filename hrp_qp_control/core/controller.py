@@ -137,7 +137,7 @@ class WholeBodyController:
                 if tc.sole not in self.soles:
                     raise ConfigError(f"tasks.{name}.sole: '{tc.sole}' is not a sole of the robot description")
                 self._sole_task[tc.sole] = self.tasks[name]
-        self.stack = TaskStack(self.tasks, nv)
+        self.stack = TaskStack(self.tasks, nv, dyn)
 
         # The QP, the torque law and the integral term.
         lim = cfg.limits

@@ -324,3 +324,80 @@ def fill_force_regularisation(D, unact, gamma, H, nv):
                 s += Y[k, a] * Y[k, b]
             H[nv + a, nv + b] = H[nv + b, nv + a] = s * -gamma
         H[nv + a, nv + a] += gamma
+
+
+@kernel
+def fill_frame_tasks(
+    J_world, v, cols, col_start, joint_start, R, p, p_d, R_d, active, lin_row, ang_row, A, error, drift
+):
+    """The frame tasks' rows (TaskStack.objective), task k of the stack's frame tasks where
+    active[k]: its Jacobian (LOCAL_WORLD_ALIGNED, pinocchio's getFrameJacobian), classical drift
+    at zero joint acceleration (getFrameClassicalAcceleration) and error, the position rows from
+    lin_row[k] (p_d - p), the orientation rows from ang_row[k] (log(R_d R^T)^v), a row start < 0
+    for a half the task does not have. J_world: pinocchio's data.J (world frame, about the world
+    origin); the frame's supporting columns cols[col_start[k]:col_start[k + 1]] (increasing, a
+    parent's before its child's), joint_start[i] the first column of column i's joint; R[k], p[k]
+    the frame's pose (world), v the joint velocity.
+
+    The drift from the joint Jacobians alone: a joint's world axes S_j move with the body before
+    it, dS_j/dt = V_parent(j) x S_j (the spatial cross product; a joint's own motion about its own
+    axes adds nothing), so the body's spatial acceleration at zero joint acceleration is
+    A = sum_j V_parent(j) x (S_j v_j), V_parent(j) the sum of S_i v_i over the joints before j;
+    the frame origin's classical acceleration is A_lin + A_ang x p + w x (V_lin + w x p)."""
+    for k in range(active.size):
+        if not active[k]:
+            continue
+        Rk, pk = R[k], p[k]
+        px, py, pz = pk[0], pk[1], pk[2]
+        lr, ar = lin_row[k], ang_row[k]
+        if lr >= 0:
+            A[lr : lr + 3, :] = 0.0
+        if ar >= 0:
+            A[ar : ar + 3, :] = 0.0
+        # V: the body's velocity so far (world, about the origin); Vp: before the current joint
+        vx = vy = vz = wx = wy = wz = 0.0
+        pvx = pvy = pvz = pwx = pwy = pwz = 0.0
+        ax = ay = az = bx = by = bz = 0.0  # A's linear and angular parts
+        for c in range(col_start[k], col_start[k + 1]):
+            i = cols[c]
+            if joint_start[i] == i:
+                pvx, pvy, pvz, pwx, pwy, pwz = vx, vy, vz, wx, wy, wz
+            sx, sy, sz = J_world[0, i], J_world[1, i], J_world[2, i]
+            tx, ty, tz = J_world[3, i], J_world[4, i], J_world[5, i]
+            if lr >= 0:
+                A[lr, i] = sx + (ty * pz - tz * py)
+                A[lr + 1, i] = sy + (tz * px - tx * pz)
+                A[lr + 2, i] = sz + (tx * py - ty * px)
+            if ar >= 0:
+                A[ar, i], A[ar + 1, i], A[ar + 2, i] = tx, ty, tz
+            qd = v[i]
+            sx, sy, sz, tx, ty, tz = sx * qd, sy * qd, sz * qd, tx * qd, ty * qd, tz * qd
+            # [pv; pw] x [s; t] = [pw x s + pv x t; pw x t]
+            ax += pwy * sz - pwz * sy + pvy * tz - pvz * ty
+            ay += pwz * sx - pwx * sz + pvz * tx - pvx * tz
+            az += pwx * sy - pwy * sx + pvx * ty - pvy * tx
+            bx += pwy * tz - pwz * ty
+            by += pwz * tx - pwx * tz
+            bz += pwx * ty - pwy * tx
+            vx, vy, vz, wx, wy, wz = vx + sx, vy + sy, vz + sz, wx + tx, wy + ty, wz + tz
+        if lr >= 0:
+            # the origin's velocity u = V_lin + w x p; its acceleration A_lin + A_ang x p + w x u
+            ux, uy, uz = vx + (wy * pz - wz * py), vy + (wz * px - wx * pz), vz + (wx * py - wy * px)
+            drift[lr] = ax + (by * pz - bz * py) + (wy * uz - wz * uy)
+            drift[lr + 1] = ay + (bz * px - bx * pz) + (wz * ux - wx * uz)
+            drift[lr + 2] = az + (bx * py - by * px) + (wx * uy - wy * ux)
+            for a in range(3):
+                error[lr + a] = p_d[k, a] - pk[a]
+        if ar >= 0:
+            drift[ar], drift[ar + 1], drift[ar + 2] = bx, by, bz
+            R_err = np.empty((3, 3))
+            finite = True
+            for a in range(3):
+                for b in range(3):
+                    x = R_d[k, a, 0] * Rk[b, 0] + R_d[k, a, 1] * Rk[b, 1] + R_d[k, a, 2] * Rk[b, 2]
+                    R_err[a, b] = x
+                    finite = finite and np.isfinite(x)
+            if finite:
+                log3(R_err, error[ar : ar + 3])
+            else:  # a non-finite reference stays non-finite (the tick refuses it)
+                error[ar : ar + 3] = np.nan

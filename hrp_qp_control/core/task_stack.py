@@ -18,16 +18,119 @@ from collections.abc import Iterator, Mapping
 
 import numpy as np
 
+from . import kernels
 from .dynamics import RobotDynamics
-from .tasks import PostureTask, Task, TaskRows, as_slice
+from .tasks import OrientationTask, PoseTask, PositionTask, PostureTask, Task, TaskRows, as_slice
 
 __all__ = ["TaskErrors", "TaskStack", "as_slice"]
+
+
+def _is_frame_task(task: Task) -> bool:
+    return isinstance(task, (PoseTask, OrientationTask)) or (
+        isinstance(task, PositionTask) and task.frame_id is not None
+    )
+
+
+class FrameTasks:
+    """The frame tasks' rows in one compiled call (kernels.fill_frame_tasks): each task's frame,
+    its rows in the stack, its frame's supporting columns, and its reference's samples gathered
+    here (task k in row k) before the call."""
+
+    def __init__(self, stack: TaskStack, dyn: RobotDynamics):
+        model = dyn.model
+        self.tasks: list[PoseTask | OrientationTask | PositionTask] = [
+            t
+            for t in stack._task_list
+            if isinstance(t, (PoseTask, OrientationTask, PositionTask)) and _is_frame_task(t)
+        ]
+        frame_ids = [int(t.frame_id) for t in self.tasks]  # type: ignore[arg-type]  # frame tasks: an int
+        n = len(self.tasks)
+        starts = dict(zip(stack._task_list, stack.starts.tolist()))
+        self.lin_row = np.full(n, -1, dtype=np.int64)
+        self.ang_row = np.full(n, -1, dtype=np.int64)
+        cols: list[int] = []
+        col_start = [0]
+        for k, (t, fid) in enumerate(zip(self.tasks, frame_ids)):
+            r0 = starts[t]
+            if isinstance(t, PoseTask):
+                self.lin_row[k], self.ang_row[k] = r0, r0 + 3
+            elif isinstance(t, PositionTask):
+                self.lin_row[k] = r0
+            else:
+                self.ang_row[k] = r0
+            for j in model.supports[model.frames[fid].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    cols += range(joint.idx_v, joint.idx_v + joint.nv)
+            col_start.append(len(cols))
+        self.cols = np.array(cols, dtype=np.int64)
+        self.col_start = np.array(col_start, dtype=np.int64)
+        self.joint_start = np.zeros(dyn.nv, dtype=np.int64)  # each column's joint's first column
+        for joint in model.joints[1:]:
+            self.joint_start[joint.idx_v : joint.idx_v + joint.nv] = joint.idx_v
+        self.R, self.p = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        self.p_d, self.R_d = np.zeros((n, 3)), np.zeros((n, 3, 3))
+        self.active = np.zeros(n, dtype=bool)
+        self.poses = [dyn.pose(fid) for fid in frame_ids]  # views of data.oMf
+        self.dyn = dyn
+        self.J_world = dyn.data.J  # pinocchio's joint Jacobians (world), read in place
+        self.stack = stack
+
+    def warm_up(self) -> None:
+        """The kernel compiled (or loaded from numba's cache) for these arrays, outside any tick."""
+        st = self.stack
+        kernels.fill_frame_tasks(
+            np.zeros((6, st.A.shape[1]), order="F"),
+            np.zeros(st.A.shape[1]),
+            self.cols,
+            self.col_start,
+            self.joint_start,
+            self.R.copy(),
+            self.p.copy(),
+            self.p_d.copy(),
+            self.R_d.copy(),
+            np.zeros_like(self.active),
+            self.lin_row,
+            self.ang_row,
+            np.zeros_like(st.A),
+            np.zeros_like(st.error),
+            np.zeros_like(st.drift),
+        )
+
+    def fill(self, t: float) -> None:
+        active, p_d, R_d, R, p = self.active, self.p_d, self.R_d, self.R, self.p
+        for k, (task, (R_f, p_f)) in enumerate(zip(self.tasks, self.poses)):
+            active[k] = on = task._active
+            if on:
+                task.gather(t, p_d[k], R_d[k])
+                R[k] = R_f
+                p[k] = p_f
+        st = self.stack
+        kernels.fill_frame_tasks(
+            self.J_world,
+            self.dyn.v,
+            self.cols,
+            self.col_start,
+            self.joint_start,
+            R,
+            p,
+            p_d,
+            R_d,
+            active,
+            self.lin_row,
+            self.ang_row,
+            st.A,
+            st.error,
+            st.drift,
+        )
 
 
 class TaskStack:
     """The rows of `tasks` (in their order), bound to the tasks at construction."""
 
-    def __init__(self, tasks: dict[str, Task], nv: int):
+    def __init__(self, tasks: dict[str, Task], nv: int, dyn: RobotDynamics | None = None):
+        """With `dyn` and the kernels compiled (core/kernels.py), the frame tasks' rows are one
+        kernel call a tick (FrameTasks); else each task fills its own rows (its pinocchio calls)."""
         self.tasks = tasks
         m = sum(t.dim for t in tasks.values())
         self.m = m
@@ -77,10 +180,24 @@ class TaskStack:
         self.starts = np.cumsum([0] + [t.dim for t in tasks.values()])[:-1]  # each task's first row
         self._names = list(tasks)
         self._task_list = list(tasks.values())
+        self.frame_tasks: FrameTasks | None = None
+        self._other_tasks = self._task_list
+        if dyn is not None and kernels.COMPILED and any(map(_is_frame_task, self._task_list)):
+            self.frame_tasks = FrameTasks(self, dyn)
+            self.frame_tasks.warm_up()
+            self._other_tasks = [t for t in self._task_list if not _is_frame_task(t)]
 
     def objective(self, dyn: RobotDynamics, t: float) -> None:
         """The active tasks' rows at time t, then b of every row (an inactive task's weight is 0)."""
-        for task in self._task_list:
+        frames = self.frame_tasks
+        if frames is not None and frames.dyn is not dyn:
+            frames = None  # another model's dynamics: each task its own rows
+        if frames is None:
+            tasks = self._task_list
+        else:
+            frames.fill(t)
+            tasks = self._other_tasks
+        for task in tasks:
             if task._active:
                 task.fill(dyn, t)
         terms = self._terms

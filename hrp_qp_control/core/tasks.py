@@ -204,6 +204,15 @@ class PositionTask(Task):
         _put(r.rate_d, s.vel)
         _put(r.ff, s.acc)
 
+    def gather(self, t, p_d, R_d):
+        """The compiled path's part of `fill` (a frame's position task): the reference's sample at
+        t, its position into p_d, its rate and feed-forward into the rows (the frame tasks' kernel
+        writes the error, the Jacobian and the drift)."""
+        s, r = self.reference.sample(t), self.rows
+        p_d[:] = s.pos
+        _put(r.rate_d, s.vel)
+        _put(r.ff, s.acc)
+
 
 class OrientationTask(Task):
     dim = 3
@@ -224,6 +233,13 @@ class OrientationTask(Task):
         fid = self.frame_id
         dyn.orientation_error(fid, s.rot, r.error)
         dyn.write_jacobian_drift(fid, r.J, r.drift, _ANGULAR)
+        _put(r.rate_d, s.omega)
+        _put(r.ff, s.domega)
+
+    def gather(self, t, p_d, R_d):
+        """As PositionTask.gather: the desired rotation into R_d."""
+        s, r = self.reference.sample(t), self.rows
+        R_d[:] = s.rot
         _put(r.rate_d, s.omega)
         _put(r.ff, s.domega)
 
@@ -256,8 +272,19 @@ class PoseTask(Task):
 
     def fill(self, dyn, t):
         s, r = self.reference.sample(t), self.rows
-        (e_p, e_r), (rate_p, rate_r), (ff_p, ff_r) = self._halves
+        (e_p, e_r), _, _ = self._halves
         dyn.write_pose_rows(self.frame_id, s.pos, s.rot, e_p, e_r, r.J, r.drift)
+        self._put_rates(s)
+
+    def gather(self, t, p_d, R_d):
+        """As PositionTask.gather: the desired position into p_d, the rotation into R_d."""
+        s = self.reference.sample(t)
+        p_d[:] = s.pos
+        R_d[:] = s.rot
+        self._put_rates(s)
+
+    def _put_rates(self, s: Sample) -> None:
+        (_, _), (rate_p, rate_r), (ff_p, ff_r) = self._halves
         vel, omega, acc, domega = s.vel, s.omega, s.acc, s.domega
         if vel is None or omega is None or acc is None or domega is None:
             _put(rate_p, vel)
