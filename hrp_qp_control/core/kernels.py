@@ -328,24 +328,25 @@ def fill_force_regularisation(D, unact, gamma, H, nv):
 
 @kernel
 def fill_frame_tasks(
-    J_world, v, cols, col_start, joint_start, R, p, p_d, R_d, active, lin_row, ang_row, A, error, drift
+    J_world, v, cols, col_start, joint_start, R, p, p_d, R_d, active, task_idx, lin_row, ang_row, A, error, drift
 ):
     """The frame tasks' rows (TaskStack.objective), task k of the stack's frame tasks where
-    active[k]: its Jacobian (LOCAL_WORLD_ALIGNED, pinocchio's getFrameJacobian), classical drift
+    active[task_idx[k]] (the stack's per-task activity): its Jacobian (LOCAL_WORLD_ALIGNED, pinocchio's getFrameJacobian), classical drift
     at zero joint acceleration (getFrameClassicalAcceleration) and error, the position rows from
     lin_row[k] (p_d - p), the orientation rows from ang_row[k] (log(R_d R^T)^v), a row start < 0
     for a half the task does not have. J_world: pinocchio's data.J (world frame, about the world
     origin); the frame's supporting columns cols[col_start[k]:col_start[k + 1]] (increasing, a
     parent's before its child's), joint_start[i] the first column of column i's joint; R[k], p[k]
-    the frame's pose (world), v the joint velocity.
+    the frame's pose (world: tuples of the views of pinocchio's data.oMf, read in place), p_d[k],
+    R_d[k] its reference's; v the joint velocity.
 
     The drift from the joint Jacobians alone: a joint's world axes S_j move with the body before
     it, dS_j/dt = V_parent(j) x S_j (the spatial cross product; a joint's own motion about its own
     axes adds nothing), so the body's spatial acceleration at zero joint acceleration is
     A = sum_j V_parent(j) x (S_j v_j), V_parent(j) the sum of S_i v_i over the joints before j;
     the frame origin's classical acceleration is A_lin + A_ang x p + w x (V_lin + w x p)."""
-    for k in range(active.size):
-        if not active[k]:
+    for k in range(task_idx.size):
+        if active[task_idx[k]] == 0.0:
             continue
         Rk, pk = R[k], p[k]
         px, py, pz = pk[0], pk[1], pk[2]

@@ -68,61 +68,58 @@ class FrameTasks:
         self.joint_start = np.zeros(dyn.nv, dtype=np.int64)  # each column's joint's first column
         for joint in model.joints[1:]:
             self.joint_start[joint.idx_v : joint.idx_v + joint.nv] = joint.idx_v
-        self.R, self.p = np.zeros((n, 3, 3)), np.zeros((n, 3))
         self.p_d, self.R_d = np.zeros((n, 3)), np.zeros((n, 3, 3))
-        self.active = np.zeros(n, dtype=bool)
-        self.poses = [dyn.pose(fid) for fid in frame_ids]  # views of data.oMf
+        self.task_idx = np.array([stack._task_list.index(t) for t in self.tasks], dtype=np.int64)
+        # the frames' rotations and positions: tuples of views of data.oMf (dyn.pose), read in place
+        poses = [dyn.pose(fid) for fid in frame_ids]
+        self.R, self.p = tuple(R for R, _ in poses), tuple(p for _, p in poses)
+        # per task: the task, then its rows of p_d and R_d (views taken once)
+        self._gather = [(t, self.p_d[k], self.R_d[k]) for k, t in enumerate(self.tasks)]
         self.dyn = dyn
         self.J_world = dyn.data.J  # pinocchio's joint Jacobians (world), read in place
         self.stack = stack
-
-    def warm_up(self) -> None:
-        """The kernel compiled (or loaded from numba's cache) for these arrays, outside any tick."""
-        st = self.stack
-        kernels.fill_frame_tasks(
-            np.zeros((6, st.A.shape[1]), order="F"),
-            np.zeros(st.A.shape[1]),
+        # the kernel's arguments after data.J and v: constant objects, filled in place
+        self._tail = (
             self.cols,
             self.col_start,
             self.joint_start,
-            self.R.copy(),
-            self.p.copy(),
-            self.p_d.copy(),
-            self.R_d.copy(),
-            np.zeros_like(self.active),
+            self.R,
+            self.p,
+            self.p_d,
+            self.R_d,
+            stack.active,
+            self.task_idx,
             self.lin_row,
             self.ang_row,
-            np.zeros_like(st.A),
-            np.zeros_like(st.error),
-            np.zeros_like(st.drift),
+            stack.A,
+            stack.error,
+            stack.drift,
+        )
+
+    def warm_up(self) -> None:
+        """The kernel compiled (or loaded from numba's cache) for these arrays, outside any tick
+        (no task active: nothing of the stack's written)."""
+        st = self.stack
+        *head, active, task_idx, lin_row, ang_row, A, error, drift = self._tail
+        kernels.fill_frame_tasks(
+            np.zeros((6, st.A.shape[1]), order="F"),  # data.J's layout
+            np.zeros(st.A.shape[1]),
+            *head,
+            np.zeros_like(active),
+            task_idx,
+            lin_row,
+            ang_row,
+            np.zeros_like(A),
+            np.zeros_like(error),
+            np.zeros_like(drift),
         )
 
     def fill(self, t: float) -> None:
-        active, p_d, R_d, R, p = self.active, self.p_d, self.R_d, self.R, self.p
-        for k, (task, (R_f, p_f)) in enumerate(zip(self.tasks, self.poses)):
-            active[k] = on = task._active
-            if on:
-                task.gather(t, p_d[k], R_d[k])
-                R[k] = R_f
-                p[k] = p_f
-        st = self.stack
-        kernels.fill_frame_tasks(
-            self.J_world,
-            self.dyn.v,
-            self.cols,
-            self.col_start,
-            self.joint_start,
-            R,
-            p,
-            p_d,
-            R_d,
-            active,
-            self.lin_row,
-            self.ang_row,
-            st.A,
-            st.error,
-            st.drift,
-        )
+        """The references' samples at t gathered (each active task's), then the kernel."""
+        for task, p_d, R_d in self._gather:
+            if task._active:
+                task.gather(t, p_d, R_d)
+        kernels.fill_frame_tasks(self.J_world, self.dyn.v, *self._tail)
 
 
 class TaskStack:
