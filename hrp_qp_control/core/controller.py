@@ -107,7 +107,9 @@ class WholeBodyController:
         # already the model's order when the joints' indices follow the base's in that order.
         nb_q, nb_v = (7, 6) if self.floating else (0, 0)
         self._state_in_model_order = (
-            self._act_q == slice(nb_q, dyn.nq)
+            isinstance(self._act_q, slice)  # else an index array: == would compare elementwise
+            and isinstance(self._act_v, slice)
+            and self._act_q == slice(nb_q, dyn.nq)
             and self._act_v == slice(nb_v, nv)
             and dyn.nq == nb_q + nj
             and nv == nb_v + nj
