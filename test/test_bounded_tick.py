@@ -132,6 +132,18 @@ def test_a_task_switched_off_after_a_non_finite_reference_leaves_nothing_behind(
     assert np.isfinite(loop.ctrl.stack.b).all()
 
 
+def test_a_non_finite_gain_or_weight_is_rejected_and_the_task_keeps_its_own():
+    loop = Loop()
+    task = loop.ctrl.tasks["left_hand"]
+    before = (task.kp, task.kv, task.weight)
+    with pytest.raises(ValueError, match="task 'left_hand': kv must be finite"):
+        loop.ctrl.set_task_gains("left_hand", 10.0, np.nan)
+    with pytest.raises(ValueError, match="task 'left_hand': weight must be finite"):
+        loop.ctrl.set_task_weight("left_hand", np.inf)
+    assert (task.kp, task.kv, task.weight) == before
+    assert loop.tick()[0].ok
+
+
 class Calls:
     def __init__(self, obj, name):
         self.n, self.f = 0, getattr(obj, name)

@@ -192,6 +192,30 @@ def test_replayed_ticks_match_the_equations(desc, model, mode, compiled):
     assert len(states) == ctrl.ticks
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernels", "numpy"])
+def test_a_soles_anchor_and_gains_set_at_run_time_reach_the_qp(desc, compiled):
+    """Assigned (p_d, R_d, kv) or written in place (kp[:]): the next tick's rows (34) use them."""
+    if compiled and not kernels.COMPILED:
+        pytest.skip("kernels not compiled (numba missing or NUMBA_DISABLE_JIT)")
+    ctrl, loop = controller(desc, "wrench", "passivity", compiled)
+    sole = next(s for n, s in ctrl.soles.items() if not n.startswith(RELEASED_SOLE))
+    checked = []
+
+    def check(c, Ls, MinvLs, aware):
+        ref = reference(c, Ls, MinvLs, aware)
+        for name, x in formulation_arrays(c).items():
+            assert_close(name, x, ref[name])
+        checked.append(c.ticks)
+        if c.ticks == 3:
+            sole.R_d = pin.utils.rotate("x", 0.02) @ sole.R_d
+            sole.p_d = sole.p_d + [0.0, 0.0, 0.001]
+            sole.kv = 1.5 * sole.kv
+            sole.kp[:] = 1.2 * sole.kp
+
+    run_releasing(ctrl, loop, 0.05, check)
+    assert len(checked) > 5
+
+
 def test_compiled_and_plain_kernels_agree(desc, monkeypatch):
     """Each kernel's inputs on replayed ticks, run compiled and as Python (its py_func)."""
     if not kernels.COMPILED:

@@ -101,8 +101,7 @@ class ContactSurface:
         self._gains = np.zeros((2, 6))  # rows kp, kv (share_gains: the formulation's buffer)
         self.kp, self.kv = kp, kv
         self.state = "active"
-        self.p_d = np.zeros(3)
-        self.R_d = np.eye(3)
+        self._p_d, self._R_d = np.zeros(3), np.eye(3)  # the anchor (share_target: the formulation's buffers)
         self.fz_max = np.inf  # bound on the sole's normal force (ramps to zero on release)
         self._ramp_start = (0.0, 0.0, 1.0)  # (t0, fz bound at t0, duration)
         self.error = np.zeros(6)
@@ -123,12 +122,28 @@ class ContactSurface:
     @kv.setter
     def kv(self, value) -> None:
         self._gains[1] = value
-        self._neg_kv = -self._gains[1]  # fill's factor, negated once
+
+    # The anchor: assigning copies into the buffers the compiled formulation reads each tick.
+    @property
+    def p_d(self) -> np.ndarray:
+        return self._p_d
+
+    @p_d.setter
+    def p_d(self, value) -> None:
+        self._p_d[:] = value
+
+    @property
+    def R_d(self) -> np.ndarray:
+        return self._R_d
+
+    @R_d.setter
+    def R_d(self, value) -> None:
+        self._R_d[:] = value
 
     def share_target(self, p_d: np.ndarray, R_d: np.ndarray) -> None:
         """Keep p_d, R_d in these buffers (the formulation's), from their current values."""
-        p_d[:], R_d[:] = self.p_d, self.R_d
-        self.p_d, self.R_d = p_d, R_d
+        p_d[:], R_d[:] = self._p_d, self._R_d
+        self._p_d, self._R_d = p_d, R_d
 
     def share_gains(self, buffer: np.ndarray) -> None:
         """Keep kp, kv in `buffer` (2 x 6, rows kp, kv; the formulation's, which reads them each
@@ -203,7 +218,8 @@ class ContactSurface:
         self._e_rot[:] = pin.log3(self.R_d @ R.T)
         A[:] = J
         np.dot(J, dyn.v, out=b)
-        b *= self._neg_kv
+        b *= self.kv
+        np.negative(b, out=b)
         b += np.multiply(self.kp, e, out=self._work6)
         b -= pin.getFrameClassicalAcceleration(dyn.model, dyn.data, self.frame_id, LWA).vector
 

@@ -221,7 +221,8 @@ class WholeBodyController:
 
     def set_task_gains(self, task: str, kp: float, kv: float) -> None:
         t = self._task(task)
-        t.kp, t.kv = float(kp), float(kv)
+        kp, kv = t._finite("kp", kp), t._finite("kv", kv)  # both checked before either is set
+        t.kp, t.kv = kp, kv
 
     def set_task_weight(self, task: str, weight: float) -> None:
         self._task(task).weight = float(weight)

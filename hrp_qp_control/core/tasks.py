@@ -15,6 +15,7 @@ tasks at once, the measured rate being J alpha.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,7 +80,7 @@ class Task:
 
     @weight.setter
     def weight(self, value: float) -> None:
-        self._weight = float(value)
+        self._weight = self._finite("weight", value)
         self._write_rows()
 
     @property
@@ -88,7 +89,7 @@ class Task:
 
     @kp.setter
     def kp(self, value: float) -> None:
-        self._kp = float(value)
+        self._kp = self._finite("kp", value)
         self._write_rows()
 
     @property
@@ -97,7 +98,7 @@ class Task:
 
     @kv.setter
     def kv(self, value: float) -> None:
-        self._kv = float(value)
+        self._kv = self._finite("kv", value)
         self._write_rows()
 
     @property
@@ -109,15 +110,22 @@ class Task:
         self._active = bool(value)
         self._write_rows()
 
+    def _finite(self, what: str, value: float) -> float:
+        value = float(value)
+        if not math.isfinite(value):  # it would stay in the task's rows: every tick refused
+            raise ValueError(f"task '{self.name}': {what} must be finite, got {value}")
+        return value
+
     def _write_rows(self) -> None:
         r = self.rows
         if r is not None:
             np.multiply(self.mask, self._weight if self._active else 0.0, out=r.weight)
-            r.kp[:], r.kv[:] = self._kp, self._kv
             if r.active is not None:
                 r.active[0] = self._active
-            if not self._active:  # rows the tick no longer fills: nothing stale (a NaN) may stay in b
-                for x in (r.error, r.rate_d, r.ff, r.drift):
+            if self._active:
+                r.kp[:], r.kv[:] = self._kp, self._kv
+            else:  # rows the tick no longer fills: b = 0 there, nothing stale (a NaN) left in them
+                for x in (r.kp, r.kv, r.error, r.rate_d, r.ff, r.drift):
                     x[:] = 0.0
 
     @property
