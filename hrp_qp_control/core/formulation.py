@@ -360,11 +360,7 @@ class Formulation:
 
     def _regularise_forces_numpy(self, gamma: float) -> None:
         """regularise_forces() without numba."""
-        H_rho, S = self._H_rho, self._S_rho
-        if not self.n_b or not self.soles:
-            H_rho[:] = 0.0
-            self._H_diag[self.nv :] = gamma
-            return
+        H_rho, S = self._H_rho, self._S_rho  # (regularise_forces has handled no base or no sole)
         D_b = self.D[self.unact_v]
         # P = I - D_B^T (D_B D_B^T)^-1 D_B; D_B D_B^T is n_b x n_b and positive definite while any
         # sole's map spans the wrenches (the released soles' columns stay in: bounded to 0).

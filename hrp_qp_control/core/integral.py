@@ -73,12 +73,6 @@ class IntegralTerm:
         self._mode = mode
 
     @property
-    def gain(self) -> float:
-        if self._mode == "passivity":
-            return self.settings.lambda_passivity
-        return self.settings.lambda_decoupled if self._mode == "decoupled" else 0.0
-
-    @property
     def aware(self) -> bool:
         if self._mode == "passivity":
             return self.settings.aware_passivity

@@ -72,7 +72,7 @@ class TaskStack:
         self.diag_rows, self.diag_cols = as_slice(np.array(diag_rows, dtype=int)), np.array(diag_cols, dtype=int)
         self.diag_flat = self.diag_cols * (nv + 1)  # their entries in a flattened nv x nv matrix
         self.work = np.zeros(m)  # scratch of one value per row
-        # error_norms: per task, the norm of its tracked (unmasked) error rows.
+        # task_errors: per task, the norm of its tracked (unmasked) error rows.
         self._tracked_rows = np.concatenate([t.mask != 0 for t in tasks.values()] + [np.zeros(0)]).astype(float)
         self.starts = np.cumsum([0] + [t.dim for t in tasks.values()])[:-1]  # each task's first row
         self._names = list(tasks)
@@ -104,13 +104,10 @@ class TaskStack:
         task = self._names[int(np.searchsorted(self.starts, row, side="right")) - 1]
         return task, float(work[row])
 
-    def error_norms(self) -> dict[str, float]:
-        """Active task -> norm of its tracked (unmasked) error."""
-        return self._norms(np.concatenate((self.error, self.active)))
-
     def task_errors(self) -> TaskErrors:
-        """`error_norms` of now, computed when first read (from a copy of the error rows and the
-        tasks' activity taken here, in one operation): the tick does not wait for a diagnostic."""
+        """Active task -> norm of its tracked (unmasked) error now, computed when first read (from
+        a copy of the error rows and the tasks' activity taken here, in one operation): the tick
+        does not wait for a diagnostic."""
         return TaskErrors(self, np.concatenate((self.error, self.active)))
 
     def _norms(self, errors_and_activity: np.ndarray) -> dict[str, float]:
