@@ -107,7 +107,9 @@ class WholeBodyController:
         # already the model's order when the joints' indices follow the base's in that order.
         nb_q, nb_v = (7, 6) if self.floating else (0, 0)
         self._state_in_model_order = (
-            self._act_q == slice(nb_q, dyn.nq)
+            isinstance(self._act_q, slice)  # else an index array: == would compare elementwise
+            and isinstance(self._act_v, slice)
+            and self._act_q == slice(nb_q, dyn.nq)
             and self._act_v == slice(nb_v, nv)
             and dyn.nq == nb_q + nj
             and nv == nb_v + nj
@@ -219,7 +221,8 @@ class WholeBodyController:
 
     def set_task_gains(self, task: str, kp: float, kv: float) -> None:
         t = self._task(task)
-        t.kp, t.kv = float(kp), float(kv)
+        kp, kv = t._finite("kp", kp), t._finite("kv", kv)  # both checked before either is set
+        t.kp, t.kv = kp, kv
 
     def set_task_weight(self, task: str, weight: float) -> None:
         self._task(task).weight = float(weight)
