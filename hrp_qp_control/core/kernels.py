@@ -8,8 +8,8 @@ compiled once per machine and numba version) when numba imports. numba is an opt
 version of the same fill (`COMPILED` says which). Each function also runs as Python (`.py_func`):
 test/test_formulation_kernels.py checks compiled, Python and numpy fills against each other and
 against the equations on replayed ticks. Written for the compiler: element loops over the
-nonzero work, no temporaries (a compiled array operation allocates; an allocation costs more
-than the few hundred products a sole's block takes).
+nonzero work and few temporaries (a compiled array operation allocates, which costs more than the
+few hundred products a sole's block takes; what scratch a kernel needs is small and made per call).
 
 Integer index arrays stand for the slices the callers may hold (int64, made once).
 """
