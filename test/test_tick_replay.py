@@ -231,8 +231,10 @@ def test_our_pinocchio_calls_are_the_ticks(monkeypatch, mode, contact_model, com
     _recording(monkeypatch, probe)
     calls(ctrl.dyn.q, ctrl.dyn.v)
     monkeypatch.undo()
-    # compiled: no log3 (the soles' and the frame tasks' in the kernels), a drift per sole in contact
-    assert ("log3" in tick) != compiled and Counter(tick)["getFrameClassicalAcceleration"] >= len(ctrl.soles)
+    # compiled: no log3 and no drift call (the soles' and the frame tasks' in the kernels, from the
+    # joint Jacobians); else a drift per sole in contact at least
+    drifts = Counter(tick)["getFrameClassicalAcceleration"]
+    assert ("log3" in tick) != compiled and (drifts == 0 if compiled else drifts >= len(ctrl.soles))
     assert probe == tick
 
 

@@ -10,10 +10,9 @@ Both are timed per tick; the floor of a tick is their sum.
 
 Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (the
 same functions in the same order on a RobotDynamics of its own: its update, the Coriolis matrix,
-the Cholesky solve, each active frame task's log3 (with an orientation), Jacobian and drift;
-each sole in contact its drift, and without the compiled formulation each sole's force-map
-Jacobian and, in contact, its Jacobian and log3 too): our own code minus that is the Python and
-numpy around the calls.
+the Cholesky solve, and without the compiled kernels each active frame task's log3 (with an
+orientation), Jacobian and drift, each sole's force-map Jacobian and, in contact, its Jacobian,
+log3 and drift): our own code minus that is the Python and numpy around the calls.
 """
 
 from __future__ import annotations
@@ -74,10 +73,10 @@ class OurPinocchioCalls:
     matrix (passivity) and the Cholesky solve (with an integral term); per active frame task (the
     stack's order) log3 for an orientation or pose task, then its Jacobian and drift
     (LOCAL_WORLD_ALIGNED), unless the stack's frame tasks are compiled (TaskStack.frame_tasks:
-    their rows from the joint Jacobians in place, no call of their own); per sole in contact its drift with the compiled formulation
-    (core/kernels.py: the Jacobians from the joint ones in place, its own log3), else per sole its
-    LOCAL Jacobian (the force map) and, in contact, its LOCAL_WORLD_ALIGNED Jacobian, log3 and
-    drift. The CoM and posture tasks make none."""
+    their rows from the joint Jacobians in place, no call of their own); without the compiled
+    formulation per sole its LOCAL Jacobian (the force map) and, in contact, its
+    LOCAL_WORLD_ALIGNED Jacobian, log3 and drift (the compiled one, core/kernels.py, makes them
+    from the joint Jacobians in place). The CoM and posture tasks make none."""
 
     def __init__(self, ctrl: WholeBodyController):
         self.ctrl = ctrl
@@ -111,13 +110,11 @@ class OurPinocchioCalls:
                 pin.log3(R)
             pin.getFrameJacobian(model, data, fid, LWA)
             pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
-        for fid, in_qp in soles:
-            if not compiled:
-                pin.getFrameJacobian(model, data, fid, LOCAL)
+        for fid, in_qp in soles if not compiled else ():
+            pin.getFrameJacobian(model, data, fid, LOCAL)
             if in_qp:
-                if not compiled:
-                    pin.getFrameJacobian(model, data, fid, LWA)
-                    pin.log3(R)
+                pin.getFrameJacobian(model, data, fid, LWA)
+                pin.log3(R)
                 pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
         return time.perf_counter() - t0
 

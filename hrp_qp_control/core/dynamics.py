@@ -162,6 +162,24 @@ class RobotDynamics:
         J[:] = _frame_jacobian(model, data, fid, LWA)
         drift[:] = _frame_classical_acceleration(model, data, fid, LWA).vector
 
+    def supporting_columns(self, fids) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cols, col_start, joint_start) of kernels.frame_jacobian_drift: the velocity columns of
+        the joints that support frame k at cols[col_start[k]:col_start[k + 1]] (a parent's before
+        its child's), and each column's joint's first column."""
+        model = self.model
+        cols: list[int] = []
+        col_start = [0]
+        for fid in fids:
+            for j in model.supports[model.frames[fid].parentJoint]:
+                if j:
+                    joint = model.joints[j]
+                    cols += range(joint.idx_v, joint.idx_v + joint.nv)
+            col_start.append(len(cols))
+        joint_start = np.zeros(self.nv, dtype=np.int64)
+        for joint in model.joints[1:]:
+            joint_start[joint.idx_v : joint.idx_v + joint.nv] = joint.idx_v
+        return np.array(cols, dtype=np.int64), np.array(col_start, dtype=np.int64), joint_start
+
     def jacobian(self, fid: int) -> np.ndarray:
         return _frame_jacobian(self.model, self.data, fid, LWA)
 

@@ -18,11 +18,10 @@ to the solver (core/qp.py) in its argument order.
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from . import kernels
 from .constraints import ContactSurface, JointLimits
-from .dynamics import LWA, RobotDynamics
+from .dynamics import RobotDynamics
 from .task_stack import TaskStack
 
 
@@ -114,13 +113,13 @@ class Formulation:
         self._stack_idx: tuple | None = None  # (stack, dense rows, diagonal rows), at the first cost()
         ns = len(soles)
         self._sole_list = list(soles.values())
-        self._support = np.zeros((ns, nv), dtype=bool)  # the columns of each sole's Jacobian (bind)
+        # each sole's Jacobian's columns (RobotDynamics.supporting_columns, at bind)
+        self._cols = self._col_start = self._joint_start = np.zeros(0, dtype=np.int64)
         self._J_world: np.ndarray | None = None  # pinocchio's joint Jacobians (data.J, read in place)
         self._dyn: RobotDynamics | None = None
         self._R = np.zeros((ns, 3, 3))
         self._p = np.zeros((ns, 3))
         self._p_d, self._R_d = np.zeros((ns, 3)), np.zeros((ns, 3, 3))  # the anchors, kept here (share_target)
-        self._acc = np.zeros((ns, 6))
         self._gains = np.zeros((ns, 2, 6))  # each sole's kp, kv, kept here (ContactSurface.share_gains)
         for s, c in enumerate(self._sole_list):
             c.share_gains(self._gains[s])
@@ -133,7 +132,7 @@ class Formulation:
         )
         self._rho_start = np.array([0] + [c.stop - nv for c in self.rho_cols.values()], dtype=np.int64)
         self._in_start = np.array([nj] + [r.stop for r in self._in_rows.values()], dtype=np.int64)
-        self._sole_views = [(self._R[s], self._p[s], self._acc[s]) for s in range(ns)]
+        self._sole_views = [(self._R[s], self._p[s]) for s in range(ns)]
         if self.compiled:
             self._warm_up()
 
@@ -160,12 +159,13 @@ class Formulation:
             self._unact,
             self.tau_qp.copy(),
             np.zeros((6, nv), order="F"),  # data.J's layout
-            self._support,
+            np.zeros(0, dtype=np.int64),
+            np.zeros(len(self._sole_list) + 1, dtype=np.int64),
+            np.zeros(nv, dtype=np.int64),
             self._R.copy(),
             self._p.copy(),
             self._p_d.copy(),
             self._R_d.copy(),
-            self._acc.copy(),
             self._gains.copy(),
             self._in_qp.copy(),
             self._pyramid,
@@ -197,13 +197,7 @@ class Formulation:
     def _bind(self, dyn: RobotDynamics) -> None:
         """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
         filled by each update): each sole's columns are those of the joints that support its frame."""
-        model = dyn.model
-        self._support[:] = False
-        for s, c in enumerate(self._sole_list):
-            for j in model.supports[model.frames[c.frame_id].parentJoint]:
-                if j:
-                    joint = model.joints[j]
-                    self._support[s, joint.idx_v : joint.idx_v + joint.nv] = True
+        self._cols, self._col_start, self._joint_start = dyn.supporting_columns(c.frame_id for c in self._sole_list)
         self._J_world = dyn.data.J
         self._dyn = dyn
 
@@ -227,17 +221,13 @@ class Formulation:
             return self._constraints_numpy(dyn, q, v, Ls, MinvLs, aware)
         if dyn is not self._dyn:
             self._bind(dyn)
-        model, data = dyn.model, dyn.data
         in_qp, fz_max = self._in_qp, self._fz_max
-        for s, (c, (R, p, acc)) in enumerate(zip(self._sole_list, self._sole_views)):
-            fid = c.frame_id
-            in_qp[s] = live = c.in_qp
+        for s, (c, (R, p)) in enumerate(zip(self._sole_list, self._sole_views)):
+            in_qp[s] = c.in_qp
             fz_max[s] = c.fz_max
-            R_s, p_s = dyn.pose(fid)
+            R_s, p_s = dyn.pose(c.frame_id)
             R[:] = R_s
             p[:] = p_s
-            if live:  # the drift of (29)/(34)
-                acc[:] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
         jl = self.joint_limits
         self.n_eq = kernels.fill_constraints(
             dyn.M,
@@ -250,12 +240,13 @@ class Formulation:
             self._unact,
             self.tau_qp,
             self._J_world,
-            self._support,
+            self._cols,
+            self._col_start,
+            self._joint_start,
             self._R,
             self._p,
             self._p_d,
             self._R_d,
-            self._acc,
             self._gains,
             in_qp,
             self._pyramid,

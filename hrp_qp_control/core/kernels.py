@@ -137,6 +137,71 @@ def log3(R, out):
 
 
 @kernel
+def frame_jacobian_drift(J_world, v, cols, c0, c1, joint_start, p, J, drift):
+    """A frame's Jacobian J (6 x nv, LOCAL_WORLD_ALIGNED: pinocchio's getFrameJacobian) and its
+    classical drift at zero joint acceleration (getFrameClassicalAcceleration), from pinocchio's
+    joint Jacobians J_world (data.J: world frame, about the world origin) and the joint velocity
+    v. The frame's supporting columns are cols[c0:c1] (increasing, a parent's before its
+    child's), joint_start[i] the first column of column i's joint; p the frame's position.
+
+    The drift from the joint Jacobians alone: a joint's world axes S_j move with the body before
+    it, dS_j/dt = V_parent(j) x S_j (the spatial cross product; a joint's own motion about its own
+    axes adds nothing), so the body's spatial acceleration at zero joint acceleration is
+    A = sum_j V_parent(j) x (S_j v_j), V_parent(j) the sum of S_i v_i over the joints before j;
+    the frame origin's classical acceleration is A_lin + A_ang x p + w x (V_lin + w x p)."""
+    px, py, pz = p[0], p[1], p[2]
+    J[:, :] = 0.0
+    # V: the body's velocity so far (world, about the origin); Vp: before the current joint
+    vx = vy = vz = wx = wy = wz = 0.0
+    pvx = pvy = pvz = pwx = pwy = pwz = 0.0
+    ax = ay = az = bx = by = bz = 0.0  # A's linear and angular parts
+    for c in range(c0, c1):
+        i = cols[c]
+        if joint_start[i] == i:
+            pvx, pvy, pvz, pwx, pwy, pwz = vx, vy, vz, wx, wy, wz
+        sx, sy, sz = J_world[0, i], J_world[1, i], J_world[2, i]
+        tx, ty, tz = J_world[3, i], J_world[4, i], J_world[5, i]
+        # the frame origin's velocity v + w x p, and w
+        J[0, i] = sx + (ty * pz - tz * py)
+        J[1, i] = sy + (tz * px - tx * pz)
+        J[2, i] = sz + (tx * py - ty * px)
+        J[3, i], J[4, i], J[5, i] = tx, ty, tz
+        qd = v[i]
+        sx, sy, sz, tx, ty, tz = sx * qd, sy * qd, sz * qd, tx * qd, ty * qd, tz * qd
+        # [pv; pw] x [s; t] = [pw x s + pv x t; pw x t]
+        ax += pwy * sz - pwz * sy + pvy * tz - pvz * ty
+        ay += pwz * sx - pwx * sz + pvz * tx - pvx * tz
+        az += pwx * sy - pwy * sx + pvx * ty - pvy * tx
+        bx += pwy * tz - pwz * ty
+        by += pwz * tx - pwx * tz
+        bz += pwx * ty - pwy * tx
+        vx, vy, vz, wx, wy, wz = vx + sx, vy + sy, vz + sz, wx + tx, wy + ty, wz + tz
+    # the origin's velocity u = V_lin + w x p; its acceleration A_lin + A_ang x p + w x u
+    ux, uy, uz = vx + (wy * pz - wz * py), vy + (wz * px - wx * pz), vz + (wx * py - wy * px)
+    drift[0] = ax + (by * pz - bz * py) + (wy * uz - wz * uy)
+    drift[1] = ay + (bz * px - bx * pz) + (wz * ux - wx * uz)
+    drift[2] = az + (bx * py - by * px) + (wx * uy - wy * ux)
+    drift[3], drift[4], drift[5] = bx, by, bz
+
+
+@kernel
+def orientation_error(R_d, R, out):
+    """out = log(R_d R^T)^v, the orientation error of (26) and (29) in world axes; NaN when R_d R^T
+    is not finite (a non-finite reference stays non-finite: the tick refuses it)."""
+    R_err = np.empty((3, 3))
+    finite = True
+    for a in range(3):
+        for b in range(3):
+            x = R_d[a, 0] * R[b, 0] + R_d[a, 1] * R[b, 1] + R_d[a, 2] * R[b, 2]
+            R_err[a, b] = x
+            finite = finite and np.isfinite(x)
+    if finite:
+        log3(R_err, out)
+    else:
+        out[:] = np.nan
+
+
+@kernel
 def fill_constraints(
     M,
     nle,
@@ -148,12 +213,13 @@ def fill_constraints(
     unact,
     tau_qp,
     J_world,
-    support,
+    cols,
+    col_start,
+    joint_start,
     R,
     p,
     p_d,
     R_d,
-    acc,
     gains,
     in_qp,
     pyramid,
@@ -183,10 +249,10 @@ def fill_constraints(
 ):
     """D and (32)-(34), the soles' bounds and the joint bounds (Formulation.constraints); returns
     the equality rows in use. J_world: the joints' Jacobians (pinocchio's data.J: world frame,
-    about the world origin), sole s's Jacobian on the columns where support[s]; per sole s (in the
-    formulation's order): R[s], p[s] its rotation and position (world), p_d[s], R_d[s] its
-    anchor (the pose error [p_d - p; log3(R_d R^T)]), acc[s] its classical acceleration
-    (LOCAL_WORLD_ALIGNED), gains[s] its kp, kv (rows), in_qp[s], pyramid[s] (else the wrench
+    about the world origin), sole s's Jacobian and drift from it (frame_jacobian_drift, its
+    columns cols[col_start[s]:col_start[s + 1]]); per sole s (in the formulation's order): R[s],
+    p[s] its rotation and position (world), p_d[s], R_d[s] its anchor (the pose error
+    [p_d - p; log3(R_d R^T)]), gains[s] its kp, kv (rows), in_qp[s], pyramid[s] (else the wrench
     model), fz_max[s]; G_T the soles' maps rho -> sole wrench, transposed and stacked, sole s on
     the rows rho_start[s]:rho_start[s + 1] of G_T (its columns of rho), its contact-model rows of
     C_in in_start[s]:in_start[s + 1]. q, v_all: the configuration and velocity of the joint
@@ -196,26 +262,17 @@ def fill_constraints(
     nj = act.size
     row = nb
     J = np.empty((6, nv))  # a sole's Jacobian, LOCAL_WORLD_ALIGNED
-    R_err = np.empty((3, 3))
+    acc = np.empty(6)  # its classical drift
     e = np.empty(6)
-    J_local = np.empty((6, nv))  # and in its own axes
+    J_local = np.empty((6, nv))  # and in its own axes (R^T)
     for s in range(R.shape[0]):
         c0, c1 = rho_start[s], rho_start[s + 1]
         Rs, ps = R[s], p[s]
+        frame_jacobian_drift(J_world, v, cols, col_start[s], col_start[s + 1], joint_start, ps, J, acc)
         for i in range(nv):
-            if not support[s, i]:
-                J[:, i] = 0.0
-                J_local[:, i] = 0.0
-                continue
-            # the frame origin's velocity v + w x p, and w; then turned to the sole's axes (R^T)
-            wx, wy, wz = J_world[3, i], J_world[4, i], J_world[5, i]
-            lx = J_world[0, i] + (wy * ps[2] - wz * ps[1])
-            ly = J_world[1, i] + (wz * ps[0] - wx * ps[2])
-            lz = J_world[2, i] + (wx * ps[1] - wy * ps[0])
-            J[0, i], J[1, i], J[2, i], J[3, i], J[4, i], J[5, i] = lx, ly, lz, wx, wy, wz
             for a in range(3):
-                J_local[a, i] = Rs[0, a] * lx + Rs[1, a] * ly + Rs[2, a] * lz
-                J_local[3 + a, i] = Rs[0, a] * wx + Rs[1, a] * wy + Rs[2, a] * wz
+                J_local[a, i] = Rs[0, a] * J[0, i] + Rs[1, a] * J[1, i] + Rs[2, a] * J[2, i]
+                J_local[3 + a, i] = Rs[0, a] * J[3, i] + Rs[1, a] * J[4, i] + Rs[2, a] * J[5, i]
         # D's block J^T G: rho -> generalized force (J and the wrench in the sole's axes).
         for i in range(nv):
             for c in range(c0, c1):
@@ -246,9 +303,7 @@ def fill_constraints(
         # (29)/(34): J alpha_dot_r = Kp e - Kv J alpha - Jdot alpha (- J M^-1 L s), e = [p_d - p; log3(R_d R^T)].
         for a in range(3):
             e[a] = p_d[s, a] - ps[a]
-            for b in range(3):
-                R_err[a, b] = R_d[s, a, 0] * Rs[b, 0] + R_d[s, a, 1] * Rs[b, 1] + R_d[s, a, 2] * Rs[b, 2]
-        log3(R_err, e[3:])
+        orientation_error(R_d[s], Rs, e[3:])
         for k in range(6):
             r = row + k
             Jv = JM = 0.0
@@ -257,7 +312,7 @@ def fill_constraints(
                 A_eq[r, i] = x
                 Jv += x * v[i]
                 JM += x * MinvLs[i]
-            b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e[k] - acc[s, k]
+            b_eq[r] = Jv * -gains[s, 1, k] + gains[s, 0, k] * e[k] - acc[k]
             if aware:
                 b_eq[r] -= JM
         row += 6
@@ -331,74 +386,25 @@ def fill_frame_tasks(
     J_world, v, cols, col_start, joint_start, R, p, p_d, R_d, active, task_idx, lin_row, ang_row, A, error, drift
 ):
     """The frame tasks' rows (TaskStack.objective), task k of the stack's frame tasks where
-    active[task_idx[k]] (the stack's per-task activity): its Jacobian (LOCAL_WORLD_ALIGNED, pinocchio's getFrameJacobian), classical drift
-    at zero joint acceleration (getFrameClassicalAcceleration) and error, the position rows from
-    lin_row[k] (p_d - p), the orientation rows from ang_row[k] (log(R_d R^T)^v), a row start < 0
-    for a half the task does not have. J_world: pinocchio's data.J (world frame, about the world
-    origin); the frame's supporting columns cols[col_start[k]:col_start[k + 1]] (increasing, a
-    parent's before its child's), joint_start[i] the first column of column i's joint; R[k], p[k]
-    the frame's pose (world: tuples of the views of pinocchio's data.oMf, read in place), p_d[k],
-    R_d[k] its reference's; v the joint velocity.
-
-    The drift from the joint Jacobians alone: a joint's world axes S_j move with the body before
-    it, dS_j/dt = V_parent(j) x S_j (the spatial cross product; a joint's own motion about its own
-    axes adds nothing), so the body's spatial acceleration at zero joint acceleration is
-    A = sum_j V_parent(j) x (S_j v_j), V_parent(j) the sum of S_i v_i over the joints before j;
-    the frame origin's classical acceleration is A_lin + A_ang x p + w x (V_lin + w x p)."""
+    active[task_idx[k]] (the stack's per-task activity): its Jacobian and classical drift
+    (frame_jacobian_drift, its columns cols[col_start[k]:col_start[k + 1]]) and error, the
+    position rows from lin_row[k] (p_d - p), the orientation rows from ang_row[k]
+    (orientation_error), a row start < 0 for a half the task does not have. R[k], p[k] the
+    frame's pose (world: tuples of the views of pinocchio's data.oMf, read in place), p_d[k],
+    R_d[k] its reference's; v the joint velocity."""
+    J = np.empty((6, A.shape[1]))
+    d = np.empty(6)
     for k in range(task_idx.size):
         if active[task_idx[k]] == 0.0:
             continue
-        Rk, pk = R[k], p[k]
-        px, py, pz = pk[0], pk[1], pk[2]
+        frame_jacobian_drift(J_world, v, cols, col_start[k], col_start[k + 1], joint_start, p[k], J, d)
         lr, ar = lin_row[k], ang_row[k]
         if lr >= 0:
-            A[lr : lr + 3, :] = 0.0
-        if ar >= 0:
-            A[ar : ar + 3, :] = 0.0
-        # V: the body's velocity so far (world, about the origin); Vp: before the current joint
-        vx = vy = vz = wx = wy = wz = 0.0
-        pvx = pvy = pvz = pwx = pwy = pwz = 0.0
-        ax = ay = az = bx = by = bz = 0.0  # A's linear and angular parts
-        for c in range(col_start[k], col_start[k + 1]):
-            i = cols[c]
-            if joint_start[i] == i:
-                pvx, pvy, pvz, pwx, pwy, pwz = vx, vy, vz, wx, wy, wz
-            sx, sy, sz = J_world[0, i], J_world[1, i], J_world[2, i]
-            tx, ty, tz = J_world[3, i], J_world[4, i], J_world[5, i]
-            if lr >= 0:
-                A[lr, i] = sx + (ty * pz - tz * py)
-                A[lr + 1, i] = sy + (tz * px - tx * pz)
-                A[lr + 2, i] = sz + (tx * py - ty * px)
-            if ar >= 0:
-                A[ar, i], A[ar + 1, i], A[ar + 2, i] = tx, ty, tz
-            qd = v[i]
-            sx, sy, sz, tx, ty, tz = sx * qd, sy * qd, sz * qd, tx * qd, ty * qd, tz * qd
-            # [pv; pw] x [s; t] = [pw x s + pv x t; pw x t]
-            ax += pwy * sz - pwz * sy + pvy * tz - pvz * ty
-            ay += pwz * sx - pwx * sz + pvz * tx - pvx * tz
-            az += pwx * sy - pwy * sx + pvx * ty - pvy * tx
-            bx += pwy * tz - pwz * ty
-            by += pwz * tx - pwx * tz
-            bz += pwx * ty - pwy * tx
-            vx, vy, vz, wx, wy, wz = vx + sx, vy + sy, vz + sz, wx + tx, wy + ty, wz + tz
-        if lr >= 0:
-            # the origin's velocity u = V_lin + w x p; its acceleration A_lin + A_ang x p + w x u
-            ux, uy, uz = vx + (wy * pz - wz * py), vy + (wz * px - wx * pz), vz + (wx * py - wy * px)
-            drift[lr] = ax + (by * pz - bz * py) + (wy * uz - wz * uy)
-            drift[lr + 1] = ay + (bz * px - bx * pz) + (wz * ux - wx * uz)
-            drift[lr + 2] = az + (bx * py - by * px) + (wx * uy - wy * ux)
+            A[lr : lr + 3, :] = J[:3]
+            drift[lr : lr + 3] = d[:3]
             for a in range(3):
-                error[lr + a] = p_d[k, a] - pk[a]
+                error[lr + a] = p_d[k, a] - p[k][a]
         if ar >= 0:
-            drift[ar], drift[ar + 1], drift[ar + 2] = bx, by, bz
-            R_err = np.empty((3, 3))
-            finite = True
-            for a in range(3):
-                for b in range(3):
-                    x = R_d[k, a, 0] * Rk[b, 0] + R_d[k, a, 1] * Rk[b, 1] + R_d[k, a, 2] * Rk[b, 2]
-                    R_err[a, b] = x
-                    finite = finite and np.isfinite(x)
-            if finite:
-                log3(R_err, error[ar : ar + 3])
-            else:  # a non-finite reference stays non-finite (the tick refuses it)
-                error[ar : ar + 3] = np.nan
+            A[ar : ar + 3, :] = J[3:]
+            drift[ar : ar + 3] = d[3:]
+            orientation_error(R_d[k], R[k], error[ar : ar + 3])

@@ -37,7 +37,6 @@ class FrameTasks:
     here (task k in row k) before the call."""
 
     def __init__(self, stack: TaskStack, dyn: RobotDynamics):
-        model = dyn.model
         self.tasks: list[PoseTask | OrientationTask | PositionTask] = [
             t
             for t in stack._task_list
@@ -48,9 +47,7 @@ class FrameTasks:
         starts = dict(zip(stack._task_list, stack.starts.tolist()))
         self.lin_row = np.full(n, -1, dtype=np.int64)
         self.ang_row = np.full(n, -1, dtype=np.int64)
-        cols: list[int] = []
-        col_start = [0]
-        for k, (t, fid) in enumerate(zip(self.tasks, frame_ids)):
+        for k, t in enumerate(self.tasks):
             r0 = starts[t]
             if isinstance(t, PoseTask):
                 self.lin_row[k], self.ang_row[k] = r0, r0 + 3
@@ -58,16 +55,7 @@ class FrameTasks:
                 self.lin_row[k] = r0
             else:
                 self.ang_row[k] = r0
-            for j in model.supports[model.frames[fid].parentJoint]:
-                if j:
-                    joint = model.joints[j]
-                    cols += range(joint.idx_v, joint.idx_v + joint.nv)
-            col_start.append(len(cols))
-        self.cols = np.array(cols, dtype=np.int64)
-        self.col_start = np.array(col_start, dtype=np.int64)
-        self.joint_start = np.zeros(dyn.nv, dtype=np.int64)  # each column's joint's first column
-        for joint in model.joints[1:]:
-            self.joint_start[joint.idx_v : joint.idx_v + joint.nv] = joint.idx_v
+        self.cols, self.col_start, self.joint_start = dyn.supporting_columns(frame_ids)
         self.p_d, self.R_d = np.zeros((n, 3)), np.zeros((n, 3, 3))
         self.task_idx = np.array([stack._task_list.index(t) for t in self.tasks], dtype=np.int64)
         # the frames' rotations and positions: tuples of views of data.oMf (dyn.pose), read in place
