@@ -73,6 +73,21 @@ def wrench_inequalities(vertices: np.ndarray, mu: float) -> np.ndarray:
     return np.array(rows) @ T
 
 
+class _InBuffer:
+    """An array attribute (or one row of it) kept in a buffer that may be swapped for a shared one:
+    reading gives the buffer's view, assigning writes into it."""
+
+    def __init__(self, buffer: str, row: int | None = None):
+        self.buffer, self.row = buffer, row
+
+    def __get__(self, obj, owner=None) -> np.ndarray:
+        b = getattr(obj, self.buffer)
+        return b if self.row is None else b[self.row]
+
+    def __set__(self, obj, value) -> None:
+        self.__get__(obj)[...] = value
+
+
 class ContactSurface:
     """A sole: its friction pyramids and its surface-frame constraint (29)/(34).
 
@@ -107,38 +122,12 @@ class ContactSurface:
         self.error = np.zeros(6)
         self._e_pos, self._e_rot, self._work6 = self.error[:3], self.error[3:], np.zeros(6)
 
-    @property
-    def kp(self) -> np.ndarray:
-        return self._gains[0]
-
-    @kp.setter
-    def kp(self, value) -> None:
-        self._gains[0] = value
-
-    @property
-    def kv(self) -> np.ndarray:
-        return self._gains[1]
-
-    @kv.setter
-    def kv(self, value) -> None:
-        self._gains[1] = value
-
-    # The anchor: assigning copies into the buffers the compiled formulation reads each tick.
-    @property
-    def p_d(self) -> np.ndarray:
-        return self._p_d
-
-    @p_d.setter
-    def p_d(self, value) -> None:
-        self._p_d[:] = value
-
-    @property
-    def R_d(self) -> np.ndarray:
-        return self._R_d
-
-    @R_d.setter
-    def R_d(self, value) -> None:
-        self._R_d[:] = value
+    # Gains and anchor live in buffers the compiled formulation shares and reads each tick
+    # (share_gains, share_target): assigning writes into them.
+    kp = _InBuffer("_gains", 0)
+    kv = _InBuffer("_gains", 1)
+    p_d = _InBuffer("_p_d")
+    R_d = _InBuffer("_R_d")
 
     def share_target(self, p_d: np.ndarray, R_d: np.ndarray) -> None:
         """Keep p_d, R_d in these buffers (the formulation's), from their current values."""
