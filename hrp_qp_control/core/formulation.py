@@ -114,7 +114,8 @@ class Formulation:
         ns = len(soles)
         self._sole_list = list(soles.values())
         # each sole's Jacobian's columns (RobotDynamics.supporting_columns, at bind)
-        self._cols = self._col_start = self._joint_start = np.zeros(0, dtype=np.int64)
+        self._cols = np.zeros(0, dtype=np.int64)
+        self._col_start, self._joint_start = np.zeros(ns + 1, dtype=np.int64), np.zeros(nv, dtype=np.int64)
         self._J_world: np.ndarray | None = None  # pinocchio's joint Jacobians (data.J, read in place)
         self._dyn: RobotDynamics | None = None
         self._R = np.zeros((ns, 3, 3))
@@ -137,8 +138,9 @@ class Formulation:
             self._warm_up()
 
     def _warm_up(self) -> None:
-        """Each kernel run once on scratch arrays of the tick's types: its compilation (or its
-        load from numba's disk cache) happens here, at construction, not in the first tick."""
+        """Each kernel run once on arrays of the tick's types (scratch, or the constraints' own
+        outputs, which every tick rewrites): its compilation (or its load from numba's disk
+        cache) happens here, at construction, not in the first tick."""
         nv, nx, jl = self.nv, self.nx, self.joint_limits
         z = np.zeros
         m = self._n_dense
@@ -147,52 +149,9 @@ class Formulation:
         if self.n_b and nx - nv >= self.n_b:  # a map that spans the base wrenches: D_B D_B^T = I
             D[self._unact, np.arange(self.n_b)] = 1.0
             kernels.fill_force_regularisation(D, self._unact, 0.0, z((nx, nx)), nv)
+        # before any tick: the soles' terms and the outputs are rewritten by every tick's fill
         q = z(int(jl.q_index.max(initial=0)) + 1)
-        kernels.fill_constraints(
-            z((nv, nv)),
-            z(nv),
-            z(nv),
-            z(nv),
-            z(nv),
-            True,
-            self._act,
-            self._unact,
-            self.tau_qp.copy(),
-            np.zeros((6, nv), order="F"),  # data.J's layout
-            np.zeros(0, dtype=np.int64),
-            np.zeros(len(self._sole_list) + 1, dtype=np.int64),
-            np.zeros(nv, dtype=np.int64),
-            self._R.copy(),
-            self._p.copy(),
-            self._p_d.copy(),
-            self._R_d.copy(),
-            self._gains.copy(),
-            self._in_qp.copy(),
-            self._pyramid,
-            self._fz_max.copy(),
-            self._G_T,
-            self._rho_start,
-            self._in_start,
-            q,
-            z(nv),
-            jl.q_index,
-            jl.v_index,
-            jl.q_min,
-            jl.q_max,
-            jl.v_max,
-            jl.hp,
-            jl.hv,
-            D,
-            self.A_eq.copy(),
-            self.b_eq.copy(),
-            self.C_in.copy(),
-            self.l_in.copy(),
-            self.u_in.copy(),
-            self.l_box.copy(),
-            self.u_box.copy(),
-            z(self.nj),
-            z(self.nj),
-        )
+        self._fill_constraints(z((nv, nv)), z(nv), z(nv), z(nv), z(nv), True, np.zeros((6, nv), order="F"), q, z(nv))
 
     def _bind(self, dyn: RobotDynamics) -> None:
         """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
@@ -228,18 +187,23 @@ class Formulation:
             R_s, p_s = dyn.pose(c.frame_id)
             R[:] = R_s
             p[:] = p_s
+        self.n_eq = self._fill_constraints(dyn.M, dyn.nle, dyn.v, Ls, MinvLs, aware, self._J_world, q, v)
+
+    def _fill_constraints(self, M, nle, v, Ls, MinvLs, aware, J_world, q, v_limits) -> int:
+        """kernels.fill_constraints into this formulation's arrays, with the soles' terms as last
+        gathered; the equality rows in use."""
         jl = self.joint_limits
-        self.n_eq = kernels.fill_constraints(
-            dyn.M,
-            dyn.nle,
-            dyn.v,
+        return kernels.fill_constraints(
+            M,
+            nle,
+            v,
             Ls,
             MinvLs,
             aware,
             self._act,
             self._unact,
             self.tau_qp,
-            self._J_world,
+            J_world,
             self._cols,
             self._col_start,
             self._joint_start,
@@ -248,14 +212,14 @@ class Formulation:
             self._p_d,
             self._R_d,
             self._gains,
-            in_qp,
+            self._in_qp,
             self._pyramid,
-            fz_max,
+            self._fz_max,
             self._G_T,
             self._rho_start,
             self._in_start,
             q,
-            v,
+            v_limits,
             jl.q_index,
             jl.v_index,
             jl.q_min,
