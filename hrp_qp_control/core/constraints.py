@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controller_params import CONTACT_MODELS
-from .dynamics import LWA, RobotDynamics
+from .dynamics import RobotDynamics
 from .kernels import joint_limit_bounds
 
 GENERATORS_PER_VERTEX = 4
@@ -201,16 +201,15 @@ class ContactSurface:
 
     def fill(self, dyn: RobotDynamics, J: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
         """Rows of eq. (29): J alpha_dot_r = Kp e - Kv v - Jdot alpha (caller adds -J M^-1 L s), v = J alpha."""
-        R, p = dyn.pose(self.frame_id)
         e = self.error
-        np.subtract(self.p_d, p, out=self._e_pos)
-        self._e_rot[:] = pin.log3(self.R_d @ R.T)
+        np.subtract(self.p_d, dyn.pose(self.frame_id)[1], out=self._e_pos)
+        dyn.orientation_error(self.frame_id, self.R_d, self._e_rot)
         A[:] = J
         np.dot(J, dyn.v, out=b)
         b *= self.kv
         np.negative(b, out=b)
         b += np.multiply(self.kp, e, out=self._work6)
-        b -= pin.getFrameClassicalAcceleration(dyn.model, dyn.data, self.frame_id, LWA).vector
+        b -= dyn.drift(self.frame_id)
 
 
 class JointLimits:
