@@ -43,7 +43,10 @@ setup(
     ],
     extras_require={
         "test": [
-            "pytest>=8",
+            # Jazzy's launch_testing (3.4.x) and launch_pytest load their pytest plugins in every
+            # pytest that sees ROS: pytest >= 9.2 refuses launch_testing's hook (it stops at
+            # start) and launch_pytest's fixtures fail from 8.4 on.
+            "pytest>=8.0,<8.4",
             "pytest-timeout>=2",
             "hypothesis>=6.100",
             "colcon-core>=0.17",

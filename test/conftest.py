@@ -19,7 +19,7 @@ from hrp_qp_control.core.robot import RobotDescription
 
 def pytest_collection_modifyitems(items):
     for item in items:
-        if "harness" in item.fixturenames:
+        if "harness" in getattr(item, "fixturenames", ()):  # launch_testing's items have no fixtures
             item.add_marker(pytest.mark.integration)
         if not any(item.get_closest_marker(m) for m in ("integration", "slow")):
             item.add_marker(pytest.mark.unit)

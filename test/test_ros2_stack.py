@@ -291,3 +291,93 @@ def test_ros2_run_and_ros2_launch_from_the_workspace(colcon_ws):
     assert not bad, bad
     for node in ("sim_bridge", "controller", "task_manager"):
         assert f"[{node}-" in out and "process has finished cleanly" in out, out[-3000:]
+
+
+def test_colcon_test_and_test_result_report_our_tests(colcon_ws):
+    """`colcon test` as a ROS user runs it, a tier chosen through --pytest-args: the layer rules
+    (unit) and the launch tests (both backends, one launch_testing item); `colcon test-result` reads them."""
+    env = ros_env()
+    tested = subprocess.run(
+        in_ws(
+            colcon_ws,
+            "python -m colcon test --packages-select hrp_qp_control --event-handlers console_direct- "
+            "--pytest-args -k 'test_layers or test_bringup_launch'",
+        ),
+        cwd=colcon_ws,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert tested.returncode == 0, tested.stdout[-3000:] + tested.stderr[-3000:]
+    result = subprocess.run(
+        in_ws(colcon_ws, "python -m colcon test-result --verbose"),
+        cwd=colcon_ws,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    layers = sum(1 for name in _test_names(colcon_ws) if "test_layers" in name)
+    assert layers >= 3 and any("test_bringup_launch" in name for name in _test_names(colcon_ws))
+    assert result.returncode == 0 and f"Summary: {layers + 1} tests, 0 errors, 0 failures, 0 skipped" in result.stdout, (
+        result.stdout + result.stderr
+    )
+
+
+def _test_names(ws) -> list[str]:
+    import xml.etree.ElementTree as ET
+
+    tree = ET.parse(ws / "build/hrp_qp_control/pytest.xml")
+    return [f"{case.get('classname')}.{case.get('name')}" for case in tree.iter("testcase")]
+
+
+def test_launch_test_runs_the_packages_launch_tests(colcon_ws):
+    """`launch_test` on the package's launch test: bringup.launch.py on each backend, green."""
+    env = ros_env()
+    test_file = colcon_ws / "src/hrp_qp_control/test/launch_tests/test_bringup_launch.py"
+    done = subprocess.run(
+        in_ws(colcon_ws, f"launch_test {test_file}"), env=env, capture_output=True, text=True, timeout=600
+    )
+    out = done.stdout + done.stderr
+    assert done.returncode == 0, out[-4000:]
+    for backend in ("rclpy", "dds"):
+        assert f"test_stands_follows_a_com_goal_and_rejects_a_bad_one[{backend}]" in out and (
+            f"test_every_process_exits_cleanly[{backend}]" in out
+        ), out[-4000:]
+    assert out.count("\nOK\n") == 4 and "FAILED" not in out, out[-4000:]
+
+
+def test_the_launch_plugins_load_in_our_pytest(pytestconfig):
+    """Jazzy's launch_testing, launch_testing_ros and launch_pytest plugins load in this suite's pytest
+    (the test extra's pytest range is the one they accept), and ours collect as launch tests."""
+    for plugin in ("launch_testing", "launch_ros", "launch_pytest"):
+        assert pytestconfig.pluginmanager.has_plugin(plugin), plugin
+    collected = subprocess.run(
+        [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", "test/launch_tests"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert collected.returncode == 0, collected.stdout[-2000:] + collected.stderr[-2000:]
+    assert "test/launch_tests/test_bringup_launch.py::test_bringup_launch" in collected.stdout, collected.stdout
+
+
+def test_a_users_cyclone_config_naming_lo_is_merged_not_doubled():
+    """A CYCLONEDDS_URI that already selects `lo` (a common loopback-only set-up): `hrpqp launch` on the
+    DDS backend starts and stands, and a plain ROS 2 shell with the same environment lists its nodes."""
+    from test_cyclone_user_config import LO
+
+    env = dict(ros_env(), CYCLONEDDS_URI=LO)
+    launch = start(HRPQP + ["launch"], dict(env, HRP_ROS_BACKEND="dds"), start_new_session=True)
+    try:
+        wait_for(lambda: NODES <= node_list(env), 90.0, what="ros2 node list showing the three nodes")
+        com = ros2(env, "topic", "echo", "--once", "/controller/com", "geometry_msgs/msg/PointStamped", timeout=90)
+        z = float(com.stdout.split("z:")[1].split()[0])
+        assert 0.6 < z < 1.0, com.stdout  # the CoM at standing height
+    finally:
+        launch.send_signal(signal.SIGINT)
+    out = clean_exit(launch)
+    assert "exit codes: sim_bridge 0, controller 0, task_manager 0" in out
+    assert "selected twice" not in out and "fell True" not in out

@@ -2,7 +2,7 @@
 
 import pytest
 
-from hrp_qp_control.ros import launch_support
+from hrp_qp_control.ros import cyclone_config, launch_support
 from hrp_qp_control.ros.arguments import (
     RuleError,
     check_rules,
@@ -112,12 +112,12 @@ def test_child_env_reserves_distinct_domains():
     a, b = launch_support.child_env(), launch_support.child_env()
     assert a["ROS_DOMAIN_ID"] != b["ROS_DOMAIN_ID"]
     assert a["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    config = launch_support.cyclone_config(a)
+    config = cyclone_config.participant_config(a)
     assert "<AllowMulticast>false</AllowMulticast>" in config and '<Peer address="localhost"/>' in config
 
 
 def test_cyclone_config_follows_rmw_cyclonedds_per_discovery_range():
-    cfg = lambda **env: launch_support.cyclone_config(env)
+    cfg = lambda **env: cyclone_config.participant_config(env)
     localhost = cfg(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS="10.1.2.3;", CYCLONEDDS_URI="<x/>")
     assert '<NetworkInterface name="lo"/>' in localhost and "<AllowMulticast>false" in localhost
     assert '<Peer address="localhost"/><Peer address="10.1.2.3"/>' in localhost and localhost.endswith(",<x/>")

@@ -14,21 +14,36 @@ Not provided: parameter services, /rosout, services and actions.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import re
 import sys
+import tempfile
 import threading
 import time as _time
 
-from cyclonedds.core import GuardCondition, InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import (
+    DDSException,
+    GuardCondition,
+    InstanceState,
+    Policy,
+    Qos,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from . import dds_messages, signals
+from . import BackendError, dds_messages, signals
 from .arguments import check_override, parse_ros_args, parameter_overrides, split_ros_args
-from .launch_support import cyclone_config, domain_id
+from .cyclone_config import UserConfigError, participant_config
+from .launch_support import domain_id
 from .profiles import CLOCK, LATCHED, STATE, QosSpec
 
 NAME = "dds"
@@ -184,14 +199,99 @@ class Parameter:
 # --- context: participant, discovery info, signals, wait set ---------------------------------
 
 
+_CYCLONE_LOG_PREFIX = re.compile(r"^\s*\d+\.\d+\s+\[\d+\]\s+[^:]*:\s*")  # "<time> [<domain>] <thread>: "
+
+
+class ParticipantError(BackendError):
+    """The DDS participant cannot be created: the user's configuration (CYCLONEDDS_URI, the discovery
+    range, the domain id), reported in one line by the nodes and by `hrpqp` (exit 2)."""
+
+
+def create_participant(did: int, qos: Qos | None = None) -> tuple[Domain | None, DomainParticipant]:
+    """The configured domain (kept alive by the caller) and a participant on it.
+
+    Cyclone says why it fails only on stderr (its log), and cyclonedds raises a "Non specific
+    error": the log lines written meanwhile are caught and the last one is the reason given.
+    """
+    try:
+        config = participant_config()
+    except UserConfigError as e:
+        raise ParticipantError(f"cannot create the DDS participant: {e}") from e
+    with _stderr_captured() as log:
+        try:
+            domain = Domain(did, config) if config else None
+            return domain, DomainParticipant(did, qos=qos)
+        except DDSException as e:
+            cause = next((line for line in reversed(log()) if line.strip()), str(e))
+            cause = _CYCLONE_LOG_PREFIX.sub("", cause)
+            uri = os.environ.get("CYCLONEDDS_URI", "")
+            raise ParticipantError(
+                f"cannot create the DDS participant on domain {did}: {cause.strip()}"
+                + (f" (CYCLONEDDS_URI={uri!r})" if uri else "")
+            ) from None
+
+
+@contextlib.contextmanager
+def _stderr_captured():
+    """Redirect file descriptor 2 (the C library's stderr) to a file; yields a function that reads
+    what was written. The text is passed on to the real stderr afterwards."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        lines: list[str] = []
+
+        def read() -> list[str]:
+            sink.flush()
+            sink.seek(0)
+            lines[:] = sink.read().decode("utf-8", "replace").splitlines()
+            return lines
+
+        try:
+            yield read
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            text = read()
+            if text:
+                print("\n".join(text), file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def _stderr_captured():
+    """Redirect file descriptor 2 (the C library's stderr) to a file; yields a function that reads
+    what was written. That text goes on to the real stderr unless the block fails (its error then
+    carries the cause, in one line)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+
+        def read() -> list[str]:
+            sink.flush()
+            sink.seek(0)
+            return sink.read().decode("utf-8", "replace").splitlines()
+
+        failed = False
+        try:
+            yield read
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            text = [] if failed else read()
+            if text:
+                print("\n".join(text), file=sys.stderr, flush=True)
+
+
 class Context:
     def __init__(self, argv: list[str]):
         self.argv = list(argv)
         self.ros_args = parse_ros_args(self.argv)
-        config = cyclone_config()
         self.domain_id = domain_id()
-        self._domain = Domain(self.domain_id, config) if config else None
-        self.participant = DomainParticipant(self.domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
+        self._domain, self.participant = create_participant(self.domain_id, Qos(Policy.Userdata(data=b"enclave=/;")))
         self.gid = self.participant.guid.bytes
         self.nodes: list[Node] = []
         self.waitset = WaitSet(self.participant)

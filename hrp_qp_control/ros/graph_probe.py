@@ -23,14 +23,12 @@ def _probe(duration: float):
         BuiltinTopicDcpsSubscription,
     )
     from cyclonedds.core import InstanceState, Policy, ReadCondition, SampleState, ViewState, WaitSet
-    from cyclonedds.domain import Domain, DomainParticipant
     from cyclonedds.util import duration as dds_duration
 
-    from .launch_support import cyclone_config, domain_id
+    from .dds_backend import create_participant
+    from .launch_support import domain_id
 
-    did, config = domain_id(), cyclone_config()
-    _domain = Domain(did, config) if config else None  # noqa: F841 (keeps the configured domain alive)
-    participant = DomainParticipant(did)
+    _domain, participant = create_participant(domain_id())  # the domain kept alive with the participant
     waitset = WaitSet(participant)
     readers = {}
     for kind, topic in (

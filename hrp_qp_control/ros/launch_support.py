@@ -11,49 +11,6 @@ import time
 
 from ..resources import config_path
 
-# rmw_cyclonedds_cpp (Jazzy, check_create_domain) prepends a config to CYCLONEDDS_URI per
-# ROS_AUTOMATIC_DISCOVERY_RANGE: SUBNET (also when unset) and LOCALHOST probe participant indices up
-# to 32 and add ROS_STATIC_PEERS; LOCALHOST also turns multicast off and adds localhost as a peer;
-# OFF hides the participant behind a per-process tag. We build the same, plus, for LOCALHOST, the
-# loopback interface: rmw_cyclonedds (Cyclone 0.10) sends its unicast announcements to 127.0.0.1,
-# so they arrive on `lo`, and Cyclone 11 drops discovery packets arriving on an interface it does
-# not use (it would pick eth0 by default): without `lo`, ROS 2 processes started after ours never
-# discover us.
-LOCALHOST_INTERFACE = '<Interfaces><NetworkInterface name="lo"/></Interfaces>'
-
-
-def _range(env: dict) -> str:
-    if env.get("ROS_LOCALHOST_ONLY") == "1":  # deprecated, and rcl still honours it first
-        return "LOCALHOST"
-    value = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
-    return (
-        value if value in ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT") else ("SUBNET" if not value else "LOCALHOST")
-    )
-
-
-def cyclone_config(env: dict | None = None) -> str | None:
-    """The Cyclone config string rmw_cyclonedds would build from the environment (see above), or None."""
-    env = os.environ if env is None else env
-    base = env.get("CYCLONEDDS_URI", "")
-    kind = _range(env)
-    if kind == "SYSTEM_DEFAULT":
-        return base or None
-    peers = [p for p in env.get("ROS_STATIC_PEERS", "").split(";") if p.strip()] if kind != "OFF" else []
-    general, discovery = (
-        "",
-        "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>32</MaxAutoParticipantIndex>",
-    )
-    if kind == "LOCALHOST":
-        general, peers = LOCALHOST_INTERFACE + "<AllowMulticast>false</AllowMulticast>", ["localhost", *peers]
-    elif kind == "OFF":
-        general = "<AllowMulticast>false</AllowMulticast>"
-        discovery = f"<ParticipantIndex>none</ParticipantIndex><Tag>ros_discovery_off_{os.getpid()}</Tag>"
-    if peers:
-        discovery += "<Peers>" + "".join(f'<Peer address="{p.strip()}"/>' for p in peers) + "</Peers>"
-    general = f"<General>{general}</General>" if general else ""
-    return f"<CycloneDDS><Domain>{general}<Discovery>{discovery}</Discovery></Domain></CycloneDDS>," + base
-
-
 # Domain ids usable with the default port mapping (7400 + 250 * id must stay below 65536).
 _DOMAIN_RANGE = (100, 232)
 
