@@ -320,9 +320,9 @@ def test_colcon_test_and_test_result_report_our_tests(colcon_ws):
     )
     layers = sum(1 for name in _test_names(colcon_ws) if "test_layers" in name)
     assert layers >= 3 and any("test_bringup_launch" in name for name in _test_names(colcon_ws))
-    assert result.returncode == 0 and f"Summary: {layers + 1} tests, 0 errors, 0 failures, 0 skipped" in result.stdout, (
-        result.stdout + result.stderr
-    )
+    assert (
+        result.returncode == 0 and f"Summary: {layers + 1} tests, 0 errors, 0 failures, 0 skipped" in result.stdout
+    ), result.stdout + result.stderr
 
 
 def _test_names(ws) -> list[str]:
