@@ -18,7 +18,7 @@ $(STAMP): setup.py setup.cfg package.xml
 	$(BIN)/python -c "$$WARM_UP"
 	touch $(STAMP)
 
-# A controller constructed once: numba compiles the QP kernels (core/kernels.py) into its disk
+# A controller constructed once: numba compiles the QP kernels (controller/qp/kernels.py) into its disk
 # cache here, once, rather than in the first controller process (about 11 s on a 2-core machine).
 define WARM_UP
 import hrp_qp_control as h
@@ -51,7 +51,7 @@ bench: $(STAMP)
 
 # The peer controllers of `hrpqp bench --peers`, in their own venvs under .venv-peers/.
 bench-peers:
-	bash hrp_qp_control/bench/peers/setup_peers.sh
+	bash hrp_qp_control/experiments/bench/peers/setup_peers.sh
 
 # ROS 2 Jazzy from the tarball (if present) into .ros2/, with its run-time needs: apt packages
 # when root, the Python ones into the venv. Then `make test` runs the suite with it sourced.

@@ -54,7 +54,7 @@ setup(
             "dask[distributed]>=2024.1",
         ],
         "cluster": ["dask[distributed]>=2024.1"],
-        # The QP assembly's kernels compiled (core/kernels.py); without it, its numpy version.
+        # The QP assembly's kernels compiled (controller/qp/kernels.py); without it, its numpy version.
         "fast": ["numba>=0.60"],
         "lint": ["ruff==0.17.*", "mypy==2.4.*"],
     },

@@ -2,8 +2,8 @@
 # Nested keys become dotted parameter names (integral.mode, tasks.com.weight, ...).
 # Task and constraint defaults are the paper's Tables III and IV; PD gains are the bowing
 # scenario's (kp 50, kv 15); scenarios override gains and references at run time.
-# Generated from CONTROLLER_PARAMS (hrp_qp_control/core/controller_params.py): edit there, then run
-# python -m hrp_qp_control.params_files
+# Generated from CONTROLLER_PARAMS (hrp_qp_control/params/controller.py): edit there, then run
+# python -m hrp_qp_control.params.files
 controller:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file

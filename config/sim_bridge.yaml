@@ -1,7 +1,7 @@
 # Simulator parameters (ROS 2 params-file shape; the sim_bridge node passes ros__parameters on).
 # Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).
 # Generated from SIM_BRIDGE_PARAMS (sim_bridge/param_defs.py): edit there, then run
-# python -m hrp_qp_control.params_files
+# python -m hrp_qp_control.params.files
 sim_bridge:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file

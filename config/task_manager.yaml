@@ -1,7 +1,7 @@
 # Task manager node (goal topics -> LSPB references and contact switches), ROS 2 params-file shape.
 # Nested keys become dotted parameter names (limits.com.duration, support.com_margin, ...).
-# Generated from TASK_MANAGER_PARAMS (hrp_qp_control/core/task_manager_params.py): edit there, then run
-# python -m hrp_qp_control.params_files
+# Generated from TASK_MANAGER_PARAMS (hrp_qp_control/params/task_manager.py): edit there, then run
+# python -m hrp_qp_control.params.files
 task_manager:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file

@@ -18,7 +18,7 @@ the latest command is applied (zero-order hold), so a command takes effect at th
 after it arrives. A simulator more than a period behind the wall clock drops the lag (counted as
 an overrun) rather than running a burst of steps the controller cannot follow. Stale-command watchdog: when the applied command answers a
 state older than `stale_periods` control periods (or none has arrived), the joints get the safe hold
-of core/safety.py instead, at every physics step on the simulator's own state: joint impedance
+of controller/safety.py instead, at every physics step on the simulator's own state: joint impedance
 around the posture where the command went stale (full torque at `stale_full_torque_error` rad,
 damping time `stale_damping_time`) on top of the last fresh command, torque-limited (a pure damping
 lets the robot sag onto its knees within a second; never a silent hold of a stale torque); logged
@@ -42,7 +42,7 @@ import time
 import numpy as np
 
 from hrp_qp_control.ros.node_params import NodeParam
-from hrp_qp_control.scheduling import checked_priority, node_loop
+from hrp_qp_control.runtime.scheduling import checked_priority, node_loop
 
 from .param_defs import SIM_BRIDGE_PARAMS
 
@@ -54,7 +54,7 @@ NODE_PARAMS = {p.name: NodeParam(p.default, p.help()) for p in SIM_BRIDGE_PARAMS
 
 class SimBridge:
     def __init__(self, ros, node, values: dict):
-        from hrp_qp_control.core.robot import RobotDescription
+        from hrp_qp_control.robot.description import RobotDescription
         from hrp_qp_control.ros import state_topics as st
 
         from .params import sim_params_from_dict
@@ -77,7 +77,7 @@ class SimBridge:
         self.period_ns = int(round(period * 1e9))
         self.physics_ns = int(round(params.physics_dt * 1e9))
         self.nj = self.desc.nj
-        from hrp_qp_control.core.safety import SafeHold
+        from hrp_qp_control.controller.safety import SafeHold
         from hrp_qp_control.ros import validation
 
         self.validation, self.rejects = validation, validation.Rejects()

@@ -4,8 +4,8 @@ ContactParams, and config/sim_bridge.yaml come from here. No heavy imports."""
 
 from __future__ import annotations
 
-from hrp_qp_control.core.param_schema import Param, Schema
-from hrp_qp_control.scheduling import PRIORITY_HELP
+from hrp_qp_control.params.schema import Param, Schema
+from hrp_qp_control.runtime.scheduling import PRIORITY_HELP
 
 CONTACT_MODELS = ("mujoco_soft", "table2")  # MuJoCo's soft contact; Table II's per-vertex penalty contact
 
@@ -14,7 +14,7 @@ SIM_BRIDGE_PARAMS = Schema(
     header="Simulator parameters (ROS 2 params-file shape; the sim_bridge node passes ros__parameters on).\n"
     "Every actuator disturbance of the paper's section IV-A has an off switch (all off = ideal actuator).\n"
     "Generated from SIM_BRIDGE_PARAMS (sim_bridge/param_defs.py): edit there, then run\n"
-    "python -m hrp_qp_control.params_files",
+    "python -m hrp_qp_control.params.files",
     notes={
         "actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
         "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref",

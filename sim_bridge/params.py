@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
-from hrp_qp_control.core.errors import ConfigError, load_yaml
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.params.errors import ConfigError, load_yaml
+from hrp_qp_control.runtime.resources import config_path
 
 from .actuator import ActuatorParams, FrictionParams
 from .param_defs import SIM_BRIDGE_PARAMS, default

@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 
-from hrp_qp_control.core.model import JointMap
+from hrp_qp_control.robot.model import JointMap
 
 
 class JointPDHold:

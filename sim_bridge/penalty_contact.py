@@ -22,7 +22,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

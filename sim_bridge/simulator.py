@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
-from hrp_qp_control.core.state import mujoco_to_pinocchio
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
+from hrp_qp_control.robot.state import mujoco_to_pinocchio
 
 from .actuator import ActuatorModel
 from .params import ContactParams, SimParams, contact_solref

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import pytest
 
-from hrp_qp_control.core.robot import RobotDescription
+from hrp_qp_control.robot.description import RobotDescription
 
 
 def pytest_collection_modifyitems(items):

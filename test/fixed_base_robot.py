@@ -8,9 +8,9 @@ import copy
 import mujoco
 import numpy as np
 
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import RobotState
 
 RIGHT_ARM = ("RSC", "RSP", "RSR", "RSY", "REP", "RWRY", "RWRR", "RWRP", "RHDY")
 

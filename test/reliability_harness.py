@@ -88,7 +88,7 @@ class Loop:
     command for k (the latest one published under stamp k) through the actuator model."""
 
     def __init__(self, harness: InProcess, controller):
-        from hrp_qp_control.core.robot import RobotDescription
+        from hrp_qp_control.robot.description import RobotDescription
         from hrp_qp_control.ros import state_topics as st
         from sim_bridge.params import load_sim_params
         from sim_bridge.simulator import Simulator

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 from sim_bridge.actuator import ActuatorModel, ActuatorParams, FrictionParams, motor_friction
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator

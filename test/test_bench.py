@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from hrp_qp_control.bench.suite import figures
+from hrp_qp_control.experiments.bench.suite import figures
 
 pytestmark = pytest.mark.slow
 
@@ -37,7 +37,7 @@ def report(bench_run):
 
 
 def test_the_plot_is_a_png_with_every_controller(bench_run):
-    from hrp_qp_control.bench.plot import _rows
+    from hrp_qp_control.experiments.bench.plot import _rows
 
     report, png = bench_run
     assert png.startswith(b"\x89PNG") and len(png) > 10_000

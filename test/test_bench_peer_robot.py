@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from hrp_qp_control.bench.peer_robot import peer_robot_spec, write_peer_robot_spec
-from hrp_qp_control.bench.peers import runner
-from hrp_qp_control.bench.peers import scenario as sc
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
+from hrp_qp_control.experiments.bench.peer_robot import peer_robot_spec, write_peer_robot_spec
+from hrp_qp_control.experiments.bench.peers import runner
+from hrp_qp_control.experiments.bench.peers import scenario as sc
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
 
 from small_humanoid import write_small_humanoid
 

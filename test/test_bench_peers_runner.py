@@ -15,10 +15,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.bench import suite
-from hrp_qp_control.bench.peers import runner
-from hrp_qp_control.bench.peers import scenario as sc
-from hrp_qp_control.resources import model_path
+from hrp_qp_control.experiments.bench import suite
+from hrp_qp_control.experiments.bench.peers import runner
+from hrp_qp_control.experiments.bench.peers import scenario as sc
+from hrp_qp_control.runtime.resources import model_path
 
 MODEL = model_path()
 
@@ -117,7 +117,7 @@ class _FakeBench:
     """Our side of the interleaving, with step times of 1000 us * (its repeat number)."""
 
     def __init__(self, log):
-        from hrp_qp_control.core.robot import RobotDescription
+        from hrp_qp_control.robot.description import RobotDescription
 
         self.log, self.n = log, 0
         self.desc = RobotDescription.load()  # the peers are given its model, names and soles

@@ -8,15 +8,15 @@ are driven as the bench drives them."""
 import numpy as np
 import pytest
 
-from hrp_qp_control.bench.ours import Bench, BenchSetup
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.bench.worst_tick import EPISODE_TICKS, EPISODES, Episode
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.model import build_controller_model
-from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
+from hrp_qp_control.experiments.bench.ours import Bench, BenchSetup
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.experiments.bench.worst_tick import EPISODE_TICKS, EPISODES, Episode
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.model import build_controller_model
+from hrp_qp_control.controller.reference import Constant
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import RobotState
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

@@ -65,7 +65,7 @@ def test_colcon_executables_start(workspace, exe):
 def test_installed_package_finds_its_share_directory(workspace):
     """Config and model are found from the colcon install, not from the source checkout."""
     site = next((workspace / "install/hrp_qp_control/lib").glob("python3*/site-packages"))
-    code = "from hrp_qp_control.resources import share_dir; print(share_dir())"
+    code = "from hrp_qp_control.runtime.resources import share_dir; print(share_dir())"
     env = dict(os.environ, PYTHONPATH=str(site))
     env.pop("HRP_QP_SHARE", None)
     out = subprocess.run(

@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.constraints import wrench_inequalities
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.constraints import wrench_inequalities
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.controller.reference import Constant
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

@@ -9,11 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fixed_base_robot import FixedBaseRobot, arm_config
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.constraints import GENERATORS_PER_VERTEX, pyramid_wrench_map
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.reference import Constant
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.constraints import GENERATORS_PER_VERTEX, pyramid_wrench_map
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.controller.reference import Constant
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

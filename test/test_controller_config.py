@@ -6,10 +6,10 @@ import copy
 import pytest
 import yaml
 
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,10 @@ formulation's arrays."""
 
 import numpy as np
 
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.state import RobotState
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.controller.reference import Constant
+from hrp_qp_control.robot.state import RobotState
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

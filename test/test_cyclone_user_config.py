@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from hrp_qp_control.ros.cyclone_config import named_interfaces, participant_config, user_fragments
+from hrp_qp_control.ros.middleware.cyclone_config import named_interfaces, participant_config, user_fragments
 from hrp_qp_control.ros.launch_support import MODULES, child_env, unique_domain_id
 
 LO = '<CycloneDDS><Domain><General><Interfaces><NetworkInterface name="lo"/></Interfaces></General></Domain></CycloneDDS>'
@@ -62,7 +62,7 @@ def test_the_users_peers_and_the_ranges_rules_are_kept(tmp_path):
 @pytest.mark.integration
 def test_the_merged_configs_make_participants(tmp_path, monkeypatch):
     """Cyclone itself accepts each merged list (a doubled `lo` would raise here)."""
-    from hrp_qp_control.ros.dds_backend import create_participant
+    from hrp_qp_control.ros.middleware.dds_backend import create_participant
 
     for name, (uri, _) in users_cases(tmp_path).items():
         if "eth0" in uri:

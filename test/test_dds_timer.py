@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from hrp_qp_control.ros.dds_backend import Clock, Timer  # noqa: E402
+from hrp_qp_control.ros.middleware.dds_backend import Clock, Timer  # noqa: E402
 
 PERIOD_NS = 10_000_000
 

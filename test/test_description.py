@@ -3,8 +3,8 @@
 import pytest
 import yaml
 
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 from sim_bridge.params import load_sim_params, sim_params_from_dict
 
 

@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.core.dynamics import RobotDynamics
-from hrp_qp_control.core.state import mujoco_to_pinocchio
+from hrp_qp_control.robot.dynamics import RobotDynamics
+from hrp_qp_control.robot.state import mujoco_to_pinocchio
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from hrp_qp_control.report import figures
-from hrp_qp_control.report.runs import RunResult, RunSpec, sweep_result
+from hrp_qp_control.experiments.report import figures
+from hrp_qp_control.experiments.report.runs import RunResult, RunSpec, sweep_result
 
 
 def synthetic_trace(n=300, phase=0.0, fall_at=None):

@@ -1,4 +1,4 @@
-"""The QP of replayed closed-loop ticks (core/formulation.py: its kernels in core/kernels.py, and
+"""The QP of replayed closed-loop ticks (controller/qp/formulation.py: its kernels in controller/qp/kernels.py, and
 its numpy version, the one without numba) against the straightforward numpy expressions of (22)
 and (32)-(34), in both contact models and the three integral modes, through a sole's release
 (active, releasing, released); the kernels compiled and run as Python on the same inputs;
@@ -10,11 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core import kernels
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.dynamics import LOCAL, LWA
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.qp import kernels
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.dynamics import LOCAL, LWA
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

@@ -1,4 +1,4 @@
-"""The frame tasks' rows (core/task_stack.py FrameTasks, kernels.fill_frame_tasks) against
+"""The frame tasks' rows (controller/task_stack.py FrameTasks, kernels.fill_frame_tasks) against
 pinocchio's getFrameJacobian, getFrameClassicalAcceleration (LOCAL_WORLD_ALIGNED) and log3 at
 random states and references: the kernel compiled, as Python (its py_func), and the numpy path
 (each task's own pinocchio calls, the one without numba)."""
@@ -7,12 +7,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.core import kernels
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.dynamics import LWA
-from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.tasks import OrientationTask, PoseTask, PositionTask
+from hrp_qp_control.controller.qp import kernels
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.dynamics import LWA
+from hrp_qp_control.controller.reference import Constant
+from hrp_qp_control.controller.tasks import OrientationTask, PoseTask, PositionTask
 
 RTOL = 1e-12
 NEAR_PI = 0.15  # log3 is ill-conditioned within this of pi: pinocchio's and the kernel's agree to 1e-9 there
@@ -38,7 +38,7 @@ def make_controller(desc, compiled: bool):
     tasks = {**ctrl.tasks, **extra}
     saved, kernels.COMPILED = kernels.COMPILED, compiled
     try:
-        from hrp_qp_control.core.task_stack import TaskStack
+        from hrp_qp_control.controller.task_stack import TaskStack
 
         stack = TaskStack(tasks, ctrl.nv, ctrl.dyn)
     finally:

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrp_qp_control.core.goals import (
+from hrp_qp_control.tasking.goals import (
     ComGoal,
     GoalRejected,
     GoalValidator,

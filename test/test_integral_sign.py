@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.state import RobotState, mujoco_to_pinocchio
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.state import RobotState, mujoco_to_pinocchio
 
 
 @pytest.fixture(scope="module")

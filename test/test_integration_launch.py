@@ -71,7 +71,7 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
 
 
 def test_hrpqp_launch_exits_nonzero_and_stops_all_when_a_node_fails(tmp_path):
-    from hrp_qp_control.resources import share_dir
+    from hrp_qp_control.runtime.resources import share_dir
     from hrp_qp_control.ros.launch_support import child_env
 
     share = tmp_path / "share"

@@ -7,9 +7,9 @@ import pytest
 import yaml
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.task_manager import ConfigurationMeasure
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
+from hrp_qp_control.runtime.resources import config_path
 from hrp_qp_control.ros.state_topics import JointOrder
 
 from launch_fixtures import Bringup

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.runtime.resources import config_path
 from hrp_qp_control.ros import state_topics as st
 from hrp_qp_control.ros.conversions import time_to_ns
 

@@ -1,15 +1,15 @@
 """A robot description may list its joints in another order than the model's: the controller
-maps them (core/model.py joint_map), and its commands are the same as with the model's order."""
+maps them (robot/model.py joint_map), and its commands are the same as with the model's order."""
 
 import dataclasses
 
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import RobotState
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

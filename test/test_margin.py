@@ -6,7 +6,7 @@ import pytest
 
 from hrp_qp_control.cli import build_parser
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.report.margin import (
+from hrp_qp_control.experiments.report.margin import (
     combine,
     comparison_table,
     largest_stable,

@@ -5,10 +5,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.core.metrics import bowing_metrics, lifting_feet_metrics, pitch_deg, replay
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import mujoco_to_pinocchio
-from hrp_qp_control.core.task_manager import ConfigurationMeasure
+from hrp_qp_control.experiments.metrics import bowing_metrics, lifting_feet_metrics, pitch_deg, replay
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import mujoco_to_pinocchio
+from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
 
 
 def test_pitch_of_a_rotation_about_y():

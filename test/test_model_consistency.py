@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.core.model import build_controller_model, joint_map
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import pinocchio_to_mujoco, quat_wxyz_to_rot
+from hrp_qp_control.robot.model import build_controller_model, joint_map
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import pinocchio_to_mujoco, quat_wxyz_to_rot
 
 N_SAMPLES = 5
 

@@ -10,10 +10,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.core.reference import Constant
-from hrp_qp_control.core.trajectory import LSPB, PoseLSPB
+from hrp_qp_control.controller.reference import Constant
+from hrp_qp_control.tasking.trajectory import LSPB, PoseLSPB
 from hrp_qp_control.nodes.controller_node import tolerated_lambda
-from hrp_qp_control.ros import dds_messages
+from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
 from hrp_qp_control.ros import state_topics as st
 

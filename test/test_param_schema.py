@@ -1,4 +1,4 @@
-"""One definition per parameter (core/param_schema.py): the packaged params files are generated
+"""One definition per parameter (params/schema.py): the packaged params files are generated
 from the definitions (a drift fails here), the core's parameter dataclass takes its defaults from
 them, values are checked against their types and bounds, and --help shows every description."""
 
@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hrp_qp_control.core.param_schema import Param, Schema, _scalar
-from hrp_qp_control.params_files import schemas
-from hrp_qp_control.core.robot import ConfigError
-from hrp_qp_control.core.task_manager_params import TASK_MANAGER_PARAMS, TaskManagerParams
-from hrp_qp_control.ros.arguments import flatten
+from hrp_qp_control.params.schema import Param, Schema, _scalar
+from hrp_qp_control.params.files import schemas
+from hrp_qp_control.robot.description import ConfigError
+from hrp_qp_control.params.task_manager import TASK_MANAGER_PARAMS, TaskManagerParams
+from hrp_qp_control.ros.middleware.arguments import flatten
 from hrp_qp_control.ros.node_params import help_text
 
 REPO = Path(__file__).resolve().parents[1]
@@ -22,7 +22,7 @@ def test_the_params_file_is_the_one_generated_from_the_definitions(file_name):
     schema = schemas()[file_name]
     text = (REPO / "config" / file_name).read_text()
     assert text == schema.params_file(), (
-        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params_files"
+        f"config/{file_name} differs from its definitions: run python -m hrp_qp_control.params.files"
     )
     values = flatten(yaml.safe_load(text)[schema.node]["ros__parameters"])
     defaults = schema.file_values()
@@ -87,11 +87,11 @@ def test_help_shows_every_description_with_unit_and_bounds():
 
 
 def test_the_controller_config_takes_its_defaults_from_the_definitions():
-    from hrp_qp_control.core import constraints
-    from hrp_qp_control.core.controller_config import ContactConfig, ControllerConfig, LimitConfig
-    from hrp_qp_control.core.controller_params import CONTACT_MODELS, CONTROLLER_PARAMS, PACKAGED_TASKS
-    from hrp_qp_control.core.integral import IntegralSettings
-    from hrp_qp_control.core.qp import QPSettings
+    from hrp_qp_control.controller import constraints
+    from hrp_qp_control.controller.config import ContactConfig, ControllerConfig, LimitConfig
+    from hrp_qp_control.params.controller import CONTACT_MODELS, CONTROLLER_PARAMS, PACKAGED_TASKS
+    from hrp_qp_control.controller.integral import IntegralSettings
+    from hrp_qp_control.controller.qp.solver import QPSettings
 
     cfg = ControllerConfig.from_dict({})
     assert (cfg.qp, cfg.integral, cfg.contacts, cfg.limits) == (
@@ -123,15 +123,15 @@ def test_the_controller_config_takes_its_defaults_from_the_definitions():
     ],
 )
 def test_bad_controller_values_name_their_parameter(values, named):
-    from hrp_qp_control.core.controller_config import ControllerConfig
+    from hrp_qp_control.controller.config import ControllerConfig
 
     with pytest.raises(ConfigError, match="^controller config: " + named.replace(".", r"\.").replace("[", r"\[")):
         ControllerConfig.from_dict(values)
 
 
 def test_the_controller_takes_failure_hold_ticks_from_its_config(desc):
-    from hrp_qp_control.core.controller import WholeBodyController
-    from hrp_qp_control.core.controller_config import ControllerConfig
+    from hrp_qp_control.controller.controller import WholeBodyController
+    from hrp_qp_control.controller.config import ControllerConfig
 
     cfg = ControllerConfig.from_dict({"failure_hold_ticks": 3})
     assert WholeBodyController(desc, cfg).failure_hold_ticks == 3
@@ -139,7 +139,7 @@ def test_the_controller_takes_failure_hold_ticks_from_its_config(desc):
 
 
 def test_controller_help_shows_every_description():
-    from hrp_qp_control.core.controller_params import CONTROLLER_PARAMS, TASK_FIELDS, descriptions, task_fields_help
+    from hrp_qp_control.params.controller import CONTROLLER_PARAMS, TASK_FIELDS, descriptions, task_fields_help
 
     text = help_text("controller", "", "controller.yaml", "controller", {}, descriptions(), task_fields_help())
     for p in CONTROLLER_PARAMS.params:

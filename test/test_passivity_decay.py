@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fixed_base_robot import FixedBaseRobot, arm_config
-from hrp_qp_control.core.controller import WholeBodyController
+from hrp_qp_control.controller.controller import WholeBodyController
 
 
 def lyapunov_history(robot, ctrl, s0, ticks):

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.robot import ConfigError, RobotDescription
+from hrp_qp_control.robot.description import ConfigError, RobotDescription
 from sim_bridge.params import ContactParams, load_sim_params, sim_params_from_dict
 from sim_bridge.penalty_contact import PenaltyContact
 from sim_bridge.simulator import Simulator

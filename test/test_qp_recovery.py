@@ -3,11 +3,11 @@ in as few iterations per tick as before, and the robot stands."""
 
 import numpy as np
 
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.model import build_controller_model
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.model import build_controller_model
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import RobotState
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from proxsuite import proxqp
 
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

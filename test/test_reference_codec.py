@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrp_qp_control.core.reference import Sample
-from hrp_qp_control.core.state import rotation_to_quaternion
-from hrp_qp_control.core.state import quat_wxyz_to_rot
-from hrp_qp_control.ros import dds_messages
+from hrp_qp_control.controller.reference import Sample
+from hrp_qp_control.robot.state import rotation_to_quaternion
+from hrp_qp_control.robot.state import quat_wxyz_to_rot
+from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
 from hrp_qp_control.ros import state_topics as sttopics
 from hrp_qp_control.ros.conversions import as_array, quat_xyzw, set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, xyz

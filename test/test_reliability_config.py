@@ -8,8 +8,8 @@ import sys
 import pytest
 import yaml
 
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 from hrp_qp_control.ros.launch_support import child_env
 
 pytestmark = pytest.mark.integration

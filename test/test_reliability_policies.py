@@ -1,4 +1,4 @@
-"""The safety policies (core/safety.py) and the message validation (ros/validation.py) alone."""
+"""The safety policies (controller/safety.py) and the message validation (ros/validation.py) alone."""
 
 import math
 from types import SimpleNamespace as NS
@@ -6,7 +6,7 @@ from types import SimpleNamespace as NS
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.safety import FallLatch, SafeHold, StateWatch
+from hrp_qp_control.controller.safety import FallLatch, SafeHold, StateWatch
 from hrp_qp_control.ros import validation as v
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator

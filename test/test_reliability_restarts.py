@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 
 from launch_fixtures import Bringup
 from reliability_harness import start_process

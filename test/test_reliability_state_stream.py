@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.runtime.resources import config_path
 from hrp_qp_control.ros import state_topics as st
 from hrp_qp_control.ros.conversions import time_to_ns
 

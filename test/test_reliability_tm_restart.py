@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.core.robot import RobotDescription
+from hrp_qp_control.robot.description import RobotDescription
 
 from launch_fixtures import Bringup
 from reliability_harness import start_process

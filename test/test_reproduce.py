@@ -12,8 +12,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from hrp_qp_control.cli import main as hrpqp
 from hrp_qp_control.cli.reproduce import DEFAULT_SETUP, SCENARIO_KEYS, SUMMARY_KEYS
-from hrp_qp_control.report.runs import RunSpec
-from hrp_qp_control.setups import SETUPS
+from hrp_qp_control.experiments.report.runs import RunSpec
+from hrp_qp_control.experiments.setups import SETUPS
 from hrp_qp_control.ros import mcap_log
 from hrp_qp_control.ros.mcap_log import DIAGNOSTICS_PERIOD_S, McapLog, new
 
@@ -163,7 +163,7 @@ def test_mcap_writing_starts_no_dds(tmp_path):
         log.add_topic("/chatter", "std_msgs/msg/String")
         log.write("/chatter", new("std_msgs/msg/String", data="a"), 0)
         log.write("/chatter", new("std_msgs/msg/String", data="b"), 5_000_000)
-    from hrp_qp_control.ros import dds_backend
+    from hrp_qp_control.ros.middleware import dds_backend
 
     assert dds_backend._context is None  # no participant was created
     with open(path, "rb") as f:
@@ -205,7 +205,7 @@ def lifting(mode, fell=False, gap=50.0, violations=0, com_rms=0.003):
 
 
 def verdicts(summaries):
-    from hrp_qp_control.report.report_md import claims
+    from hrp_qp_control.experiments.report.report_md import claims
 
     return [v for _, _, v in claims(summaries)]
 
@@ -251,7 +251,7 @@ def test_claim_verdicts_follow_the_numbers():
 
 
 def test_margin_row_reads_the_margin_of_the_set_up_run():
-    from hrp_qp_control.report.report_md import margin_claim
+    from hrp_qp_control.experiments.report.report_md import margin_claim
 
     margin = {
         "setups": ["current", "table2"],
@@ -271,7 +271,7 @@ def test_margin_row_reads_the_margin_of_the_set_up_run():
 
 
 def test_sweep_failures_name_their_reason():
-    from hrp_qp_control.report.report_md import sweep_failures
+    from hrp_qp_control.experiments.report.report_md import sweep_failures
 
     def run(mode, **kw):
         r = {

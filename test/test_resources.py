@@ -5,9 +5,9 @@ import os
 import subprocess
 import sys
 
-from hrp_qp_control.resources import config_path, model_path, share_dir
+from hrp_qp_control.runtime.resources import config_path, model_path, share_dir
 
-CODE = "from hrp_qp_control.resources import config_path, model_path; print(config_path('controller.yaml')); print(model_path())"
+CODE = "from hrp_qp_control.runtime.resources import config_path, model_path; print(config_path('controller.yaml')); print(model_path())"
 
 
 def test_packaged_files_exist():

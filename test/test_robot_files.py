@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import yaml
 
-from hrp_qp_control.core.errors import ConfigError
-from hrp_qp_control.core.model import build_controller_model, joint_map
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.resources import robot_file
+from hrp_qp_control.params.errors import ConfigError
+from hrp_qp_control.robot.model import build_controller_model, joint_map
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.runtime.resources import robot_file
 
 from small_humanoid import write_small_humanoid
 
@@ -127,7 +127,7 @@ def test_refusals_are_one_line_exit_2(little, tmp_path):
 
 @pytest.mark.slow  # hrpqp processes simulating
 def test_every_qp_failed_is_never_completed(tmp_path):
-    from hrp_qp_control.resources import config_path
+    from hrp_qp_control.runtime.resources import config_path
 
     raw = yaml.safe_load(config_path("controller.yaml").read_text())
     raw["controller"]["ros__parameters"]["qp"]["max_iter"] = 1
@@ -190,7 +190,7 @@ def test_a_scenario_needing_a_frame_the_robot_lacks_is_one_line_and_metrics_skip
 
 
 def test_scenario_amounts_set_per_robot(little):
-    from hrp_qp_control.core.scenario import Scenario
+    from hrp_qp_control.tasking.scenario import Scenario
 
     raw = yaml.safe_load(little.read_text())
     raw["scenario_overrides"] = {"bowing": {"bow": {"chest": {"rpy_deg": [0, 25, 0], "interpolation": "step"}}}}

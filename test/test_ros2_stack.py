@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from hrp_qp_control.cli.launch import stop_with_parent
-from hrp_qp_control.ros import dds_messages
+from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros.launch_support import child_env, node_commands, wait_for
 
 from launch_fixtures import Bringup

@@ -2,8 +2,9 @@
 
 import pytest
 
-from hrp_qp_control.ros import cyclone_config, launch_support
-from hrp_qp_control.ros.arguments import (
+from hrp_qp_control.ros.middleware import cyclone_config
+from hrp_qp_control.ros import launch_support
+from hrp_qp_control.ros.middleware.arguments import (
     RuleError,
     check_rules,
     flatten,
@@ -130,7 +131,7 @@ def test_cyclone_config_follows_rmw_cyclonedds_per_discovery_range():
 
 
 def test_logger_throttle_and_once(capsys):
-    from hrp_qp_control.ros.dds_backend import Logger
+    from hrp_qp_control.ros.middleware.dds_backend import Logger
 
     log = Logger("ns.node")
     for _ in range(5):
@@ -147,7 +148,7 @@ def test_logger_throttle_and_once(capsys):
 
 
 def test_declared_parameters_take_overrides_of_their_type_only(monkeypatch):
-    from hrp_qp_control.ros import dds_backend
+    from hrp_qp_control.ros.middleware import dds_backend
 
     for key, value in launch_support.child_env().items():
         monkeypatch.setenv(key, value)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from rosbags.typesys.base import Nodetype
 
-from hrp_qp_control.ros import dds_messages as dm
+from hrp_qp_control.ros.middleware import dds_messages as dm
 from hrp_qp_control.ros.conversions import message_to_dict
 
 TS = dm.typestore()

@@ -67,7 +67,7 @@ def talker(argv):
 
 def driver(argv):
     from hrp_qp_control import ros
-    from hrp_qp_control.ros import dds_backend
+    from hrp_qp_control.ros.middleware import dds_backend
 
     ros.init(argv)
     node = ros.Node("driver")
@@ -171,7 +171,7 @@ def test_discovery_info_gids_are_the_dds_guids(run):
 
 
 def test_wire_type_name_and_typehash(run):
-    from hrp_qp_control.ros import dds_messages
+    from hrp_qp_control.ros.middleware import dds_messages
 
     (writer,) = run["wire"]
     assert writer["type"] == "std_msgs::msg::dds_::Int64_"

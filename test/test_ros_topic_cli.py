@@ -96,8 +96,8 @@ def test_topic_echo_streams_until_sigint(publisher_proc, env):
 
 
 def test_what_another_participant_sees_on_the_wire(publisher_proc, env):
-    from hrp_qp_control.ros import dds_messages
-    from hrp_qp_control.ros.graph_probe import discover
+    from hrp_qp_control.ros.middleware import dds_messages
+    from hrp_qp_control.ros.middleware.graph_probe import discover
 
     def publisher_rows():
         rows = discover(1.0, env)

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.model import build_controller_model
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.scenario_runner import ScenarioHook
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.model import build_controller_model
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.experiments.scenario_runner import ScenarioHook
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

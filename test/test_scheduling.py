@@ -1,4 +1,4 @@
-"""The real-time process settings (hrp_qp_control/scheduling.py), each in a fresh process: the
+"""The real-time process settings (hrp_qp_control/runtime/scheduling.py), each in a fresh process: the
 priority reaches every thread the process has (or the reason it cannot is returned), and start-up
 objects leave the garbage collector's sight."""
 
@@ -9,7 +9,7 @@ import textwrap
 
 import pytest
 
-from hrp_qp_control.scheduling import checked_priority, use_realtime_priority
+from hrp_qp_control.runtime.scheduling import checked_priority, use_realtime_priority
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SCHED_FIFO and /proc are Linux's")
 
@@ -34,7 +34,7 @@ def test_priority_zero_leaves_the_scheduling_alone():
 def test_fifo_on_every_thread_or_the_reason_why_not():
     r = _run("""
         import json, os, threading
-        from hrp_qp_control.scheduling import use_realtime_priority
+        from hrp_qp_control.runtime.scheduling import use_realtime_priority
         done = threading.Event()
         worker = threading.Thread(target=done.wait)  # a thread made before the call, like a DDS receive thread
         worker.start()
@@ -54,7 +54,7 @@ def test_fifo_on_every_thread_or_the_reason_why_not():
 def test_freeze_exempts_startup_objects_from_collection():
     r = _run("""
         import gc, json
-        from hrp_qp_control.scheduling import freeze_startup_objects
+        from hrp_qp_control.runtime.scheduling import freeze_startup_objects
         kept = [[i] for i in range(10000)]  # container objects the collector would traverse
         before = gc.get_freeze_count()
         freeze_startup_objects()

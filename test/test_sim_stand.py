@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.model import build_controller_model, joint_map, link_masses
+from hrp_qp_control.robot.model import build_controller_model, joint_map, link_masses
 from sim_bridge.params import load_sim_params
 from sim_bridge.pd_hold import JointPDHold
 from sim_bridge.simulator import Simulator

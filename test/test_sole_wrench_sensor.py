@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from hrp_qp_control.core.robot import RobotDescription
+from hrp_qp_control.robot.description import RobotDescription
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

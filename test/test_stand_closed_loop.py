@@ -4,11 +4,11 @@ the torque limits, and the integral term removes the steady-state error inverse 
 
 import pytest
 
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.model import build_controller_model
-from hrp_qp_control.core.robot import RobotDescription
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.model import build_controller_model
+from hrp_qp_control.robot.description import RobotDescription
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 

@@ -7,7 +7,7 @@ import os
 import pytest
 
 from hrp_qp_control.cli import main as hrpqp
-from hrp_qp_control.report.runs import RUN_ENV, isolated, success
+from hrp_qp_control.experiments.report.runs import RUN_ENV, isolated, success
 
 pytestmark = pytest.mark.slow
 

@@ -14,19 +14,13 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from hrp_qp_control.core.goals import (
-    ComGoal,
-    PoseGoal,
-    PostureGoal,
-    ReleaseContact,
-    polygon_depth,
-)
-from hrp_qp_control.core.reference import Constant, Sample
-from hrp_qp_control.core.robot import ConfigError
-from hrp_qp_control.core.scenario import Scenario, keyframe_posture
-from hrp_qp_control.core.state import rotation_to_quaternion
-from hrp_qp_control.core.task_manager import TaskManager, TaskManagerParams, measure
-from hrp_qp_control.resources import config_path
+from hrp_qp_control.tasking.goals import ComGoal, PoseGoal, PostureGoal, ReleaseContact, polygon_depth
+from hrp_qp_control.controller.reference import Constant, Sample
+from hrp_qp_control.robot.description import ConfigError
+from hrp_qp_control.tasking.scenario import Scenario, keyframe_posture
+from hrp_qp_control.robot.state import rotation_to_quaternion
+from hrp_qp_control.tasking.task_manager import TaskManager, TaskManagerParams, measure
+from hrp_qp_control.runtime.resources import config_path
 
 DT = 0.01
 

@@ -6,9 +6,9 @@ import pinocchio as pin
 import pytest
 
 from fixed_base_robot import FixedBaseRobot, arm_config
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import TaskConfig
-from hrp_qp_control.core.reference import Constant
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import TaskConfig
+from hrp_qp_control.controller.reference import Constant
 
 
 @pytest.fixture(scope="module")

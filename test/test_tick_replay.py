@@ -13,14 +13,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import hrp_qp_control.core.constraints as constraints_module
-import hrp_qp_control.core.dynamics as dynamics_module
-import hrp_qp_control.core.formulation as formulation_module
-from hrp_qp_control.core import kernels
-from hrp_qp_control.bench.floors import OurPinocchioCalls
-from hrp_qp_control.bench.ours import Bench, BenchSetup
-from hrp_qp_control.core.state import RobotState
-from hrp_qp_control.core.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
+import hrp_qp_control.controller.constraints as constraints_module
+import hrp_qp_control.robot.dynamics as dynamics_module
+import hrp_qp_control.controller.qp.formulation as formulation_module
+from hrp_qp_control.controller.qp import kernels
+from hrp_qp_control.experiments.bench.floors import OurPinocchioCalls
+from hrp_qp_control.experiments.bench.ours import Bench, BenchSetup
+from hrp_qp_control.robot.state import RobotState
+from hrp_qp_control.controller.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TICKS = 12
@@ -135,9 +135,9 @@ def _arm_with_every_task_type(directory, mode):
     orientation, pose), references away from the current values, at rest."""
     from fixed_base_robot import FixedBaseRobot, arm_config
 
-    from hrp_qp_control.core.controller import WholeBodyController
-    from hrp_qp_control.core.controller_config import TaskConfig
-    from hrp_qp_control.core.reference import Constant
+    from hrp_qp_control.controller.controller import WholeBodyController
+    from hrp_qp_control.controller.config import TaskConfig
+    from hrp_qp_control.controller.reference import Constant
 
     arm = FixedBaseRobot(directory)
     cfg = arm_config(tasks=(), mode=mode)
@@ -260,8 +260,8 @@ def test_our_pinocchio_calls_are_the_ticks_for_every_task_type(tmp_path, monkeyp
 def test_integral_kernel_equals_the_numpy_term(monkeypatch, gain):
     """core/tick_kernels.passivity_gain (compiled, and as Python) against IntegralTerm's numpy
     path: L s and the anti-windup, saturated or not, a NaN propagated."""
-    from hrp_qp_control.core import tick_kernels
-    from hrp_qp_control.core.integral import IntegralSettings, IntegralTerm
+    from hrp_qp_control.controller import tick_kernels
+    from hrp_qp_control.controller.integral import IntegralSettings, IntegralTerm
 
     rng = np.random.default_rng(7)
     nv, act = 12, np.arange(6, 12)
@@ -301,8 +301,8 @@ def test_integral_kernel_equals_the_numpy_term(monkeypatch, gain):
 def test_torque_kernels_equal_the_numpy_law(monkeypatch):
     """core/tick_kernels.torque_law and clip (compiled, and as Python) against TorqueLaw's numpy
     path: u = M a + nle - D rho + L s, the clip and its count, a NaN kept."""
-    from hrp_qp_control.core import tick_kernels
-    from hrp_qp_control.core.torque import TorqueLaw
+    from hrp_qp_control.controller import tick_kernels
+    from hrp_qp_control.controller.torque import TorqueLaw
 
     rng = np.random.default_rng(11)
     nv, nrho, act, unact = 12, 8, slice(6, 12), slice(0, 6)
@@ -340,7 +340,7 @@ def test_torque_kernels_equal_the_numpy_law(monkeypatch):
 @pytest.mark.parametrize("mode", ["passivity", "none"])
 def test_no_tick_kernel_compiles_inside_a_tick(mode):
     """The integral term's and the torque law's kernels are compiled (or loaded) at construction."""
-    from hrp_qp_control.core import tick_kernels
+    from hrp_qp_control.controller import tick_kernels
 
     names = ("passivity_gain", "torque_law", "clip")
     bench = Bench(mode, BenchSetup(contact_model="wrench"))

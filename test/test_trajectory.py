@@ -8,13 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrp_qp_control.core.trajectory import (
-    LSPB,
-    LSPBProfile,
-    OrientationLSPB,
-    PoseLSPB,
-    through_waypoints,
-)
+from hrp_qp_control.tasking.trajectory import LSPB, LSPBProfile, OrientationLSPB, PoseLSPB, through_waypoints
 
 finite = st.floats(-2.0, 2.0, allow_nan=False)
 vec3 = st.lists(finite, min_size=3, max_size=3).map(np.array)
@@ -225,7 +219,7 @@ def test_waypoint_segment_within_rounding_of_its_minimum_time_keeps_its_duration
     t_min, ended early and the next segment failed the continuity check ("segment starting at
     40.500000036 does not follow one ending at 40.5"). It now ends where asked, reaches its goal
     there at rest, and keeps the limits to that tolerance."""
-    from hrp_qp_control.core.trajectory import through_waypoints
+    from hrp_qp_control.tasking.trajectory import through_waypoints
 
     t_min = LSPBProfile.min_duration(h, vmax, amax)
     t0 = 40.5 - t_min * (1 + rel)  # the first segment ends near 40.5, as in the review's case

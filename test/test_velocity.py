@@ -1,4 +1,4 @@
-"""The controller's velocity by finite differences (core/velocity.py): exact on the Lie group, used
+"""The controller's velocity by finite differences (robot/velocity.py): exact on the Lie group, used
 by the in-process closed loop and by the controller node over DDS."""
 
 import numpy as np
@@ -6,13 +6,13 @@ import pinocchio as pin
 import pytest
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.closed_loop import ClosedLoop
-from hrp_qp_control.core.controller import WholeBodyController
-from hrp_qp_control.core.controller_config import ControllerConfig
-from hrp_qp_control.core.model import build_controller_model
-from hrp_qp_control.core.robot import RobotDescription
-from hrp_qp_control.core.state import RobotState
-from hrp_qp_control.core.velocity import FiniteDifferenceVelocity, velocity_source
+from hrp_qp_control.experiments.closed_loop import ClosedLoop
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.config import ControllerConfig
+from hrp_qp_control.robot.model import build_controller_model
+from hrp_qp_control.robot.description import RobotDescription
+from hrp_qp_control.robot.state import RobotState
+from hrp_qp_control.robot.velocity import FiniteDifferenceVelocity, velocity_source
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 

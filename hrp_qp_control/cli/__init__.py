@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from ..ros import BackendError  # light: the backend itself loads on first use
+from hrp_qp_control.ros import BackendError  # light: the backend itself loads on first use
 
 # name -> (module, one-line help)
 COMMANDS = {
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the process's entry point: runs must not depend on the heap layout
-        from ..determinism import reexec_with_aligned_heap
+        from hrp_qp_control.runtime.determinism import reexec_with_aligned_heap
 
         reexec_with_aligned_heap()
     args = build_parser().parse_args(argv)

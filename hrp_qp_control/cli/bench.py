@@ -37,7 +37,7 @@ def _single_threaded() -> bool:
 
 
 def _pin_to_one_core() -> int | None:
-    from ..bench.peers.runner import BENCH_CORE
+    from hrp_qp_control.experiments.bench.peers.runner import BENCH_CORE
 
     if not hasattr(os, "sched_setaffinity"):
         return None
@@ -54,7 +54,7 @@ def run(args) -> int:
             os.execve(sys.executable, [sys.executable, "-c", entry, *sys.argv[1:]], {**os.environ, **SINGLE_THREAD_ENV})
         os.environ.update(SINGLE_THREAD_ENV)
 
-    from ..bench.suite import BenchSettings, format_table, run_bench
+    from hrp_qp_control.experiments.bench.suite import BenchSettings, format_table, run_bench
 
     settings = BenchSettings(
         steps=args.steps, repeats=args.repeats, peers=args.peers, repo_root=os.getcwd(), robot=args.robot
@@ -72,7 +72,7 @@ def run(args) -> int:
     report["settings"].update({"pinned_core": core, "blas_threads": 1})
     write_json(report, args.json)
     if args.plot:
-        from ..bench.plot import plot_bench
+        from hrp_qp_control.experiments.bench.plot import plot_bench
 
         plot_bench(report, args.plot)
     print(format_table(report), file=sys.stderr if args.json == "-" else sys.stdout)

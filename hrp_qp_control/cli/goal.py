@@ -65,7 +65,7 @@ def _duration(msg, seconds: float):
 
 
 def _single_waypoint(ros, task: str, xyz, quat, seconds: float):
-    from ..ros.conversions import set_quat_xyzw, set_xyz
+    from hrp_qp_control.ros.conversions import set_quat_xyzw, set_xyz
 
     get = ros.msgs.get
     traj = get("trajectory_msgs/msg/MultiDOFJointTrajectory")()
@@ -82,10 +82,10 @@ def _single_waypoint(ros, task: str, xyz, quat, seconds: float):
 
 def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
     """The task frame's orientation (xyzw) at one state read from /joint_states + /floating_base/odom."""
-    from ..core.robot import RobotDescription
-    from ..core.state import rotation_to_quaternion
-    from ..core.task_manager import ConfigurationMeasure
-    from ..ros import state_topics as st
+    from hrp_qp_control.robot.description import RobotDescription
+    from hrp_qp_control.robot.state import rotation_to_quaternion
+    from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
+    from hrp_qp_control.ros import state_topics as st
 
     robot = RobotDescription.load(robot_file)
     if task not in robot.frames:
@@ -109,9 +109,9 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
 
 def _message(ros, node, args, status: dict):
     """(type, topic, message) of the goal."""
-    from ..core.scenario import rpy_matrix
-    from ..core.state import rotation_to_quaternion
-    from ..ros.conversions import set_quat_xyzw, set_xyz
+    from hrp_qp_control.tasking.scenario import rpy_matrix
+    from hrp_qp_control.robot.state import rotation_to_quaternion
+    from hrp_qp_control.ros.conversions import set_quat_xyzw, set_xyz
 
     get = ros.msgs.get
     kind = args.goal_kind
@@ -177,8 +177,8 @@ def _verdict(before: dict, now: dict) -> str | None:
 
 
 def run(args) -> int:
-    from .. import ros
-    from ..ros.oneshot import publish_once
+    from hrp_qp_control import ros
+    from hrp_qp_control.ros.oneshot import publish_once
 
     ros.init(["hrpqp", "--ros-args", "-r", "__node:=hrpqp_goal"])
     try:

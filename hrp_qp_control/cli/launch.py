@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 
-from ..ros.launch_support import node_commands
+from hrp_qp_control.ros.launch_support import node_commands
 from .robot_option import add_robot_argument
 
 
@@ -50,7 +50,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from ..ros.launch_support import stop_process, stream_with_prefix
+    from hrp_qp_control.ros.launch_support import stop_process, stream_with_prefix
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     if args.domain_id is not None:

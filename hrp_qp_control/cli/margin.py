@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..setups import SETUPS
+from hrp_qp_control.experiments.setups import SETUPS
 from .robot_option import add_robot_argument
 
 MODES = ("decoupled", "passivity")
@@ -65,7 +65,7 @@ def add_arguments(parser):
 
 
 def run(args) -> int:
-    from ..report import margin as mg
+    from hrp_qp_control.experiments.report import margin as mg
     from .sweep import open_executor
 
     if args.sources:
@@ -101,7 +101,7 @@ def run(args) -> int:
 
 
 def _write(args, margin) -> int:
-    from ..report import margin as mg
+    from hrp_qp_control.experiments.report import margin as mg
 
     wrote = []
     if args.json:

@@ -66,7 +66,7 @@ DEFAULT_SETUP = "table2"
 
 
 def add_arguments(parser):
-    from ..setups import SETUPS
+    from hrp_qp_control.experiments.setups import SETUPS
 
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
     parser.add_argument(
@@ -117,10 +117,18 @@ def final_table(summaries) -> str:
 def run(args) -> int:
     from functools import partial
 
-    from ..core.errors import ConfigError
-    from ..report import figures, renders, report_md
-    from ..report.runs import MASS_ERROR, SEED, TORQUE_SCALE, LocalExecutor, execute, paper_runs, robot_identity
-    from ..setups import SETUPS
+    from hrp_qp_control.params.errors import ConfigError
+    from hrp_qp_control.experiments.report import figures, renders, report_md
+    from hrp_qp_control.experiments.report.runs import (
+        MASS_ERROR,
+        SEED,
+        TORQUE_SCALE,
+        LocalExecutor,
+        execute,
+        paper_runs,
+        robot_identity,
+    )
+    from hrp_qp_control.experiments.setups import SETUPS
 
     robot = getattr(args, "robot", None)
     try:

@@ -14,7 +14,7 @@ from .robot_option import add_robot_argument
 
 def _task_manager_scenario(name):
     def make(loop, args):
-        from ..scenario_runner import ScenarioHook
+        from hrp_qp_control.experiments.scenario_runner import ScenarioHook
 
         return ScenarioHook(loop, name, args.gains)
 
@@ -78,11 +78,11 @@ def run(args) -> int:
     from sim_bridge.params import load_sim_params
     from sim_bridge.simulator import Simulator
 
-    from ..closed_loop import ClosedLoop
-    from ..core.controller import WholeBodyController
-    from ..core.controller_config import ControllerConfig
-    from ..core.model import build_controller_model
-    from ..core.robot import ConfigError, RobotDescription
+    from hrp_qp_control.experiments.closed_loop import ClosedLoop
+    from hrp_qp_control.controller.controller import WholeBodyController
+    from hrp_qp_control.controller.config import ControllerConfig
+    from hrp_qp_control.robot.model import build_controller_model
+    from hrp_qp_control.robot.description import ConfigError, RobotDescription
 
     try:
         cfg = ControllerConfig.load(args.config)

@@ -55,7 +55,7 @@ def add_arguments(parser):
 
 def run_sweep(modes, seeds, torque_scales, executor, duration=None, robot=None) -> dict:
     """sweep.json's content for these runs on this executor."""
-    from ..report.runs import sweep_outcome, sweep_result, sweep_runs
+    from hrp_qp_control.experiments.report.runs import sweep_outcome, sweep_result, sweep_runs
 
     specs = sweep_runs(modes, seeds, torque_scales, duration, robot)
 
@@ -84,7 +84,7 @@ def scheduler_problem(address: str) -> str | None:
 def open_executor(command: str, jobs: int, scheduler: str | None):
     """(executor, where it runs) for `hrpqp <command>`, or None after a one-line error on stderr
     (--scheduler without dask installed, or a scheduler that does not answer)."""
-    from ..report.runs import make_executor
+    from hrp_qp_control.experiments.report.runs import make_executor
 
     try:
         executor = make_executor(jobs, scheduler)
@@ -99,7 +99,7 @@ def open_executor(command: str, jobs: int, scheduler: str | None):
 
 
 def write_outputs(out: Path, sweep: dict) -> list[Path]:
-    from ..report import figures, report_md
+    from hrp_qp_control.experiments.report import figures, report_md
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(sweep, indent=2) + "\n")
@@ -110,7 +110,7 @@ def write_outputs(out: Path, sweep: dict) -> list[Path]:
 
 
 def run(args) -> int:
-    from ..report.report_md import sweep_table
+    from hrp_qp_control.experiments.report.report_md import sweep_table
 
     if args.seeds < 1:
         print("hrpqp sweep: --seeds must be at least 1", file=sys.stderr)

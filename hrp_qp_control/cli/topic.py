@@ -34,7 +34,7 @@ def run(args) -> int:
 
 
 def _discover(wait: float) -> dict[str, set[str]]:
-    from hrp_qp_control.ros.graph_probe import discover, ros_topics
+    from hrp_qp_control.ros.middleware.graph_probe import discover, ros_topics
 
     return ros_topics(discover(wait))
 
@@ -49,8 +49,8 @@ def _publisher_qos(topic: str, timeout: float):
     """(type, reliable, transient_local) of the publishers of `topic`, waiting up to `timeout` s."""
     import time
 
-    from hrp_qp_control.ros.dds_messages import ros_type_name
-    from hrp_qp_control.ros.graph_probe import discover
+    from hrp_qp_control.ros.middleware.dds_messages import ros_type_name
+    from hrp_qp_control.ros.middleware.graph_probe import discover
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

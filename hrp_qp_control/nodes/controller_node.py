@@ -1,4 +1,4 @@
-"""`controller` node: the whole-body QP with integral gains (core/controller.py) on the contract topics.
+"""`controller` node: the whole-body QP with integral gains (controller/controller.py) on the contract topics.
 
 Subscribes /joint_states + /floating_base/odom (paired by stamp) and the task manager's references
 and settings (ros/reference_topics.py); publishes /joint_commands (header.stamp = the answered
@@ -41,12 +41,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from hrp_qp_control.core.controller_params import descriptions, task_fields_help
-from hrp_qp_control.core.param_schema import Param, Schema
-from hrp_qp_control.determinism import reexec_with_aligned_heap
-from hrp_qp_control.nodes.controller_safety import SAFETY_PARAMS, ControllerSafety
+from hrp_qp_control.params.controller import descriptions, task_fields_help
+from hrp_qp_control.params.schema import Param, Schema
+from hrp_qp_control.runtime.determinism import reexec_with_aligned_heap
+from .controller_safety import SAFETY_PARAMS, ControllerSafety
 from hrp_qp_control.ros.node_params import NodeParam
-from hrp_qp_control.scheduling import PRIORITY_HELP, checked_priority, node_loop
+from hrp_qp_control.runtime.scheduling import PRIORITY_HELP, checked_priority, node_loop
 
 SUMMARY = "Whole-body QP torque controller with integral gains (Cisneros et al., IROS 2018)."
 PARAMS_FILE, SECTION = "controller.yaml", "controller"
@@ -105,11 +105,11 @@ def tolerated_lambda(delay_ticks: int, period: float) -> float:
 
 class ControllerNode:
     def __init__(self, ros, node, values: dict):
-        from hrp_qp_control.core.controller import WholeBodyController
-        from hrp_qp_control.core.controller_config import ControllerConfig
-        from hrp_qp_control.core.model import build_controller_model
-        from hrp_qp_control.core.robot import RobotDescription
-        from hrp_qp_control.core.velocity import velocity_source
+        from hrp_qp_control.controller.controller import WholeBodyController
+        from hrp_qp_control.controller.config import ControllerConfig
+        from hrp_qp_control.robot.model import build_controller_model
+        from hrp_qp_control.robot.description import RobotDescription
+        from hrp_qp_control.robot.velocity import velocity_source
         from hrp_qp_control.ros import reference_topics as rt
         from hrp_qp_control.ros import state_topics as st
 

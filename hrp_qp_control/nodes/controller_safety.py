@@ -3,7 +3,7 @@
 - Every /joint_states and /floating_base/odom message is validated whole (ros/validation.py); a
   rejected one is counted and logged (at most once a second, with the count) and makes the state
   stream untrusted. So does, in realtime, a latest state older than `stale_periods` periods of ROS
-  time. While untrusted the node publishes the safe command (core/safety.py SafeHold: joint
+  time. While untrusted the node publishes the safe command (controller/safety.py SafeHold: joint
   impedance around the posture of the last valid state, on the last command, torque-limited; its
   feedback uses the latest valid state) and its diagnostics are ERROR. In lockstep a rejected state
   is answered with the safe command under the rejected message's stamp, so the simulator advances
@@ -32,9 +32,9 @@ import time
 
 import numpy as np
 
-from hrp_qp_control.core.controller_params import CONTROLLER_PARAMS
-from hrp_qp_control.core.param_schema import Param
-from hrp_qp_control.core.safety import FallLatch, SafeHold, StateWatch
+from hrp_qp_control.params.controller import CONTROLLER_PARAMS
+from hrp_qp_control.params.schema import Param
+from hrp_qp_control.controller.safety import FallLatch, SafeHold, StateWatch
 from hrp_qp_control.ros import validation as val
 
 SAFETY_PARAMS = (  # the controller node's (controller_node.CONTROLLER_NODE_PARAMS)

@@ -36,7 +36,7 @@ import re
 import sys
 import time
 
-from hrp_qp_control.core.task_manager_params import TASK_MANAGER_PARAMS
+from hrp_qp_control.params.task_manager import TASK_MANAGER_PARAMS
 from hrp_qp_control.ros.node_params import NodeParam
 
 SUMMARY = "Task manager: goal and trajectory topics, LSPB references, contact switches, scenarios."
@@ -52,7 +52,7 @@ GOAL_STATUS_INTERVAL = 0.02  # wall s: a goal's status waits for the next update
 
 def manager_params(values: dict):
     """TaskManagerParams from the flat node parameters (ConfigError naming a bad key)."""
-    from hrp_qp_control.core.task_manager_params import TaskManagerParams
+    from hrp_qp_control.params.task_manager import TaskManagerParams
 
     return TaskManagerParams.from_values(values)
 
@@ -85,8 +85,8 @@ class ControllerRelay:
 
 class TaskManagerNode:
     def __init__(self, ros, node, values: dict):
-        from hrp_qp_control.core.robot import RobotDescription
-        from hrp_qp_control.core.task_manager import ConfigurationMeasure, TaskManager
+        from hrp_qp_control.robot.description import RobotDescription
+        from hrp_qp_control.tasking.task_manager import ConfigurationMeasure, TaskManager
         from hrp_qp_control.ros import reference_topics as rt
         from hrp_qp_control.ros import state_topics as st
 
@@ -248,13 +248,13 @@ class TaskManagerNode:
         self.publish_status(goal=True)
 
     def _on_com(self, m):
-        from hrp_qp_control.core.goals import ComGoal
+        from hrp_qp_control.tasking.goals import ComGoal
 
         p = m.point
         self._submit(ComGoal((p.x, p.y, p.z), frame_id=m.header.frame_id))
 
     def _on_pose(self, task, m):
-        from hrp_qp_control.core.goals import PoseGoal
+        from hrp_qp_control.tasking.goals import PoseGoal
 
         p, q = m.pose.position, m.pose.orientation
         self._submit(PoseGoal(task, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), frame_id=m.header.frame_id))
@@ -279,13 +279,13 @@ class TaskManagerNode:
         return times, pos, rot
 
     def _on_trajectory(self, task, m):
-        from hrp_qp_control.core.goals import PoseTrajectoryGoal
+        from hrp_qp_control.tasking.goals import PoseTrajectoryGoal
 
         times, pos, rot = self._waypoints(m)
         self._submit(PoseTrajectoryGoal(task, times, pos, rot, frame_id=m.header.frame_id))
 
     def _on_com_trajectory(self, m):
-        from hrp_qp_control.core.goals import ComGoal
+        from hrp_qp_control.tasking.goals import ComGoal
 
         times, pos, _ = self._waypoints(m)
         if len(times) != 1:
@@ -293,14 +293,14 @@ class TaskManagerNode:
         self._submit(ComGoal(pos[0], frame_id=m.header.frame_id, duration=times[0]))
 
     def _on_posture(self, m):
-        from hrp_qp_control.core.goals import PostureGoal
+        from hrp_qp_control.tasking.goals import PostureGoal
 
         times = tuple(self.st.time_to_ns(p.time_from_start) * 1e-9 for p in m.points)
         positions = tuple(tuple(p.positions) for p in m.points)
         self._submit(PostureGoal(tuple(m.joint_names), times, positions))
 
     def _on_scenario(self, m):
-        from hrp_qp_control.core.robot import ConfigError
+        from hrp_qp_control.robot.description import ConfigError
 
         name, _, gain_set = m.data.strip().partition(":")
         if not SCENARIO_NAME.fullmatch(name) or (gain_set and not SCENARIO_NAME.fullmatch(gain_set)):

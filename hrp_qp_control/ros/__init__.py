@@ -29,7 +29,7 @@ from __future__ import annotations
 import os
 from types import SimpleNamespace
 
-from . import profiles
+from .middleware import profiles
 
 
 class BackendError(Exception):
@@ -43,7 +43,7 @@ def _select():
         raise BackendError(f"HRP_ROS_BACKEND must be 'rclpy' or 'dds', not {forced!r}")
     if forced != "dds":
         try:
-            from . import rclpy_backend
+            from .middleware import rclpy_backend
 
             return rclpy_backend
         except ImportError as e:
@@ -52,7 +52,7 @@ def _select():
                     f"HRP_ROS_BACKEND=rclpy but rclpy cannot be imported ({e}): source a ROS 2 "
                     "Jazzy setup, or unset HRP_ROS_BACKEND for the DDS backend"
                 ) from e
-    from . import dds_backend
+    from .middleware import dds_backend
 
     return dds_backend
 

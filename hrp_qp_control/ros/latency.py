@@ -31,7 +31,7 @@ def _types():
 
 def echo(argv) -> int:
     ros, JointState, Odometry = _types()
-    from hrp_qp_control.ros.conversions import time_to_ns
+    from .conversions import time_to_ns
 
     ros.init(argv)
     node = ros.Node("latency_echo")
@@ -80,8 +80,8 @@ def _stats(values_ns) -> dict:
 
 def measure(samples: int) -> dict:
     ros, JointState, Odometry = _types()
-    from hrp_qp_control.ros.conversions import set_time_ns, time_to_ns
-    from hrp_qp_control.ros.launch_support import child_env
+    from .conversions import set_time_ns, time_to_ns
+    from .launch_support import child_env
 
     env = child_env()
     child = subprocess.Popen(

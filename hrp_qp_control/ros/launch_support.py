@@ -9,7 +9,7 @@ import os
 import sys
 import time
 
-from ..resources import config_path
+from hrp_qp_control.runtime.resources import config_path
 
 # Domain ids usable with the default port mapping (7400 + 250 * id must stay below 65536).
 _DOMAIN_RANGE = (100, 232)

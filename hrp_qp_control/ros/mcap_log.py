@@ -20,12 +20,12 @@ from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 
-from . import cdr
+from .middleware import cdr
 from . import reference_topics as rt
 from . import state_topics as st
 from .conversions import set_time_ns, set_xyz
-from .profiles import CLOCK as CLOCK_QOS
-from .profiles import QosSpec
+from .middleware.profiles import CLOCK as CLOCK_QOS
+from .middleware.profiles import QosSpec
 
 DIAGNOSTICS_PERIOD_S = 0.1  # the controller node's default `diagnostics_period`
 REFERENCE_QOS = QosSpec(reliable=True, depth=100)  # the task manager's reference writers

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..core.errors import load_yaml
-from ..resources import config_path
-from .arguments import check_override, flatten, parameter_overrides, parse_ros_args, split_ros_args
+from hrp_qp_control.params.errors import load_yaml
+from hrp_qp_control.runtime.resources import config_path
+from .middleware.arguments import check_override, flatten, parameter_overrides, parse_ros_args, split_ros_args
 
 
 @dataclass(frozen=True)

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.reference import Sample
-from ..core.state import rotation_to_quaternion
+from hrp_qp_control.controller.reference import Sample
+from hrp_qp_control.robot.state import rotation_to_quaternion
 from .conversions import set_time_ns, time_to_ns
 
 CARTESIAN_REFERENCE = "/controller/reference/cartesian"

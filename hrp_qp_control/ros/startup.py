@@ -9,8 +9,8 @@ from typing import Callable
 
 import yaml
 
-from . import signals
-from .arguments import RuleError, check_rules
+from .middleware import signals
+from .middleware.arguments import RuleError, check_rules
 from .node_params import NodeParam, declare_all, help_text, packaged_defaults, wants_help
 
 
@@ -64,7 +64,7 @@ def run_node(
         )
         return 0
     from hrp_qp_control import ros
-    from hrp_qp_control.core.robot import ConfigError
+    from hrp_qp_control.robot.description import ConfigError
 
     try:
         check_rules(argv)  # the same line on both backends (rcl would add its own ERROR line first)

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.state import RobotState
+from hrp_qp_control.robot.state import RobotState
 from .conversions import as_array, quat_xyzw, set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, to_sequence, xyz
-from .profiles import QosSpec
+from .middleware.profiles import QosSpec
 
 JOINT_STATES = "/joint_states"
 ODOM = "/floating_base/odom"

@@ -1,0 +1,142 @@
+"""The integral term L s of eq. (30): s = alpha_r - alpha, alpha_r the integral of alpha_dot_r.
+
+Modes:
+  none        L = 0 (inverse dynamics, eq. 2)
+  decoupled   L = lambda diag(M) on the actuated rows (the DRC-style baseline: the term is added
+              to the joint torques only, its unactuated rows would not be applicable anyway)
+  passivity   L = C + K with K = lambda M (Remark 2) or K = lambda I (section II-B)
+`aware` says whether the QP sees L s in (32)-(34); by default passivity is aware, decoupled is not.
+
+Anti-windup (back-calculation): when some actuated |(L s)_j| exceeds `windup_fraction` of that
+joint's torque limit, s is scaled down (direction kept, as mc_rtc's IntegralTermAntiWindup does
+with the torque) until the largest ratio is exactly that fraction, and alpha_r is moved back to
+alpha + s so the stored integral never grows beyond what is applied. alpha_r is reset to alpha on
+start-up, on mode switches and (optionally) on contact changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import tick_kernels
+from hrp_qp_control.params.controller import GAINS, MODES, default
+from hrp_qp_control.robot.dynamics import RobotDynamics
+
+__all__ = ["GAINS", "MODES", "IntegralSettings", "IntegralTerm"]
+
+
+@dataclass
+class IntegralSettings:
+    """The `integral.*` parameters (params/controller.py: their definitions)."""
+
+    mode: str = default("integral.mode")
+    lambda_passivity: float = default("integral.passivity.lambda")
+    lambda_decoupled: float = default("integral.decoupled.lambda")
+    gain: str = default("integral.gain")  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
+    aware_passivity: bool = default("integral.passivity.aware")
+    aware_decoupled: bool = default("integral.decoupled.aware")
+    windup_fraction: float = default("integral.windup_fraction")
+    reset_on_contact_change: bool = default("integral.reset_on_contact_change")
+
+
+class IntegralTerm:
+    def __init__(
+        self, nv: int, actuated_v: np.ndarray, torque_limits: np.ndarray, period: float, settings: IntegralSettings
+    ):
+        self.settings = settings
+        self.period = float(period)
+        self.actuated_v = np.asarray(actuated_v)
+        self.windup_limit = settings.windup_fraction * np.asarray(torque_limits, dtype=float)
+        self.alpha_r = np.zeros(nv)
+        self.s = np.zeros(nv)
+        self.Ls = np.zeros(nv)
+        self.saturated = False
+        self.windup_ticks = 0
+        self._actuated_mask = np.zeros(nv)
+        self._actuated_mask[self.actuated_v] = 1.0
+        # |(L s)_j| / windup limit_j is |L s| times this (0 on the unactuated rows)
+        self._inv_windup = np.zeros(nv)
+        self._inv_windup[self.actuated_v] = 1.0 / self.windup_limit
+        self._work = np.zeros(nv)
+        self.mode = settings.mode
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    @mode.setter
+    def mode(self, mode: str) -> None:
+        if mode not in MODES:
+            raise ValueError(f"integral mode must be one of {MODES}, got '{mode}'")
+        self._mode = mode
+
+    @property
+    def aware(self) -> bool:
+        if self._mode == "passivity":
+            return self.settings.aware_passivity
+        return self.settings.aware_decoupled if self._mode == "decoupled" else False
+
+    def reset(self, v: np.ndarray) -> None:
+        self.alpha_r[:] = v
+        self.s[:] = 0.0
+        self.Ls[:] = 0.0
+
+    def _apply_gain(self, dyn: RobotDynamics, s: np.ndarray, out: np.ndarray) -> None:
+        """out = L s (into preallocated arrays: no temporaries)."""
+        work = self._work
+        if self._mode == "decoupled":
+            np.multiply(np.diagonal(dyn.M), s, out=out)
+            out *= self._actuated_mask
+            out *= self.settings.lambda_decoupled
+            return
+        dyn.C.dot(s, out=out)  # (the method: np.dot's dispatch costs more than the product here)
+        if self.settings.gain == "mass":
+            dyn.M.dot(s, out=work)
+            work *= self.settings.lambda_passivity
+        else:
+            np.multiply(s, self.settings.lambda_passivity, out=work)
+        out += work
+
+    def warm_up(self, dyn: RobotDynamics) -> None:
+        """The compiled kernel made ready for `dyn`'s arrays (at construction, not in a tick)."""
+        tick_kernels.warm_up(dyn.C, dyn.M)
+
+    def compute(self, dyn: RobotDynamics) -> np.ndarray:
+        """L s at the state in `dyn` (updated), with the anti-windup applied."""
+        Ls = self.Ls
+        if self._mode == "none":
+            Ls[:] = 0.0
+            self.saturated = False
+            return Ls
+        if self._mode == "passivity" and tick_kernels.COMPILED:  # the same in one compiled call
+            cfg = self.settings
+            ratio = tick_kernels.passivity_gain(
+                dyn.C,
+                dyn.M,
+                self.alpha_r,
+                dyn.v,
+                cfg.lambda_passivity,
+                cfg.gain == "mass",
+                self._inv_windup,
+                self.s,
+                Ls,
+            )
+        else:
+            np.subtract(self.alpha_r, dyn.v, out=self.s)
+            self._apply_gain(dyn, self.s, Ls)
+            ratios = np.abs(Ls, out=self._work)
+            ratios *= self._inv_windup
+            ratio = float(ratios[ratios.argmax()])  # the max (a NaN if any), without max()'s wrapper
+        self.saturated = ratio > 1.0
+        if self.saturated:
+            self.windup_ticks += 1
+            self.s /= ratio
+            Ls /= ratio
+            np.add(dyn.v, self.s, out=self.alpha_r)
+        return Ls
+
+    def advance(self, alpha_dot_r: np.ndarray) -> None:
+        """alpha_r(t + T) = alpha_r(t) + T alpha_dot_r (zero-order hold over the period)."""
+        self.alpha_r += self.period * alpha_dot_r

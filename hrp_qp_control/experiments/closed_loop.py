@@ -1,0 +1,211 @@
+"""Simulator and controller in one process, in lockstep: read state, step the controller, hold
+its torques for period / physics_dt physics steps, repeat. No middleware, deterministic.
+
+`ClosedLoop.run(duration, hook)` calls `hook(t, state, controller)` before each controller step
+(a task manager sets references and contacts there), records per-tick logs into preallocated
+arrays and returns a summary dict.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.robot.state import RobotState
+from hrp_qp_control.robot.velocity import velocity_source
+
+
+@dataclass
+class TickLog:
+    """Per-tick records, arrays of length `n` (ticks actually run)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    tau_unclipped: np.ndarray
+    wrench_expected: np.ndarray  # (n, n_soles, 6) QP's contact wrenches, sole frames
+    wrench_measured: np.ndarray  # (n, n_soles, 6) simulator's, same convention
+    task_errors: np.ndarray  # (n, n_tasks), NaN for inactive tasks
+    com: np.ndarray
+    cycle_s: np.ndarray  # controller step time
+    ok: np.ndarray
+    qp_iterations: np.ndarray  # the solve's inner (Newton) iterations, proxsuite's count; 0 when refused
+    qp_outer_iterations: np.ndarray
+    sole_names: tuple
+    task_names: tuple
+    n: int = 0
+
+    @classmethod
+    def allocate(cls, ticks, nq, nv, nj, sole_names, task_names):
+        z = np.zeros
+        return cls(
+            t=z(ticks),
+            q=z((ticks, nq)),
+            v=z((ticks, nv)),
+            tau=z((ticks, nj)),
+            tau_unclipped=z((ticks, nj)),
+            wrench_expected=z((ticks, len(sole_names), 6)),
+            wrench_measured=z((ticks, len(sole_names), 6)),
+            task_errors=np.full((ticks, len(task_names)), np.nan),
+            com=z((ticks, 3)),
+            cycle_s=z(ticks),
+            ok=np.zeros(ticks, dtype=bool),
+            qp_iterations=np.zeros(ticks, dtype=int),
+            qp_outer_iterations=np.zeros(ticks, dtype=int),
+            sole_names=tuple(sole_names),
+            task_names=tuple(task_names),
+        )
+
+    def trimmed(self) -> "TickLog":
+        n = self.n
+        cut = {
+            k: getattr(self, k)[:n]
+            for k in (
+                "t",
+                "q",
+                "v",
+                "tau",
+                "tau_unclipped",
+                "wrench_expected",
+                "wrench_measured",
+                "task_errors",
+                "com",
+                "cycle_s",
+                "ok",
+                "qp_iterations",
+                "qp_outer_iterations",
+            )
+        }
+        return TickLog(**cut, sole_names=self.sole_names, task_names=self.task_names, n=n)
+
+
+class ClosedLoop:
+    """`velocity`: the controller's alpha, the simulator's `measured` one or `finite_difference`
+    of the measured configuration (robot/velocity.py)."""
+
+    def __init__(self, sim, controller: WholeBodyController, velocity: str = "measured"):
+        self.sim, self.ctrl = sim, controller
+        self.velocity_name = velocity
+        self.velocity = velocity_source(velocity, controller.dyn.model)
+        ratio = controller.period / sim.physics_dt
+        self.steps_per_tick = int(round(ratio))
+        if self.steps_per_tick < 1 or abs(ratio - self.steps_per_tick) > 1e-9:
+            raise ValueError(
+                f"controller period {controller.period} is not a multiple of the physics dt {sim.physics_dt}"
+            )
+        self.log: TickLog | None = None
+        self.tick = 0
+        self._t0 = 0.0
+        self._started = False
+
+    def robot_state(self) -> RobotState:
+        s = self.sim.state()
+        st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=self.tick)
+        st.extras["sole_wrenches"] = s.sole_wrenches
+        return self.velocity(st)
+
+    def start(self) -> None:
+        """Controller holds the simulator's current state (call after any simulator reset). `run`
+        calls it if nothing did: references set between `start` and `run` are kept."""
+        self._started = True
+        self.tick = 0
+        self.velocity = velocity_source(self.velocity_name, self.ctrl.dyn.model)
+        state = self.robot_state()
+        self._t0 = state.t  # controller time counts from here, across successive runs
+        self.ctrl.reset(state)
+
+    def run(self, duration: float, hook=None, progress=None, stop_on_fall: bool = True) -> dict:
+        ctrl, sim = self.ctrl, self.sim
+        if not self._started:
+            self.start()
+        ticks = int(round(duration / ctrl.period))
+        soles, tasks = tuple(ctrl.soles), tuple(ctrl.tasks)
+        log = TickLog.allocate(ticks, len(sim.state().q), ctrl.nv, ctrl.nj, soles, tasks)
+        task_col = {name: i for i, name in enumerate(tasks)}
+        fell = False
+        limits = ctrl.torque_limits
+        violations = 0
+        for k in range(ticks):
+            state = self.robot_state()
+            t = state.t - self._t0
+            if hook is not None:
+                hook(t, state, ctrl)
+            c0 = time.perf_counter()
+            cmd = ctrl.step(state, t)
+            cycle = time.perf_counter() - c0
+            sim.step(cmd.tau, self.steps_per_tick)
+            self.tick += 1
+            violations += bool(np.any(np.abs(cmd.tau_unclipped) > limits))
+            log.t[k] = t
+            log.q[k], log.v[k] = state.q, state.v
+            log.tau[k], log.tau_unclipped[k] = cmd.tau, cmd.tau_unclipped
+            measured = state.extras["sole_wrenches"]
+            for i, name in enumerate(soles):
+                log.wrench_expected[k, i] = cmd.expected_wrenches[name]
+                log.wrench_measured[k, i] = measured[name]
+            for name, err in cmd.task_errors.items():
+                log.task_errors[k, task_col[name]] = err
+            log.com[k] = cmd.com
+            log.cycle_s[k] = cycle
+            log.ok[k] = cmd.ok
+            log.qp_iterations[k], log.qp_outer_iterations[k] = cmd.qp_iterations, ctrl.qp.outer_iterations
+            log.n = k + 1
+            if progress is not None:
+                progress(k + 1, ticks)
+            if stop_on_fall and sim.fallen():
+                fell = True
+                break
+        self.log = log.trimmed()
+        return self.summary(violations, fell, ticks)
+
+    def summary(self, violations: int, fell: bool, ticks: int) -> dict:
+        log, ctrl = self.log, self.ctrl
+        cyc = log.cycle_s * 1e3
+        err = log.task_errors
+        final_err = {
+            name: float(err[-1, i]) for i, name in enumerate(log.task_names) if log.n and np.isfinite(err[-1, i])
+        }
+        normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
+        return {
+            "fell": bool(fell),
+            # a run whose every QP failed held safe commands only: never a completed run
+            "completed": bool(log.n == ticks and not fell and not (log.n and not log.ok.any())),
+            "every_qp_failed": bool(log.n and not log.ok.any()),
+            "duration_s": float(log.n * ctrl.period),
+            "ticks": int(log.n),
+            "mode": ctrl.mode,
+            "torque_limit_violations": int(violations),
+            "qp_failures": int(np.count_nonzero(~log.ok)),
+            "cycle_ms_median": float(np.median(cyc)) if log.n else float("nan"),
+            "cycle_ms_p99": float(np.percentile(cyc, 99)) if log.n else float("nan"),
+            "cycle_ms_max": float(cyc.max()) if log.n else float("nan"),
+            "final_task_errors": final_err,
+            "normal_force_gap_mean_N": {
+                s: float(normal_gap[:, i].mean()) if log.n else float("nan") for i, s in enumerate(log.sole_names)
+            },
+            "com_final": log.com[-1].tolist() if log.n else None,
+            "base_height_final": float(log.q[-1, 2]) if log.n else None,
+            "windup_ticks": int(ctrl.integral.windup_ticks),
+            "qp_status_last": ctrl.qp.status,
+            "qp_iterations": qp_iteration_stats(log, ctrl.config.qp.max_iter),
+        }
+
+
+def qp_iteration_stats(log: TickLog, max_iter: int) -> dict:
+    """The solved ticks' QP iterations (what the caps qp.max_iter, qp.max_iter_in must leave room
+    for): inner (Newton, proxsuite's count) and outer, max and 99.9th percentile, and the solved
+    ticks that needed every one of the max_iter outer iterations."""
+    inner, outer = log.qp_iterations[log.ok], log.qp_outer_iterations[log.ok]
+    if not inner.size:
+        return {"inner_max": 0, "inner_p99_9": 0.0, "outer_max": 0, "outer_p99_9": 0.0, "solved_at_outer_cap": 0}
+    return {
+        "inner_max": int(inner.max()),
+        "inner_p99_9": float(np.percentile(inner, 99.9)),
+        "outer_max": int(outer.max()),
+        "outer_p99_9": float(np.percentile(outer, 99.9)),
+        "solved_at_outer_cap": int(np.count_nonzero(outer >= max_iter)),
+    }

@@ -1,0 +1,84 @@
+"""The controller's model of the robot: the same MJCF in pinocchio, with the paper's mass errors.
+
+Paper IV-A: the controller's model has no joint friction and no torque scale, and each link mass
+is randomly off by up to 10% (same seed in every run). Rotor inertia is kept: pinocchio reads the
+MJCF joint `armature` into `model.armature`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .description import ConfigError, RobotDescription
+
+
+def build_controller_model(desc: RobotDescription, mass_error: float = 0.10, seed: int | None = 0) -> pin.Model:
+    """pinocchio model of desc's MJCF; each link's mass and inertia scaled by U[1-e, 1+e].
+
+    mass_error = 0 or seed = None gives the exact model.
+    """
+    model = pin.buildModelFromMJCF(str(desc.model_path))
+    _check_armature(desc, model)
+    if mass_error and seed is not None:
+        if not 0 <= mass_error < 1:
+            raise ValueError(f"mass_error must be in [0, 1), got {mass_error}")
+        factors = np.random.default_rng(seed).uniform(1 - mass_error, 1 + mass_error, model.njoints - 1)
+        for i, k in enumerate(factors, start=1):
+            I = model.inertias[i]
+            # Scaling mass and rotational inertia together keeps the link's shape and CoM.
+            model.inertias[i] = pin.Inertia(k * I.mass, I.lever.copy(), k * I.inertia)
+    return model
+
+
+def link_masses(model: pin.Model) -> np.ndarray:
+    """Mass attached to each joint of the model (links lumped per joint), universe excluded."""
+    return np.array([model.inertias[i].mass for i in range(1, model.njoints)])
+
+
+def _check_armature(desc: RobotDescription, model: pin.Model) -> None:
+    idx = joint_map(desc, model).v_idx
+    if not np.allclose(model.armature[idx], desc.armature):
+        model.armature[idx] = desc.armature
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Where the description's joints and frames live in a pinocchio model."""
+
+    q_idx: np.ndarray  # (nj,) index into q of each description joint
+    v_idx: np.ndarray  # (nj,) index into v of each description joint
+    frame_ids: dict[str, int]  # description frame name -> pinocchio frame id
+    sole_frame_ids: dict[str, int]  # sole name -> pinocchio frame id of its centre site
+    sole_vertex_frame_ids: dict[str, tuple[int, ...]]
+    identity: bool  # description joint order equals pinocchio's (q[7:] needs no permutation)
+
+
+def joint_map(desc: RobotDescription, model: pin.Model) -> JointMap:
+    q_list, v_list = [], []
+    for name in desc.joint_names:
+        if not model.existJointName(name):
+            raise ConfigError(f"joint '{name}' is not in the pinocchio model of {desc.model_path.name}")
+        j = model.getJointId(name)
+        if model.joints[j].nv != 1:
+            raise ConfigError(f"joint '{name}' is not a 1-dof joint in pinocchio")
+        q_list.append(model.joints[j].idx_q)
+        v_list.append(model.joints[j].idx_v)
+
+    def frame(name: str) -> int:
+        if not model.existFrame(name):
+            raise ConfigError(f"frame '{name}' is not in the pinocchio model of {desc.model_path.name}")
+        return model.getFrameId(name)
+
+    q_idx, v_idx = np.array(q_list), np.array(v_list)
+    nj = len(desc.joint_names)
+    return JointMap(
+        q_idx=q_idx,
+        v_idx=v_idx,
+        frame_ids={k: frame(t) for k, t in desc.frames.items()},
+        sole_frame_ids={s.name: frame(s.center_site) for s in desc.soles.values()},
+        sole_vertex_frame_ids={s.name: tuple(frame(v) for v in s.vertex_sites) for s in desc.soles.values()},
+        identity=bool(np.array_equal(v_idx, np.arange(6, 6 + nj)) and np.array_equal(q_idx, np.arange(7, 7 + nj))),
+    )
