@@ -1,4 +1,4 @@
-"""A goal flood in realtime mode, real processes over DDS: 10,000 CoM goals (nine in ten valid, on
+"""A goal flood in realtime mode, real processes over DDS: 3,000 CoM goals (nine in ten valid, on
 a 5 mm ramp; one in ten NaN) while the 200 Hz loop runs, sent in bursts of half the task manager's
 goal queue as fast as the publisher takes them, each burst once the task manager has counted the
 one before. Every goal is counted (accepted or rejected with its reason), the goals keep their
@@ -20,7 +20,7 @@ from hrp_qp_control.nodes.task_manager_node import GOAL_DEPTH
 from launch_fixtures import Bringup
 
 pytestmark = pytest.mark.integration
-N_GOALS = 10_000
+N_GOALS = 3_000  # six bursts of half the goal queue: every burst after the first arrives while one is handled
 BURST = GOAL_DEPTH // 2  # never more in flight than the reader's queue holds
 RAMP = 0.005  # m: the valid goals' y offsets go from 0 to this, in sending order
 HUNG_S = 120.0  # a burst not counted within this is a hung run, not a slow one

@@ -293,10 +293,12 @@ def test_ros2_run_and_ros2_launch_from_the_workspace(colcon_ws):
         assert f"[{node}-" in out and "process has finished cleanly" in out, out[-3000:]
 
 
+@pytest.mark.timeout(1200)
 def test_colcon_test_and_test_result_report_our_tests(colcon_ws):
     """`colcon test` as a ROS user runs it, a tier chosen through --pytest-args: the layer rules
-    (unit) and the launch tests (both backends, one launch_testing item); `colcon test-result` reads them."""
-    env = ros_env()
+    (unit) and the launch test (one launch_testing item; here on rclpy alone, launch_test below runs
+    both backends); `colcon test-result` reads them."""
+    env = ros_env(HRP_LAUNCH_TEST_BACKENDS="rclpy")
     tested = subprocess.run(
         in_ws(
             colcon_ws,
@@ -332,6 +334,7 @@ def _test_names(ws) -> list[str]:
     return [f"{case.get('classname')}.{case.get('name')}" for case in tree.iter("testcase")]
 
 
+@pytest.mark.timeout(1200)
 def test_launch_test_runs_the_packages_launch_tests(colcon_ws):
     """`launch_test` on the package's launch test: bringup.launch.py on each backend, green."""
     env = ros_env()

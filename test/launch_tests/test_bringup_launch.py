@@ -7,7 +7,8 @@ plugin collects), in a workspace where the package is built and sourced:
     launch_test src/hrp_qp_control/test/launch_tests/test_bringup_launch.py
     colcon test --packages-select hrp_qp_control --pytest-args -m launch && colcon test-result --verbose
 
-Each backend (the nodes on rclpy, and on the DDS backend) is one launch: the three nodes come up,
+Each backend (the nodes on rclpy, and on the DDS backend; `HRP_LAUNCH_TEST_BACKENDS=rclpy` for one)
+is one launch: the three nodes come up,
 the robot stands, a CoM goal moves the CoM there, a malformed goal is rejected while the robot
 keeps obeying (a second goal is followed), and every process exits 0 at shutdown.
 Copy it for your own robot or scenario: `launch_arguments` takes bringup's arguments
@@ -38,6 +39,7 @@ from hrp_qp_control.ros.launch_support import unique_domain_id  # noqa: E402
 PACKAGE = "hrp_qp_control"
 NODES = {"sim_bridge", "controller", "task_manager"}
 COM_OFFSET = (0.02, -0.03)  # a CoM goal this far from where it stands (x, y), within the support polygon
+BACKENDS = [b for b in os.environ.get("HRP_LAUNCH_TEST_BACKENDS", "rclpy,dds").split(",") if b]
 TIMEOUT = 180.0  # s of wall time for each wait: the lockstep simulation runs at what the machine gives
 
 
@@ -54,7 +56,7 @@ def share_directory() -> str | None:
 @pytest.mark.skipif(
     share_directory() is None, reason=f"{PACKAGE} is not installed in a sourced colcon workspace (colcon build)"
 )
-@launch_testing.parametrize("backend", ["rclpy", "dds"])
+@launch_testing.parametrize("backend", BACKENDS)
 def generate_test_description(backend):
     bringup = os.path.join(share_directory(), "launch", "bringup.launch.py")
     domain = unique_domain_id()  # of this launch alone: tests may run beside other ROS processes
