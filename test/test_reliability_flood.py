@@ -20,7 +20,7 @@ from hrp_qp_control.nodes.task_manager_node import GOAL_DEPTH
 from launch_fixtures import Bringup
 
 pytestmark = pytest.mark.integration
-N_GOALS = 3_000  # six bursts of half the goal queue: every burst after the first arrives while one is handled
+N_GOALS = 3_000  # six bursts of half the goal queue
 BURST = GOAL_DEPTH // 2  # never more in flight than the reader's queue holds
 RAMP = 0.005  # m: the valid goals' y offsets go from 0 to this, in sending order
 HUNG_S = 120.0  # a burst not counted within this is a hung run, not a slow one
