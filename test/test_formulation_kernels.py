@@ -49,9 +49,9 @@ def run_releasing(ctrl, loop, duration, on_tick):
     fill = form.constraints
     seen = {}
 
-    def constraints(dyn, q, v, Ls, MinvLs, aware):
+    def constraints(dyn, q, v, Ls, MinvLs, aware, t=0.0):
         seen["args"] = (Ls.copy(), MinvLs.copy(), aware)
-        fill(dyn, q, v, Ls, MinvLs, aware)
+        fill(dyn, q, v, Ls, MinvLs, aware, t)
 
     form.constraints = constraints
     sole = next(s for s in ctrl.soles if s.startswith(RELEASED_SOLE))

@@ -28,9 +28,9 @@ def make_controller(desc, compiled: bool):
     # a position and an orientation task beside the pose tasks: every kind of frame task
     fid = ctrl.tasks["right_hand"].frame_id
     extra = {
-        "hand_position": PositionTask("hand_position", fid, weight=1.0, kp=1.0, kv=1.0),
+        "hand_position": PositionTask("hand_position", frame=fid, weight=1.0, kp=1.0, kv=1.0),
         "chest_orientation": OrientationTask(
-            "chest_orientation", ctrl.tasks["chest"].frame_id, weight=1.0, kp=1.0, kv=1.0
+            "chest_orientation", frame=ctrl.tasks["chest"].frame_id, weight=1.0, kp=1.0, kv=1.0
         ),
     }
     if extra.keys() & ctrl.tasks.keys():

@@ -20,7 +20,7 @@ from hrp_qp_control.controller.qp import kernels
 from hrp_qp_control.experiments.bench.floors import OurPinocchioCalls
 from hrp_qp_control.experiments.bench.ours import Bench, BenchSetup
 from hrp_qp_control.robot.state import RobotState
-from hrp_qp_control.controller.tasks import OrientationTask, PoseTask, PositionTask, PostureTask
+from hrp_qp_control.controller.tasks import ComTask, OrientationTask, PoseTask, PostureTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TICKS = 12
@@ -40,7 +40,7 @@ def _task_rows(task, model, data, q, v, t):
         J[np.arange(task.dim), task.v_idx] = 1.0
         e = s.pos - q[task.q_idx]
         rate_d, ff, drift = s.vel, s.acc, np.zeros(task.dim)
-    elif isinstance(task, PositionTask) and task.frame_id is None:
+    elif isinstance(task, ComTask):
         pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
         J = pin.jacobianCenterOfMass(model, data, q)
         e = s.pos - data.com[0]

@@ -36,8 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hrpqp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, (module, help_) in COMMANDS.items():
-        p = sub.add_parser(name, help=help_, description=help_)
         mod = importlib.import_module(module)
+        # EPILOG: what a command's controller models wrongly on purpose (the paper's mass errors)
+        p = sub.add_parser(name, help=help_, description=help_, epilog=getattr(mod, "EPILOG", None))
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

@@ -18,6 +18,9 @@ SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_N
 TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50, "flood_goals": 500}
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors (seed 0), as in every experiment."
+
+
 def add_arguments(parser):
     parser.add_argument("--json", metavar="FILE", help="write the report there ('-' for stdout)")
     parser.add_argument("--plot", metavar="FILE", help="draw the step times as a PNG figure there")

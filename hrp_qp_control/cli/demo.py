@@ -9,6 +9,9 @@ from . import reproduce
 from .robot_option import add_robot_argument
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors (seed 0; section IV-A)."
+
+
 def add_arguments(parser):
     parser.add_argument("--out", metavar="DIR", help="output directory (default runs/<timestamp>/)")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")

@@ -19,6 +19,9 @@ MODES = ("decoupled", "passivity")
 LAMBDAS = (10.0, 20.0, 30.0, 50.0, 75.0, 100.0, 150.0, 200.0, 300.0, 400.0)
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors, one draw per seed."
+
+
 def add_arguments(parser):
     from .sweep import CONNECT_TIMEOUT
 

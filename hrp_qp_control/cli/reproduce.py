@@ -65,6 +65,9 @@ SCENARIO_KEYS = {
 DEFAULT_SETUP = "table2"
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors (seed 0; section IV-A)."
+
+
 def add_arguments(parser):
     from hrp_qp_control.experiments.setups import SETUPS
 

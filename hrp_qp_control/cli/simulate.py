@@ -30,6 +30,9 @@ SCENARIOS = {
 }
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors by default (--mass-error 0: exact)."
+
+
 def add_arguments(parser):
     parser.add_argument("scenario", choices=sorted(SCENARIOS), help="what the robot does")
     parser.add_argument(

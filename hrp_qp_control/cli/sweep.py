@@ -20,6 +20,9 @@ from .robot_option import add_robot_argument
 CONNECT_TIMEOUT = 10
 
 
+EPILOG = "The controller's model has the paper's +-10 % link-mass errors, one draw per seed."
+
+
 def add_arguments(parser):
     parser.add_argument("--seeds", type=int, default=20, help="mass-perturbation seeds 0..N-1 (default 20)")
     parser.add_argument(

@@ -1,4 +1,5 @@
-"""Constraints of the QP (paper section III-E, with the integral term of III-F).
+"""Constraints of the QP (paper section III-E, with the integral term of III-F): the constraint
+protocol (`Constraint`, its rows `ConstraintRows`), the contacts and the joint limits.
 
 With x = [alpha_dot_r; rho] and u = M alpha_dot_r + C alpha + g - D rho + L s (eq. 30):
   underactuation (32):  [M_B  -D_B] x = -(C alpha + g)_B - (L s)_B
@@ -18,12 +19,21 @@ Contact models (`contacts.model`), the columns rho of x for one sole and D's blo
 
 from __future__ import annotations
 
+import abc
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 
 from hrp_qp_control.params.controller import CONTACT_MODELS
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from .qp.kernels import joint_limit_bounds
+
+if TYPE_CHECKING:
+    from hrp_qp_control.robot.description import RobotDescription
+
+__all__ = ["Constraint", "ConstraintRows", "ContactSurface", "JointLimits", "pyramid_wrench_map", "wrench_inequalities"]
 
 GENERATORS_PER_VERTEX = 4
 FZ = 2  # the normal force's index in a sole wrench [fx fy fz tx ty tz]
@@ -73,6 +83,129 @@ def wrench_inequalities(vertices: np.ndarray, mu: float) -> np.ndarray:
     return np.array(rows) @ T
 
 
+@dataclass
+class ConstraintRows:
+    """A constraint's rows of the QP, its own arrays (the formulation copies them into the QP's).
+
+    With alpha_dot the generalized acceleration and rho_c the constraint's own variables (its
+    columns of rho, e.g. a contact's force coefficients):
+
+        equality     A_eq alpha_dot + F_eq rho_c  = b_eq          (n_eq rows at most)
+        inequality   l_in <= A_in alpha_dot + F_in rho_c <= u_in  (n_in rows; +-inf: unbounded)
+
+    Attributes:
+        A_eq: (n_eq, nv) the equality rows on the acceleration.
+        F_eq: (n_eq, n_vars) the equality rows on the constraint's variables.
+        b_eq: (n_eq,) their right-hand side.
+        A_in: (n_in, nv) the inequality rows on the acceleration.
+        F_in: (n_in, n_vars) the inequality rows on the constraint's variables.
+        l_in: (n_in,) lower bounds (-inf by default).
+        u_in: (n_in,) upper bounds (+inf by default).
+    """
+
+    A_eq: np.ndarray
+    F_eq: np.ndarray
+    b_eq: np.ndarray
+    A_in: np.ndarray
+    F_in: np.ndarray
+    l_in: np.ndarray
+    u_in: np.ndarray
+
+    @classmethod
+    def zeros(cls, n_eq: int, n_in: int, nv: int, n_vars: int) -> ConstraintRows:
+        """Rows of these sizes, all zero, the inequalities unbounded."""
+        z = np.zeros
+        return cls(
+            z((n_eq, nv)),
+            z((n_eq, n_vars)),
+            z(n_eq),
+            z((n_in, nv)),
+            z((n_in, n_vars)),
+            np.full(n_in, -np.inf),
+            np.full(n_in, np.inf),
+        )
+
+
+class Constraint(abc.ABC):
+    """Rows of the QP (22) beside the package's own: the protocol every constraint follows.
+
+    x = [alpha_dot_r; rho]. A constraint has up to `n_eq` equality rows and `n_in` inequality rows
+    (`ConstraintRows`), and may add `n_vars` variables of its own to rho: force coefficients that
+    act on the robot through its force map (nv x n_vars, a block of D), so that they enter the
+    underactuation (32) and torque (33) rows and the torque law (30) as the soles' forces do (the
+    package's contacts, `ContactSurface`, are such constraints). Each tick the formulation calls
+    `force_map` and `bounds` (when n_vars > 0), then `fill`, and copies the rows into the QP.
+
+    Rank decided at run time: `fill` returns how many of its equality rows are in use this tick
+    (the first ones of `rows.A_eq`): a released contact uses none, and a constraint whose rows may be
+    dependent can keep an independent subset. The QP's equality count follows tick by tick.
+
+    How it takes part in the integral term: with `through_integral` (the default) its rows are on
+    the robot's acceleration alpha_dot = alpha_dot_r + M^-1 L s (31), as the surface-frame rows (34)
+    are, and when the QP is aware of L s the formulation substitutes (31): the rows enter the QP as
+    A alpha_dot_r + F rho_c = b - A M^-1 L s (bounds likewise shifted). Without it the rows are on
+    alpha_dot_r itself (as the package's joint limits are: the paper's "already relatively
+    conservative" remark after eq. 34). Its variables' forces enter (32)-(33) beside L s, as the
+    soles' do.
+
+    Attributes:
+        name: the constraint's name (the key of `WholeBodyController.constraints`).
+        n_eq: equality rows at most.
+        n_in: inequality rows.
+        n_vars: variables it adds to rho (0: none).
+        through_integral: rows on the robot's acceleration (31), shifted by A M^-1 L s when aware.
+        rows: its `ConstraintRows`, bound by the formulation at the controller's construction.
+    """
+
+    n_eq: int = 0
+    n_in: int = 0
+    n_vars: int = 0
+    through_integral: bool = True
+    rows: ConstraintRows
+
+    def __init__(self, name: str):
+        """Args:
+        name: the constraint's name.
+        """
+        self.name = name
+
+    def setup(self, dyn: RobotDynamics, robot: RobotDescription) -> None:
+        """Called once by the controller before the rows are bound: resolve frames (`dyn.frame_id`,
+        `robot.frames`), set the sizes if they depend on the robot, allocate.
+
+        Args:
+            dyn: the controller's model and its per-tick terms.
+            robot: the robot description.
+        """
+
+    def bind(self, rows: ConstraintRows) -> None:
+        """Take the rows the formulation allocated; a subclass overriding it calls this first, then
+        writes what never changes (e.g. constant rows on its variables) once."""
+        self.rows = rows
+
+    @abc.abstractmethod
+    def fill(self, dyn: RobotDynamics, t: float) -> int:
+        """Write this tick's rows into `self.rows`.
+
+        Args:
+            dyn: the controller's model, updated at this tick's measured (q, alpha).
+            t: the controller's time (s).
+
+        Returns:
+            the equality rows in use this tick (the first ones of rows.A_eq; 0 when n_eq is 0).
+        """
+
+    def force_map(self, dyn: RobotDynamics) -> np.ndarray:
+        """(nv, n_vars): the generalized force of the constraint's variables, J^T G (a block of D).
+
+        Needed when n_vars > 0."""
+        raise NotImplementedError(f"constraint '{self.name}' has variables but no force_map")
+
+    def bounds(self, lo: np.ndarray, hi: np.ndarray) -> None:
+        """Write the box on the constraint's variables into lo, hi (n_vars each; default unbounded)."""
+        lo[:], hi[:] = -np.inf, np.inf
+
+
 class _InBuffer:
     """An array attribute (or one row of it) kept in a buffer that may be swapped for a shared one:
     reading gives the buffer's view, assigning writes into it."""
@@ -88,17 +221,33 @@ class _InBuffer:
         self.__get__(obj)[...] = value
 
 
-class ContactSurface:
-    """A sole: its friction pyramids and its surface-frame constraint (29)/(34).
+class ContactSurface(Constraint):
+    """A sole: its contact model's rows on rho (eq. 21) and its surface-frame constraint (29)/(34).
+
+    A `Constraint` with variables: its rho (pyramid coefficients or a wrench), its force map J^T G,
+    6 equality rows (34) while in the QP and none once released, its contact model's inequality
+    rows on rho. The package's soles are filled by one compiled kernel (controller/qp/kernels.py)
+    when numba is there, and through these methods otherwise (the same arrays, tested).
 
     States: 'active' (constraint + forces), 'releasing' (constraint kept, force bound ramping to
     zero), 'released' (no constraint, no force: the foot's pose task takes over).
     """
 
+    n_eq = 6
+
     def __init__(self, name: str, frame_id: int, vertices: np.ndarray, mu: float, kp, kv, model: str = "pyramid"):
+        """Args:
+        name: the sole's name.
+        frame_id: its centre frame in the model (z normal to the sole).
+        vertices: (k, 3) the polygon's vertices in the sole frame.
+        mu: the friction coefficient.
+        kp: (6,) surface-frame stiffness of (34), [x y z roll pitch yaw].
+        kv: (6,) surface-frame damping of (34).
+        model: "pyramid" (the paper's generators) or "wrench" (a 6D wrench and its cone).
+        """
         if model not in CONTACT_MODELS:
             raise ValueError(f"contact model must be one of {CONTACT_MODELS}, got '{model}'")
-        self.name = name
+        super().__init__(name)
         self.frame_id = frame_id
         self.model = model
         self.vertices = np.asarray(vertices, dtype=float)  # in the sole frame
@@ -112,7 +261,8 @@ class ContactSurface:
             self.G_local = np.eye(6)
             self.inequalities = wrench_inequalities(vertices, mu)
         self.inequality_upper = np.zeros(self.inequalities.shape[0])
-        self.n_rho = self.G_local.shape[1]
+        self.n_rho = self.n_vars = self.G_local.shape[1]
+        self.n_in = self.inequalities.shape[0]
         self._gains = np.zeros((2, 6))  # rows kp, kv (share_gains: the formulation's buffer)
         self.kp, self.kv = kp, kv
         self.state = "active"
@@ -199,17 +349,33 @@ class ContactSurface:
             lo[:], hi[:] = -np.inf, np.inf
             lo[FZ], hi[FZ] = 0.0, self.fz_max
 
-    def fill(self, dyn: RobotDynamics, J: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
-        """Rows of eq. (29): J alpha_dot_r = Kp e - Kv v - Jdot alpha (caller adds -J M^-1 L s), v = J alpha."""
-        e = self.error
+    def bind(self, rows: ConstraintRows) -> None:
+        """The rows, and the contact model's rows on rho (constant in the sole frame) written once."""
+        super().bind(rows)
+        rows.F_in[:] = self.inequalities
+
+    def fill(self, dyn: RobotDynamics, t: float) -> int:
+        """Rows of eq. (29): J alpha_dot = Kp e - Kv v - Jdot alpha, v = J alpha, e = [p_d - p;
+        log(R_d R^T)^v] (the formulation shifts them by -J M^-1 L s when aware: eq. 34), and the
+        contact model's upper bounds (as `bounds` set them: call it first).
+
+        Returns:
+            6 while the sole is in the QP, 0 once released.
+        """
+        r = self.rows
+        r.u_in[:] = self.inequality_upper
+        if not self.in_qp:
+            return 0
+        e, J, b = self.error, r.A_eq, r.b_eq
         np.subtract(self.p_d, dyn.pose(self.frame_id)[1], out=self._e_pos)
         dyn.orientation_error(self.frame_id, self.R_d, self._e_rot)
-        A[:] = J
+        J[:] = dyn.jacobian(self.frame_id)
         np.dot(J, dyn.v, out=b)
         b *= self.kv
         np.negative(b, out=b)
         b += np.multiply(self.kp, e, out=self._work6)
         b -= dyn.drift(self.frame_id)
+        return 6
 
 
 class JointLimits:

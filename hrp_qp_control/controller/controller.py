@@ -33,18 +33,18 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .constraints import JointLimits
-from .config import ControllerConfig
+from .constraints import Constraint, JointLimits
+from .config import ControllerConfig, TaskConfig, check_constraint, check_task, task_from_config
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from .qp.formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
-from hrp_qp_control.robot.model import joint_map
+from hrp_qp_control.robot.model import build_controller_model, joint_map
 from .qp.solver import DenseQP
 from .reference import Sample
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
 from hrp_qp_control.robot.state import RobotState
 from .task_stack import TaskStack, as_slice
-from .tasks import Task, task_from_config
+from .tasks import PoseTask, Task
 from .torque import TorqueLaw
 
 # What `WholeBodyController.phase_s` times, in step order.
@@ -92,7 +92,7 @@ class WholeBodyController:
         cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
         self.desc, self.config = desc, cfg
         self.period = cfg.period
-        model = model if model is not None else pin.buildModelFromMJCF(str(desc.model_path))
+        model = model if model is not None else build_controller_model(desc)
         self.dyn = dyn = RobotDynamics(model)
         jm = joint_map(desc, model)
         nv, nj = dyn.nv, desc.nj
@@ -126,20 +126,42 @@ class WholeBodyController:
         dyn.update(self._q, self._v)
         self.soles = contact_surfaces(desc, jm, dyn, cfg.contacts) if self.floating else {}
 
-        # Tasks.
+        # Tasks: the params file's entries built by their type's class, one's own objects (the
+        # config's copies) as they are; each set up for this robot, then bound to the stack's rows.
         self.tasks: dict[str, Task] = {}
         self._sole_task: dict[str, Task] = {}
         self.skipped_tasks: dict[str, str] = {}  # task -> why: its frame is a role this robot does not map
-        for name, tc in cfg.tasks.items():
-            if tc.frame in FRAME_ROLES and tc.frame not in desc.frames:
-                self.skipped_tasks[name] = f"robot {desc.name} maps no '{tc.frame}' frame"
+        for name, entry in cfg.tasks.items():
+            frame = entry.frame if isinstance(entry, TaskConfig) else getattr(entry, "frame", None)
+            if isinstance(frame, str) and frame in FRAME_ROLES and frame not in desc.frames:
+                self.skipped_tasks[name] = f"robot {desc.name} maps no '{frame}' frame"
                 continue
-            self.tasks[name] = task_from_config(tc, desc, dyn, jm.q_idx, jm.v_idx)
-            if tc.sole:
-                if tc.sole not in self.soles:
-                    raise ConfigError(f"tasks.{name}.sole: '{tc.sole}' is not a sole of the robot description")
-                self._sole_task[tc.sole] = self.tasks[name]
-        self.stack = TaskStack(self.tasks, nv, dyn)
+            if isinstance(entry, TaskConfig):
+                task = task_from_config(entry)
+            else:
+                check_task(entry, cfg.source)
+                if entry.name != name:
+                    raise ConfigError(f"tasks.{name}: holds a task named '{entry.name}'")
+                task = entry
+            task.setup(dyn, desc)
+            self.tasks[name] = task
+            sole = task.sole if isinstance(task, PoseTask) else None
+            if sole:
+                if sole not in self.soles:
+                    raise ConfigError(f"tasks.{name}.sole: '{sole}' is not a sole of the robot description")
+                self._sole_task[sole] = task
+        try:
+            self.stack = TaskStack(self.tasks, nv, dyn)
+        except ValueError as e:  # a mask whose length the task's setup decided
+            raise ConfigError(f"tasks: {e}") from None
+
+        # Constraints of one's own (the config's copies), beside the soles and the limits.
+        self.constraints: dict[str, Constraint] = {}
+        for name, c in cfg.extra_constraints.items():
+            check_constraint(c, cfg.source)
+            c.setup(dyn, desc)
+            check_constraint(c, cfg.source)  # sizes setup may have set
+            self.constraints[name] = c
 
         # The QP, the torque law and the integral term.
         lim = cfg.limits
@@ -157,6 +179,7 @@ class WholeBodyController:
             self.joint_limits,
             lim.torque_limit_fraction * self.torque_limits,
             self.stack.n_dense,
+            list(self.constraints.values()),
         )
         self.nx = form.nx
         self.qp = DenseQP(self.nx, form.n_in, cfg.qp)
@@ -322,14 +345,14 @@ class WholeBodyController:
         refusal = self._refusal()
         if refusal is None:
             form.cost(stack, self.config.regularization)
-            form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+            form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware, t)
             form.regularise_forces(self.config.regularization)
             t2 = clock()
             ok = self.qp.solve(*form.problem())
         else:  # refused on the objective alone: no cost, no solve; the constraints only for D when
             # the previous solution is held (the torque law at this tick's D)
             if self._holds_on_failure():
-                form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+                form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware, t)
             t2 = clock()
             ok = self.qp.refuse(refusal)
         t3 = clock()

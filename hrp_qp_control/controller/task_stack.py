@@ -25,10 +25,13 @@ from .tasks import OrientationTask, PoseTask, PositionTask, PostureTask, Task, T
 __all__ = ["TaskErrors", "TaskStack", "as_slice"]
 
 
+# The package's frame tasks, whose rows one compiled kernel fills (FrameTasks); a subclass (which
+# may fill its rows otherwise) and every other task fill their own (Task.fill).
+_COMPILED_FRAME_TASKS = (PoseTask, OrientationTask, PositionTask)
+
+
 def _is_frame_task(task: Task) -> bool:
-    return isinstance(task, (PoseTask, OrientationTask)) or (
-        isinstance(task, PositionTask) and task.frame_id is not None
-    )
+    return type(task) in _COMPILED_FRAME_TASKS
 
 
 class FrameTasks:
@@ -38,11 +41,9 @@ class FrameTasks:
 
     def __init__(self, stack: TaskStack, dyn: RobotDynamics):
         self.tasks: list[PoseTask | OrientationTask | PositionTask] = [
-            t
-            for t in stack._task_list
-            if isinstance(t, (PoseTask, OrientationTask, PositionTask)) and _is_frame_task(t)
+            t for t in stack._task_list if isinstance(t, _COMPILED_FRAME_TASKS) and _is_frame_task(t)
         ]
-        frame_ids = [int(t.frame_id) for t in self.tasks]  # type: ignore[arg-type]  # frame tasks: an int
+        frame_ids = [t.frame_id for t in self.tasks]
         n = len(self.tasks)
         starts = dict(zip(stack._task_list, stack.starts.tolist()))
         self.lin_row = np.full(n, -1, dtype=np.int64)
@@ -149,7 +150,8 @@ class TaskStack:
                     self.active[i : i + 1],
                 )
             )
-            if isinstance(t, PostureTask) and not set(t.v_idx) & set(diag_cols):
+            # the package's posture task: J a selection, constant (a subclass may fill another J)
+            if type(t) is PostureTask and not set(t.v_idx) & set(diag_cols):
                 diag_rows += range(rows.start, rows.stop)
                 diag_cols += list(t.v_idx)
             else:

@@ -103,8 +103,9 @@ class ClosedLoop:
         self._started = False
 
     def robot_state(self) -> RobotState:
+        """The simulator's state as the controller reads it (stamp: its sim time in nanoseconds)."""
         s = self.sim.state()
-        st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=self.tick)
+        st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=round(s.t * 1e9))
         st.extras["sole_wrenches"] = s.sole_wrenches
         return self.velocity(st)
 

@@ -1,8 +1,9 @@
-"""The controller's model of the robot: the same MJCF in pinocchio, with the paper's mass errors.
+"""The controller's model of the robot: the same MJCF in pinocchio, exact unless asked otherwise.
 
 Paper IV-A: the controller's model has no joint friction and no torque scale, and each link mass
-is randomly off by up to 10% (same seed in every run). Rotor inertia is kept: pinocchio reads the
-MJCF joint `armature` into `model.armature`.
+is randomly off by up to 10% (same seed in every run): the experiments and the nodes ask for that
+error explicitly (their `mass_error` and `seed`); the library's default is the robot as described.
+Rotor inertia is kept: pinocchio reads the MJCF joint `armature` into `model.armature`.
 """
 
 from __future__ import annotations
@@ -14,11 +15,28 @@ import pinocchio as pin
 
 from .description import ConfigError, RobotDescription
 
+# The paper's link-mass error of the controller's model (section IV-A), for the experiments.
+PAPER_MASS_ERROR = 0.10
 
-def build_controller_model(desc: RobotDescription, mass_error: float = 0.10, seed: int | None = 0) -> pin.Model:
-    """pinocchio model of desc's MJCF; each link's mass and inertia scaled by U[1-e, 1+e].
 
-    mass_error = 0 or seed = None gives the exact model.
+def build_controller_model(desc: RobotDescription, mass_error: float = 0.0, seed: int | None = 0) -> pin.Model:
+    """The pinocchio model of the robot's MJCF, optionally with the paper's link-mass errors.
+
+    Each link's mass and rotational inertia are scaled together by a factor drawn from
+    U[1 - mass_error, 1 + mass_error] (the link's shape and CoM kept), as in the paper's section IV-A
+    (mass_error 0.10, PAPER_MASS_ERROR).
+
+    Args:
+        desc: the robot description (its MJCF and armature).
+        mass_error: the largest relative error of a link's mass; 0 (the default) or seed None
+            gives the exact model.
+        seed: the random generator's seed (the same seed gives the same errors).
+
+    Returns:
+        the controller's model.
+
+    Raises:
+        ValueError: mass_error outside [0, 1).
     """
     model = pin.buildModelFromMJCF(str(desc.model_path))
     _check_armature(desc, model)

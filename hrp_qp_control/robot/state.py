@@ -22,6 +22,12 @@ def rotation_to_quaternion(R: np.ndarray) -> tuple:
 
 
 def mujoco_to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A MuJoCo free-joint state (qpos, qvel) as pinocchio's (q, v): quaternion wxyz -> xyzw, the
+    base's world velocity rotated into its own axes (the module docstring has both conventions).
+
+    Returns:
+        (q, v), new arrays.
+    """
     q = np.empty_like(qpos)
     q[:3] = qpos[:3]
     q[3:6] = qpos[4:7]
@@ -47,11 +53,22 @@ def pinocchio_to_mujoco(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.nd
 
 @dataclass
 class RobotState:
-    """What the controller reads each tick (pinocchio convention; joints in description order)."""
+    """What the controller reads each tick (pinocchio convention; joints in description order).
+
+    Attributes:
+        t: the state's time (s).
+        q: (7 + nj,) [p, quat xyzw, qj] with a floating base (nj without).
+        v: (6 + nj,) [v_body, omega_body, qjdot]: alpha of eq. (20), the base's linear velocity in
+            its own axes (pinocchio's free-flyer convention).
+        tau_measured: (nj,) the applied joint torques, if known.
+        stamp: the state's time in nanoseconds (the ROS header stamp's; the in-process closed loop
+            stamps its sim time alike); the command answering it echoes it (`Command.stamp`).
+        extras: anything a state source adds (e.g. the simulator's measured sole wrenches).
+    """
 
     t: float
-    q: np.ndarray  # (7 + nj,) [p, quat xyzw, qj]
-    v: np.ndarray  # (6 + nj,) [v_body, omega_body, qjdot]
-    tau_measured: np.ndarray | None = None  # (nj,) applied joint torque, if known
-    stamp: int = 0  # tick counter; commands echo it (lockstep key)
+    q: np.ndarray
+    v: np.ndarray
+    tau_measured: np.ndarray | None = None
+    stamp: int = 0
     extras: dict = field(default_factory=dict)

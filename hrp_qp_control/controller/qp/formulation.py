@@ -6,21 +6,31 @@
           -tau - (C alpha + g)_j - (L s)_j <= [M_j  -D_j] x <= tau - ...  (33) torque limits
           J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact
           each contact model's rows on rho, joint range and speed as bounds on alpha_dot_r
+          the extra constraints' rows (controller/constraints.py: Constraint), after the soles'
 
 A and b are the task stack's (controller/task_stack.py); D maps the contact variables rho to
 generalized forces (D = sum over soles of J_sole^T G_sole); the L s terms are left out when the
 QP is not aware of the integral term (controller/constraints.py has the sign conventions). Every array
 is allocated once and filled in place each tick, by one kernel call per phase (controller/qp/kernels.py:
 compiled when numba is installed) after the few pinocchio calls per sole; `problem()` hands them
-to the solver (controller/qp/solver.py) in its argument order.
+to the solver (controller/qp/solver.py) as a QPProblem (controller/qp/problem.py).
+
+Constraints through their protocol (`Constraint.fill`, `force_map`, `bounds`): the extra ones
+always, and the soles too without numba (the numpy version; with it the kernel fills the soles).
+Their rows are their own arrays, copied here each tick: the equality rows after those in use
+before them (a constraint's count may change from tick to tick), the inequality rows at fixed
+places, their variables' columns of rho after the soles'.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from collections.abc import Sequence
+
 from . import kernels
-from ..constraints import ContactSurface, JointLimits
+from .problem import QPProblem
+from ..constraints import Constraint, ConstraintRows, ContactSurface, JointLimits
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from ..task_stack import TaskStack
 
@@ -56,9 +66,11 @@ class Formulation:
         joint_limits: JointLimits,
         tau_qp: np.ndarray,
         n_dense: int,
+        extra: Sequence[Constraint] = (),
     ):
         """act_v, unact_v: the actuated and unactuated velocity indices (slices where consecutive);
-        tau_qp: the torque bounds of (33); n_dense: the task stack's dense rows."""
+        tau_qp: the torque bounds of (33); n_dense: the task stack's dense rows; extra: constraints
+        beside the soles and the limits (their setup done)."""
         self.nv, self.nj = nv, len(tau_qp)
         self.act_v, self.unact_v = act_v, unact_v
         self.soles = soles
@@ -69,6 +81,11 @@ class Formulation:
         for name, c in soles.items():
             self.rho_cols[name] = slice(col, col + c.n_rho)
             col += c.n_rho
+        self.extra = list(extra)
+        self.var_cols: dict[str, slice] = {}  # each extra constraint's columns of x (its variables)
+        for x in self.extra:
+            self.var_cols[x.name] = slice(col, col + x.n_vars)
+            col += x.n_vars
         self.nx = nx = col
         self.rho_in_rho = [slice(c.start - nv, c.stop - nv) for c in self.rho_cols.values()]  # within rho
         # Cost.
@@ -79,13 +96,14 @@ class Formulation:
         self._n_dense = n_dense
         # Equalities: underactuation (32) on the first n_b rows, then 6 per sole in contact (34).
         self.n_b = nb = np.arange(nv)[unact_v].size
-        self.A_eq = np.zeros((nb + 6 * len(soles), nx))
-        self.b_eq = np.zeros(nb + 6 * len(soles))
+        n_eq = nb + 6 * len(soles) + sum(c.n_eq for c in self.extra)
+        self.A_eq = np.zeros((n_eq, nx))
+        self.b_eq = np.zeros(n_eq)
         self.n_eq = nb  # the rows in use this tick
         # Inequalities: torque limits (33) on the first nj rows, then each sole's contact-model
         # rows (constant in the sole frame: written once), C rho <= the sole's inequality_upper.
         nj = self.nj
-        self.n_in = n_in = nj + sum(c.inequalities.shape[0] for c in soles.values())
+        self.n_in = n_in = nj + sum(c.n_in for c in [*soles.values(), *self.extra])
         self.C_in = np.zeros((n_in, nx))
         self.l_in = np.full(n_in, -np.inf)
         self.u_in = np.zeros(n_in)
@@ -96,11 +114,25 @@ class Formulation:
             self.C_in[row : row + k, self.rho_cols[name]] = c.inequalities
             self._in_rows[name] = slice(row, row + k)
             row += k
+        # Constraints through their protocol, with their columns of x and rows of C_in, each one's
+        # rows its own arrays (bound once): the soles (the numpy version's), then the extra ones.
+        self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
+        protocol: list[tuple[Constraint, slice, slice, ConstraintRows]] = []
+        for con in [*soles.values(), *self.extra]:
+            is_sole = con.name in soles and soles[con.name] is con
+            cols = self.rho_cols[con.name] if is_sole else self.var_cols[con.name]
+            if is_sole:
+                rows = self._in_rows[con.name]
+            else:
+                rows = slice(row, row + con.n_in)
+                row += con.n_in
+            con.bind(ConstraintRows.zeros(con.n_eq, con.n_in, nv, con.n_vars))
+            protocol.append((con, cols, rows, con.rows))
+        self._protocol_all, self._protocol_extra = protocol, protocol[len(soles) :]
         self.l_box = np.full(nx, -np.inf)
         self.u_box = np.full(nx, np.inf)
         self._lo_j = np.zeros(nj)
         self._hi_j = np.zeros(nj)
-        self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
         self._S_rho = np.zeros((nx - nv, nx - nv))
         self._Aw = np.zeros((n_dense, nv))
         self._H_aa = np.zeros((nv, nv))
@@ -173,13 +205,16 @@ class Formulation:
             idx = self._stack_idx = (stack, _indices(stack.dense_rows, stack.m), _indices(stack.diag_rows, stack.m))
         kernels.fill_cost(stack.A, stack.weight, stack.b, idx[1], idx[2], stack.diag_cols, gamma, self.H, self.g)
 
-    def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
+    def constraints(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool, t: float = 0.0) -> None:
         """D, (32)-(34), the contact models' rows and bounds, the joint bounds at (q, v) (the
-        pinocchio configuration in `dyn`); with L s (and M^-1 L s) when `aware`."""
+        pinocchio configuration in `dyn`), the extra constraints' rows at time t; with L s (and
+        M^-1 L s) when `aware`."""
         if not self.compiled:
-            return self._constraints_numpy(dyn, q, v, Ls, MinvLs, aware)
+            return self._constraints_numpy(dyn, q, v, Ls, MinvLs, aware, t)
         if dyn is not self._dyn:
             self._bind(dyn)
+        extra = self._protocol_extra
+        self._protocol_columns(dyn, extra)  # before the kernel: (32) and (33) read all of D
         in_qp, fz_max = self._in_qp, self._fz_max
         for s, (c, (R, p)) in enumerate(zip(self._sole_list, self._sole_views)):
             in_qp[s] = c.in_qp
@@ -187,7 +222,47 @@ class Formulation:
             R_s, p_s = dyn.pose(c.frame_id)
             R[:] = R_s
             p[:] = p_s
-        self.n_eq = self._fill_constraints(dyn.M, dyn.nle, dyn.v, Ls, MinvLs, aware, self._J_world, q, v)
+        row = self._fill_constraints(dyn.M, dyn.nle, dyn.v, Ls, MinvLs, aware, self._J_world, q, v)
+        self.n_eq = self._protocol_rows(dyn, extra, t, row, MinvLs, aware) if extra else row
+
+    def _protocol_columns(self, dyn: RobotDynamics, protocol: list) -> None:
+        """These constraints' columns: their force maps into D, their variables' box."""
+        nv = self.nv
+        for c, cols, _, _ in protocol:
+            if c.n_vars:
+                self.D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
+                c.bounds(self.l_box[cols], self.u_box[cols])
+
+    def _protocol_rows(self, dyn: RobotDynamics, protocol: list, t: float, row: int, MinvLs, aware: bool) -> int:
+        """These constraints' rows (Constraint.fill), the equality rows from `row` on, with the
+        substitution (31) when aware; returns the equality rows then in use."""
+        nv = self.nv
+        for c, cols, in_rows, r in protocol:
+            n = c.fill(dyn, t)
+            shift = aware and c.through_integral
+            if n:
+                if not 0 <= n <= c.n_eq:
+                    raise ValueError(f"constraint '{c.name}': fill returned {n} equality rows, it has {c.n_eq}")
+                A = self.A_eq[row : row + n]
+                A[:, :nv] = r.A_eq[:n]
+                A[:, nv:] = 0.0
+                A[:, cols] = r.F_eq[:n]
+                b = self.b_eq[row : row + n]
+                b[:] = r.b_eq[:n]
+                if shift:
+                    b -= r.A_eq[:n] @ MinvLs
+                row += n
+            if c.n_in:
+                C = self.C_in[in_rows]
+                C[:, :nv] = r.A_in
+                C[:, cols] = r.F_in
+                l, u = self.l_in[in_rows], self.u_in[in_rows]
+                l[:], u[:] = r.l_in, r.u_in
+                if shift:
+                    s = r.A_in @ MinvLs
+                    l -= s
+                    u -= s
+        return row
 
     def _fill_constraints(self, M, nle, v, Ls, MinvLs, aware, J_world, q, v_limits) -> int:
         """kernels.fill_constraints into this formulation's arrays, with the soles' terms as last
@@ -274,25 +349,14 @@ class Formulation:
         g_a[diag_cols] += w_diag * work[diag_rows]
         np.multiply(g_a, -scale, out=self.g[:nv])
 
-    def _constraints_numpy(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool) -> None:
-        """constraints() without numba."""
+    def _constraints_numpy(self, dyn: RobotDynamics, q, v, Ls, MinvLs, aware: bool, t: float) -> None:
+        """constraints() without numba: every sole through the constraint protocol."""
         nv, nb, nj = self.nv, self.n_b, self.nj
         M, nle = dyn.M, dyn.nle
         A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
-        # Contact force map D and the surface constraints (29)/(34).
-        row = nb
-        for name, c in self.soles.items():
-            cols = self.rho_cols[name]
-            D[:, cols.start - nv : cols.stop - nv] = c.force_map(dyn)
-            c.bounds(self.l_box[cols], self.u_box[cols])
-            self.u_in[self._in_rows[name]] = c.inequality_upper
-            if c.in_qp:
-                J = dyn.jacobian(c.frame_id)
-                c.fill(dyn, J, A_eq[row : row + 6, :nv], b_eq[row : row + 6])  # the rho columns stay 0
-                if aware:
-                    b_eq[row : row + 6] -= J @ MinvLs
-                row += 6
-        self.n_eq = row
+        # Contact force map D, the soles' constraints (29)/(34) and the extra constraints' rows.
+        self._protocol_columns(dyn, self._protocol_all)
+        self.n_eq = self._protocol_rows(dyn, self._protocol_all, t, nb, MinvLs, aware)
         act, unact = self.act_v, self.unact_v
         # Underactuation (32).
         if nb:
@@ -325,7 +389,9 @@ class Formulation:
         H_rho[:] = S
         self._H_diag[self.nv :] += gamma
 
-    def problem(self) -> tuple:
-        """(H, g, A, b, C, l, u, l_box, u_box) of this tick, DenseQP.solve's arguments."""
+    def problem(self) -> QPProblem:
+        """This tick's QP (its arrays: valid until the next fill), DenseQP.solve's arguments in order."""
         n = self.n_eq
-        return self.H, self.g, self.A_eq[:n], self.b_eq[:n], self.C_in, self.l_in, self.u_in, self.l_box, self.u_box
+        return QPProblem(
+            self.H, self.g, self.A_eq[:n], self.b_eq[:n], self.C_in, self.l_in, self.u_in, self.l_box, self.u_box
+        )

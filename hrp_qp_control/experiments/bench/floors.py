@@ -110,11 +110,13 @@ class OurPinocchioCalls:
                 pin.log3(R)
             pin.getFrameJacobian(model, data, fid, LWA)
             pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
-        for fid, in_qp in soles if not compiled else ():
+        # the soles through the constraint protocol: every force map, then each one's rows (34)
+        for fid, _ in soles if not compiled else ():
             pin.getFrameJacobian(model, data, fid, LOCAL)
+        for fid, in_qp in soles if not compiled else ():
             if in_qp:
-                pin.getFrameJacobian(model, data, fid, LWA)
                 pin.log3(R)
+                pin.getFrameJacobian(model, data, fid, LWA)
                 pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector  # noqa: B018
         return time.perf_counter() - t0
 
