@@ -18,6 +18,8 @@ setup(
     name=PACKAGE,
     version=VERSION,
     packages=find_packages(exclude=["test", "test.*"]),
+    # PEP 561: type checkers read the packages' own annotations
+    package_data={PACKAGE: ["py.typed"], "sim_bridge": ["py.typed"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -57,8 +59,10 @@ setup(
         # The QP assembly's kernels compiled (controller/qp/kernels.py); without it, its numpy version.
         "fast": ["numba>=0.60"],
         "lint": ["ruff==0.17.*", "mypy==2.4.*"],
+        # make docs: the API reference (docs/api/) from the docstrings
+        "docs": ["pdoc>=15,<17"],
     },
-    zip_safe=True,
+    zip_safe=False,  # PEP 561: a zipped egg hides py.typed from type checkers
     maintainer="hrp_qp_control maintainers",
     maintainer_email="maintainers@hrp-qp-control.invalid",
     description="Whole-body QP torque control with integral gains for humanoids (ROS 2 Jazzy).",

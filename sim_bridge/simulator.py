@@ -59,7 +59,14 @@ class SimState:
 
 
 class Simulator:
+    """The robot in MuJoCo with the paper's actuator model (section IV-A: torque scale, motor
+    friction through the gear) and the chosen contact model; its state in pinocchio's convention."""
+
     def __init__(self, desc: RobotDescription, params: SimParams = SimParams()):
+        """Args:
+        desc: the robot description (its MJCF).
+        params: the simulator's parameters (load_sim_params: the packaged file's).
+        """
         self.desc = desc
         self.params = params
         self.mj_model = mujoco.MjModel.from_xml_path(str(desc.model_path))
@@ -121,6 +128,11 @@ class Simulator:
         return solref, solimp
 
     def reset(self, keyframe: str | None = None) -> None:
+        """Back to a keyframe (default the robot's initial posture), at rest, time 0.
+
+        Raises:
+            ConfigError: no such keyframe.
+        """
         m, d = self.mj_model, self.mj_data
         key = keyframe if keyframe is not None else self.desc.initial_keyframe
         if key:
@@ -167,6 +179,8 @@ class Simulator:
 
     # -- read-out ---------------------------------------------------------------------------------
     def state(self) -> SimState:
+        """The state now: (q, v) in pinocchio's convention, the applied torques, the measured sole
+        wrenches and contacts."""
         d = self.mj_data
         rq, rv = self._root_q, self._root_v
         qpos = np.concatenate([d.qpos[rq : rq + 7], d.qpos[self._qadr]])

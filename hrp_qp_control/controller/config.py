@@ -336,7 +336,7 @@ def _task_config(name: str, raw, source: str) -> TaskConfig:
     unknown = sorted(set(raw) - set(known))
     if unknown:
         raise ConfigError(f"{where}{unknown[0]}: unknown key (known: {sorted(known)})")
-    v = {f: _TASK_FIELDS[f].check(raw[f], where) for f in known if f in raw and f not in own}
+    v = {f: _TASK_FIELDS[f].check(raw[f], where) for f in known if f in raw and f not in own and f != "type"}
     options = {f: p.check(raw.get(f, p.value), where) for f, p in own.items()}
     if "frame" in keys and not v.get("frame"):
         raise ConfigError(f"{where}frame: {'missing' if 'frame' not in raw else f'required for a {ttype} task'}")
@@ -380,12 +380,11 @@ def check_task(task: Task, source: str = "") -> None:
     where = f"{_where(source)}tasks.{name}."
     for f in ("weight", "kp", "kv", "active"):
         _TASK_FIELDS[f].check(getattr(task, f), where)
-    if task.dim:
-        try:
-            mask = task.mask
-        except ValueError as e:
-            raise ConfigError(f"{where}mask: {e}") from None
-        _TASK_FIELDS["mask"].check(mask.tolist(), where)
+    given = task._mask_given
+    if given is not None:
+        mask = _TASK_FIELDS["mask"].check(given.tolist(), where)
+        if task.dim and len(mask) != task.dim:  # (a dimension setup decides is checked at the bind)
+            raise ConfigError(f"{where}mask: needs a list of {task.dim} numbers, got {mask!r}")
 
 
 def check_constraint(constraint: Constraint, source: str = "") -> None:

@@ -292,6 +292,7 @@ class ContactSurface(Constraint):
 
     @property
     def in_qp(self) -> bool:
+        """Its rows (34) and forces are in the QP (active or releasing)."""
         return self.state != "released"
 
     def anchor(self, dyn: RobotDynamics) -> None:
@@ -303,6 +304,7 @@ class ContactSurface(Constraint):
         self.R_d[:] = pin.utils.rotate("z", yaw)
 
     def activate(self, dyn: RobotDynamics) -> None:
+        """In contact from now on, anchored where the sole is (`anchor`), no force bound."""
         self.anchor(dyn)
         self.state = "active"
         self.fz_max = np.inf

@@ -40,7 +40,7 @@ from .qp.formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
 from hrp_qp_control.robot.model import build_controller_model, joint_map
 from .qp.solver import DenseQP
-from .reference import Sample
+from .reference import Reference, Sample
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
 from hrp_qp_control.robot.state import RobotState
 from .task_stack import TaskStack, as_slice
@@ -59,6 +59,14 @@ def _finite(x) -> bool:
 
 @dataclass
 class Command:
+    """What a tick answers (`WholeBodyController.step`).
+
+    task_errors: per active task, the norm of its tracked error rows: a pose task's mixes its
+    position (m) and orientation (rad) rows; read `WholeBodyController.tasks[name].error` for the
+    rows themselves. rho: the soles' variables in the description's order, then the extra
+    constraints' (`formulation.var_cols`). stamp: the answered state's (ns).
+    """
+
     tau: np.ndarray  # (nj,) joint torques, description order, clipped to the limits
     tau_unclipped: np.ndarray
     alpha_dot_r: np.ndarray  # (nv,) QP reference acceleration
@@ -82,12 +90,37 @@ class WholeBodyController:
     """The controller: its parts, each readable alone, put together for one tick (`step`).
 
     tasks (controller/tasks.py) write their rows into the task stack (controller/task_stack.py); the
-    formulation (controller/qp/formulation.py) makes the QP (22), (32)-(34) from them, the contacts and the
-    limits; the solver (controller/qp/solver.py) solves it; the torque law (controller/torque.py) turns the solution
-    and the integral term (controller/integral.py) into torques. Here: building them from a
-    ControllerConfig, the setters, and the answer to a failed QP (the module docstring)."""
+    formulation (controller/qp/formulation.py) makes the QP (22), (32)-(34) from them, the contacts,
+    the limits and the extra constraints; the solver (controller/qp/solver.py) solves it; the torque
+    law (controller/torque.py) turns the solution and the integral term (controller/integral.py)
+    into torques. Here: building them from a ControllerConfig, the setters, and the answer to a
+    failed QP (the module docstring).
+
+    Attributes:
+        tasks: name -> Task, this controller's (the config's objects copied, its entries built).
+        constraints: name -> Constraint, the config's extra constraints (copies).
+        soles: name -> ContactSurface, every sole of the robot (in contact or released).
+        dyn: the RobotDynamics of the tick (the model's terms at the last loaded state).
+        integral: the integral term L s (alpha_r, s, anti-windup).
+        formulation: the QP's arrays (problem(): this tick's QPProblem).
+        qp: the solver (its status, iterations, time).
+        skipped_tasks: task -> why it was left out (a frame role this robot does not map).
+    """
 
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
+        """Build the controller for a robot.
+
+        Args:
+            desc: the robot description.
+            config: a ControllerConfig (copied: setters reach only this controller) or the params
+                file's mapping.
+            model: the controller's pinocchio model; default the robot as described
+                (`build_controller_model(desc)`, no mass errors).
+
+        Raises:
+            ConfigError: naming the parameter or task a problem is in (an unknown sole or frame,
+                a task's bad setting, a constraint's bad sizes).
+        """
         # Its own copy: setters (gains, weights) must not reach the caller's config or other controllers.
         cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
         self.desc, self.config = desc, cfg
@@ -220,8 +253,8 @@ class WholeBodyController:
 
     # -- public API -------------------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
-        """Hold everything where it is: alpha_r <- alpha, references <- current values, contacts
-        of the configuration anchored where the soles are."""
+        """Hold everything where it is: alpha_r <- alpha (s = 0), every task's reference <- its
+        current value (`Task.hold`), the configuration's contacts anchored where the soles are."""
         self._load_state(state)
         self.integral.reset(self._v)
         for t in self.tasks.values():
@@ -239,23 +272,55 @@ class WholeBodyController:
         self._last_solution = None
         self.reset_count += 1
 
-    def set_reference(self, task: str, ref) -> None:
+    def set_reference(self, task: str, ref: Reference) -> None:
+        """What a task tracks from now on: any object with `sample(t) -> Sample` (its desired value,
+        rate and acceleration at the controller's time t: q_d, p_d, R_d of eqs. 24-26 and theirs).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._task(task).reference = ref
 
     def set_task_gains(self, task: str, kp: float, kv: float) -> None:
+        """A task's PD gains (kp, kv of eqs. 24-26), both checked before either is set.
+
+        Raises:
+            KeyError: no such task.
+            ValueError: a gain is not finite.
+        """
         t = self._task(task)
         kp, kv = t._finite("kp", kp), t._finite("kv", kv)  # both checked before either is set
         t.kp, t.kv = kp, kv
 
     def set_task_weight(self, task: str, weight: float) -> None:
+        """A task's weight in the cost (22): W = diag(mask) * weight.
+
+        Raises:
+            KeyError: no such task.
+            ValueError: the weight is not finite.
+        """
         self._task(task).weight = float(weight)
 
     def set_task_active(self, task: str, active: bool) -> None:
+        """Put a task into the cost (22) or take it out (its rows then weigh nothing).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._task(task).active = bool(active)
 
     def set_contact(self, sole: str, active: bool, t: float | None = None) -> None:
         """Make a sole a contact (anchored where it is now) or release it: its force bound then
-        ramps to zero over contacts.release_duration before its pose task takes over."""
+        ramps to zero over contacts.release_duration before its pose task takes over.
+
+        Args:
+            sole: a sole of the robot description.
+            active: True to make contact, False to release.
+            t: when the release starts (default: the last step's time).
+
+        Raises:
+            KeyError: no such sole.
+        """
         if sole not in self.soles:
             raise KeyError(f"unknown sole '{sole}' (soles: {sorted(self.soles)})")
         c = self.soles[sole]
@@ -274,9 +339,16 @@ class WholeBodyController:
                 task.hold(self.dyn)
 
     def contact_state(self, sole: str) -> str:
+        """'active', 'releasing' (its force bound ramping to zero) or 'released'."""
         return self.soles[sole].state
 
     def set_mode(self, mode: str) -> None:
+        """The integral term's mode: none (L = 0, eq. 2), decoupled (lambda diag(M) on the joints)
+        or passivity (L = C + K, section II-B); alpha_r restarts from alpha.
+
+        Raises:
+            ValueError: an unknown mode.
+        """
         self.integral.mode = mode
         self.integral.reset(self._v)
 
@@ -287,7 +359,11 @@ class WholeBodyController:
 
     def set_integral_lambda(self, value: float, mode: str | None = None) -> None:
         """Change lambda of a mode (default: the current one), e.g. to derate it for a measured
-        state-to-torque delay: with K = lambda M the discrete error decays as (1 - lambda T)."""
+        state-to-torque delay: with K = lambda M the discrete error decays as (1 - lambda T).
+
+        Raises:
+            ValueError: lambda not > 0, or a mode without an integral gain.
+        """
         mode = mode or self.integral.mode
         if not value > 0:
             raise ValueError(f"lambda must be > 0, got {value}")
@@ -300,9 +376,15 @@ class WholeBodyController:
 
     @property
     def mode(self) -> str:
+        """The integral term's mode (none | decoupled | passivity)."""
         return self.integral.mode
 
     def current_value(self, task: str) -> Sample:
+        """What a task tracks, at the last state loaded (by `reset` or `step`).
+
+        Raises:
+            KeyError: no such task.
+        """
         return self._task(task).current_value(self.dyn)
 
     def _task(self, name: str) -> Task:
@@ -317,6 +399,21 @@ class WholeBodyController:
 
     # -- the tick ---------------------------------------------------------------------------------
     def step(self, state: RobotState, t: float) -> Command:
+        """One tick: the QP (22) under (32)-(34) at this state, then the torque law (30).
+
+        The model's terms at the measured (q, alpha); L s (s = alpha_r - alpha, with its
+        anti-windup); every active task's rows at time t; the contacts', limits' and extra
+        constraints' rows; the solve; u = M alpha_dot_r + C alpha + g - D rho + L s, its actuated rows
+        clipped to the torque limits; alpha_r <- alpha_r + T alpha_dot_r. A failed QP never raises
+        (the module docstring: the previous solution held, or the safe command).
+
+        Args:
+            state: the measured state (pinocchio convention, joints in the description's order).
+            t: the controller's time (s), at which the references are sampled.
+
+        Returns:
+            the Command: torques, the QP's solution, diagnostics.
+        """
         self._t = t
         clock, phase = time.perf_counter, self.phase_s
         t0 = clock()
@@ -444,6 +541,8 @@ class WholeBodyController:
         )
 
     def diagnostics(self) -> dict:
+        """Counters since construction: ticks, QP failures, clipped ticks and joints, windup ticks,
+        the mode and the last QP status."""
         return {
             "ticks": self.ticks,
             "qp_failures": self.qp_failures,

@@ -15,6 +15,9 @@ import numpy as np
 
 @dataclass
 class Sample:
+    """A reference at one time: a vector quantity's (pos, vel, acc) and/or an orientation's
+    (rot, omega, domega); None where the task has no such part (a rate's None reads as zero)."""
+
     pos: np.ndarray | None = None
     vel: np.ndarray | None = None
     acc: np.ndarray | None = None
@@ -26,13 +29,19 @@ class Sample:
 class Reference(Protocol):
     """What a task tracks: any object with `sample(t)` (a trajectory, a Constant, your own)."""
 
-    def sample(self, t: float) -> Sample: ...
+    def sample(self, t: float) -> Sample:
+        """The desired value, rate and acceleration at time t (s)."""
+        ...
 
 
 class Constant:
     """A set point with zero rate: the step command of the paper's bowing scenario."""
 
     def __init__(self, pos=None, rot=None):
+        """Args:
+        pos: the desired vector value (a position, joint angles), or None.
+        rot: the desired (3, 3) rotation (world), or None.
+        """
         self._s = Sample()
         if pos is not None:
             p = np.asarray(pos, dtype=float).copy()
@@ -42,4 +51,5 @@ class Constant:
             self._s.omega, self._s.domega = np.zeros(3), np.zeros(3)
 
     def sample(self, t: float) -> Sample:
+        """The set point, with zero rate and acceleration, whatever t."""
         return self._s

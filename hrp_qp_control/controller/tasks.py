@@ -157,8 +157,6 @@ class Task(abc.ABC):
         self._mask_given = None if mask is None else np.asarray(mask, dtype=float)
         self._weight, self._kp, self._kv, self._active = float(weight), float(kp), float(kv), bool(active)
         self.reference: Reference | None = None  # set by hold() or by the task layer
-        if self.dim:
-            self.mask  # checked now when the dimension is known
 
     @property
     def mask(self) -> np.ndarray:

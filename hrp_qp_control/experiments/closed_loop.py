@@ -120,6 +120,18 @@ class ClosedLoop:
         self.ctrl.reset(state)
 
     def run(self, duration: float, hook=None, progress=None, stop_on_fall: bool = True) -> dict:
+        """Simulate `duration` seconds in lockstep: each tick hook(t, state, controller), the
+        controller's step, the torques held for period / physics_dt physics steps.
+
+        Args:
+            duration: simulated seconds.
+            hook: called before each step (set references, contacts).
+            progress: called with (ticks done, ticks) after each tick.
+            stop_on_fall: stop when the simulator says the robot fell.
+
+        Returns:
+            the summary (`summary`); the per-tick records are in `log`.
+        """
         ctrl, sim = self.ctrl, self.sim
         if not self._started:
             self.start()
@@ -164,7 +176,11 @@ class ClosedLoop:
         return self.summary(violations, fell, ticks)
 
     def summary(self, violations: int, fell: bool, ticks: int) -> dict:
+        """The run's outcome: fell, completed, QP failures, cycle times, final task errors, contact
+        force gaps, windup ticks, QP iteration statistics."""
         log, ctrl = self.log, self.ctrl
+        if log is None:
+            raise RuntimeError("no run to summarise")
         cyc = log.cycle_s * 1e3
         err = log.task_errors
         final_err = {

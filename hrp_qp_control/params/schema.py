@@ -25,6 +25,9 @@ Value = bool | int | float | str | tuple
 
 @dataclass(frozen=True)
 class Param:
+    """One parameter (or a task type's field): its dotted name, default (its type), description,
+    unit and bounds; `check(value)` returns the value or raises ConfigError naming the key."""
+
     name: str  # dotted, e.g. "support.com_margin"
     default: Value
     description: str
@@ -38,6 +41,7 @@ class Param:
     in_file: bool = True  # False: a node parameter given on the command line only
 
     def bounds(self) -> str:
+        """The value's bounds or choices, as --help writes them."""
         if self.choices:
             return " | ".join(str(c) for c in self.choices)
         parts = ["> 0"] if self.positive else [] if self.low is None else [f">= {self.low:g}"]
@@ -104,6 +108,7 @@ class Param:
         return out
 
     def help(self) -> str:
+        """The description with unit and bounds: --help's line."""
         extra = ", ".join(x for x in (self.unit, self.bounds()) if x)
         return self.description + (f" [{extra}]" if extra else "")
 

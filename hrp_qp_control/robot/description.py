@@ -67,6 +67,7 @@ class RobotDescription:
 
     @property
     def nj(self) -> int:
+        """The number of actuated joints."""
         return len(self.joint_names)
 
     def identity(self) -> dict:
@@ -80,6 +81,7 @@ class RobotDescription:
         }
 
     def summary(self) -> str:
+        """One line naming the robot: name, joints, mass, file."""
         return f"robot {self.name} ({self.nj} joints, {self.mass:.1f} kg, {self.source})"
 
     @classmethod
@@ -90,6 +92,12 @@ class RobotDescription:
 
     @classmethod
     def from_dict(cls, raw: dict, source: Path | None = None) -> "RobotDescription":
+        """A robot file's mapping, checked (ConfigError naming its key), its MJCF read.
+
+        Args:
+            raw: the robot file's content.
+            source: the file it came from (relative paths are taken from its folder).
+        """
         where = f"robot file {source}" if source else "robot description"
 
         def fail(msg):

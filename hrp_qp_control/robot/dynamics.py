@@ -23,9 +23,27 @@ def has_floating_base(model: pin.Model) -> bool:
 
 
 class RobotDynamics:
-    """M (with rotor inertia), C with Mdot - 2C skew-symmetric, g, and frame/CoM kinematics."""
+    """The model's terms at one state (q, alpha), what a task or a constraint reads each tick.
+
+    M (with rotor inertia), C with Mdot - 2C skew-symmetric (Property 1 of the paper's section II),
+    g, C alpha + g, and the kinematics of frames and of the CoM, all at the state of the last
+    `update`. Frame quantities are LOCAL_WORLD_ALIGNED (world axes, about the frame's origin): the
+    convention of the tasks (25), (26) and the surface-frame rows (29).
+
+    Attributes:
+        model: the pinocchio model.
+        data: its pinocchio Data, updated in place (read it; compute other terms on a Data of one's own).
+        q: (nq,) the configuration of the last update.
+        v: (nv,) alpha, the generalized velocity of the last update.
+        M: (nv, nv) the mass matrix (a view pinocchio updates).
+        nq, nv: the configuration and velocity sizes.
+        floating: the model has a free-flyer base.
+    """
 
     def __init__(self, model: pin.Model):
+        """Args:
+        model: the controller's pinocchio model (build_controller_model).
+        """
         self.model = model
         self.data = model.createData()
         self.nq, self.nv = model.nq, model.nv
@@ -61,6 +79,11 @@ class RobotDynamics:
         self._C, self._g = self._coriolis_data.C, self._gravity_data.g
 
     def frame_id(self, name: str) -> int:
+        """The id of a frame (an MJCF body or site) of the model.
+
+        Raises:
+            KeyError: no such frame.
+        """
         fid = self.model.getFrameId(name)
         if fid >= self.model.nframes:
             raise KeyError(f"frame '{name}' is not in the controller model")
@@ -91,6 +114,7 @@ class RobotDynamics:
 
     @property
     def C(self) -> np.ndarray:
+        """(nv, nv) the Coriolis matrix C(q, alpha), Mdot - 2C skew-symmetric (computed when read)."""
         if not self._coriolis_ready:
             pin.computeCoriolisMatrix(self.model, self._coriolis_data, self.q, self.v)
             self._coriolis_ready = True
@@ -98,6 +122,7 @@ class RobotDynamics:
 
     @property
     def g(self) -> np.ndarray:
+        """(nv,) the gravity term g(q) (computed when read)."""
         if not self._gravity_ready:
             pin.computeGeneralizedGravity(self.model, self._gravity_data, self.q)
             self._gravity_ready = True
@@ -105,9 +130,11 @@ class RobotDynamics:
 
     @property
     def nle(self) -> np.ndarray:
+        """(nv,) C(q, alpha) alpha + g(q), the nonlinear effects."""
         return self._nle
 
     def placement(self, fid: int) -> pin.SE3:
+        """The frame's pose in world (pinocchio's oMf, a reference into data)."""
         return self.data.oMf[fid]
 
     def pose(self, fid: int) -> tuple[np.ndarray, np.ndarray]:
@@ -181,6 +208,7 @@ class RobotDynamics:
         return np.array(cols, dtype=np.int64), np.array(col_start, dtype=np.int64), joint_start
 
     def jacobian(self, fid: int) -> np.ndarray:
+        """(6, nv) the frame's Jacobian J, LOCAL_WORLD_ALIGNED: [v; w] = J alpha (a new array)."""
         return _frame_jacobian(self.model, self.data, fid, LWA)
 
     def write_jacobian_drift(self, fid: int, J: np.ndarray, drift: np.ndarray, rows: slice | None = None) -> None:
@@ -200,23 +228,29 @@ class RobotDynamics:
         return pin.getFrameJacobian(self.model, self.data, fid, LOCAL)
 
     def velocity(self, fid: int) -> np.ndarray:
+        """(6,) the frame's [v; w], LOCAL_WORLD_ALIGNED."""
         return pin.getFrameVelocity(self.model, self.data, fid, LWA).vector
 
     def drift(self, fid: int) -> np.ndarray:
+        """(6,) Jdot alpha: the frame origin's classical acceleration at alpha_dot = 0 (LOCAL_WORLD_ALIGNED)."""
         return _frame_classical_acceleration(self.model, self.data, fid, LWA).vector
 
     @property
     def com(self) -> np.ndarray:
+        """(3,) the centre of mass, world."""
         return self._com
 
     @property
     def com_velocity(self) -> np.ndarray:
+        """(3,) the CoM's velocity, J_com alpha."""
         return self._vcom
 
     @property
     def com_jacobian(self) -> np.ndarray:
+        """(3, nv) J_com."""
         return self._Jcom
 
     @property
     def com_drift(self) -> np.ndarray:
+        """(3,) Jdot_com alpha: the CoM's acceleration at alpha_dot = 0."""
         return self._acom

@@ -135,10 +135,20 @@ class TaskManager:
         return True
 
     def set_gains(self, task: str, kp: float, kv: float) -> None:
+        """A task's PD gains (the controller's `set_task_gains`).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._known(task)
         self.ctrl.set_task_gains(task, kp, kv)
 
     def set_weight(self, task: str, weight: float) -> None:
+        """A task's weight (the controller's `set_task_weight`).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._known(task)
         self.ctrl.set_task_weight(task, weight)
 
@@ -154,6 +164,7 @@ class TaskManager:
 
     @property
     def scenario(self):
+        """The scenario being run, or None."""
         return self._scenario
 
     @property
@@ -162,6 +173,7 @@ class TaskManager:
         return bool(self._pending or self._landing)
 
     def status(self) -> TaskManagerStatus:
+        """Its phase, the last goals and rejections, the pending contact switch."""
         if self._scenario is not None:
             phase = self._scenario.phase
         elif self._pending:

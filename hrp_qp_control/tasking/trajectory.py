@@ -141,6 +141,7 @@ class LSPB:
         self.t_end = self.t_start + self.profile.duration
 
     def sample(self, t: float) -> Sample:
+        """The trajectory's value, rate and acceleration at time t (held at its ends outside)."""
         s, ds, dds = self.profile(t - self.t_start)
         u = self._direction
         return Sample(pos=self.start + u * s, vel=u * ds, acc=u * dds)
@@ -173,6 +174,7 @@ class OrientationLSPB:
         self.t_end = self.t_start + self.profile.duration
 
     def sample(self, t: float) -> Sample:
+        """The trajectory's value, rate and acceleration at time t (held at its ends outside)."""
         s, ds, dds = self.profile(t - self.t_start)
         rot = self.goal.copy() if t >= self.t_end else self.start @ pin.exp3(self._axis * s)
         return Sample(rot=rot, omega=self._axis_world * ds, domega=self._axis_world * dds)
@@ -208,6 +210,7 @@ class PoseLSPB:
         self.t_end = self.t_start + float(duration)
 
     def sample(self, t: float) -> Sample:
+        """The trajectory's value, rate and acceleration at time t (held at its ends outside)."""
         p, r = self.position.sample(t), self.orientation.sample(t)
         return Sample(pos=p.pos, vel=p.vel, acc=p.acc, rot=r.rot, omega=r.omega, domega=r.domega)
 
@@ -227,6 +230,7 @@ class Piecewise:
         self.t_end = self.segments[-1].t_end
 
     def sample(self, t: float) -> Sample:
+        """The trajectory's value, rate and acceleration at time t (held at its ends outside)."""
         i = min(bisect.bisect_left(self._ends, t), len(self.segments) - 1)
         return self.segments[i].sample(t)
 
