@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test test-fast lint bench bench-peers ros2 clean
+.PHONY: venv demo test test-fast lint bench bench-peers docs ros2 clean
 
 venv: $(STAMP)
 
@@ -48,6 +48,12 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/hrpqp bench
+
+# Reference pages into docs/. The API reference: docs/api/index.html, from the docstrings of the
+# names `hrp_qp_control` exports (pdoc, the docs extra; Google-style docstrings).
+docs: $(STAMP)
+	$(BIN)/python -c "import pdoc" 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[docs]'
+	$(BIN)/pdoc --docformat google --no-show-source --no-search -o docs/api hrp_qp_control '!hrp_qp_control\.'
 
 # The peer controllers of `hrpqp bench --peers`, in their own venvs under .venv-peers/.
 bench-peers:

@@ -115,13 +115,15 @@ if TYPE_CHECKING:  # the same names, as the classes themselves (test_public_api 
     from sim_bridge.simulator import Simulator as Simulator
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'hrp_qp_control' has no attribute '{name}'")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
+if not TYPE_CHECKING:  # hidden from checkers: a module __getattr__ would make every name valid to them
+
+    def __getattr__(name: str) -> Any:
+        module = _EXPORTS.get(name)
+        if module is None:
+            raise AttributeError(f"module 'hrp_qp_control' has no attribute '{name}'")
+        value = getattr(import_module(module), name)
+        globals()[name] = value
+        return value
 
 
 def __dir__() -> list[str]:

@@ -73,3 +73,24 @@ def test_installed_package_finds_its_share_directory(workspace):
     )
     assert out.returncode == 0, out.stderr
     assert Path(out.stdout.strip()) == (workspace / "install/hrp_qp_control/share/hrp_qp_control").resolve()
+
+
+def test_the_installed_package_is_typed(workspace, tmp_path):
+    """py.typed installed beside both packages (PEP 561): mypy, finding hrp_qp_control in the
+    install only, sees the exported classes and flags a misspelt name."""
+    site = next((workspace / "install/hrp_qp_control/lib").glob("python3*/site-packages"))
+    assert (site / "hrp_qp_control" / "py.typed").exists() and (site / "sim_bridge" / "py.typed").exists()
+    user = tmp_path / "user.py"
+    user.write_text("import hrp_qp_control as hqc\nreveal_type(hqc.WholeBodyController)\nhqc.WholeBodyControler\n")
+    env = dict(os.environ, PYTHONPATH=str(site))
+    env.pop("MYPYPATH", None)
+    out = subprocess.run(
+        [sys.executable, "-m", "mypy", "--no-incremental", "--follow-imports=silent", str(user)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert 'Revealed type is "def (desc: hrp_qp_control.robot.description.RobotDescription' in out.stdout, out.stdout
+    assert 'Module has no attribute "WholeBodyControler"' in out.stdout, out.stdout

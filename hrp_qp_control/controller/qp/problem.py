@@ -1,8 +1,6 @@
 """One tick's QP as the formulation hands it to a solver: the assembly (formulation.py) and the
 solver (solver.py) meet only here, so another solver or formulation can take either side."""
 
-from __future__ import annotations
-
 from typing import NamedTuple
 
 import numpy as np
