@@ -87,8 +87,8 @@ def run(seconds, with_task):
     loop = hqc.ClosedLoop(hqc.Simulator(robot, hqc.load_sim_params()), ctrl)
     loop.start()
     gaze = ctrl.tasks["gaze"]  # the controller's own copy
-    head = gaze.current_value(ctrl.dyn).pos - gaze.distance * ctrl.dyn.pose(gaze.frame_id)[0][:, 0]
-    target = Sweep(head + [1.5, 0.0, 0.0])
+    head = ctrl.dyn.pose(gaze.frame_id)[1].copy()  # where the head is at the start (world)
+    target = Sweep(head + [1.5, 0.0, 0.0])  # 1.5 m in front of it
     ctrl.set_reference("gaze", target)
     ctrl.set_task_active("gaze", with_task)
     angles = []

@@ -63,9 +63,11 @@ class Simulator:
     friction through the gear) and the chosen contact model; its state in pinocchio's convention."""
 
     def __init__(self, desc: RobotDescription, params: SimParams = SimParams()):
-        """Args:
-        desc: the robot description (its MJCF).
-        params: the simulator's parameters (load_sim_params: the packaged file's).
+        """The robot's MuJoCo model and data, at its initial posture.
+
+        Args:
+            desc: the robot description (its MJCF).
+            params: the simulator's parameters (load_sim_params: the packaged file's).
         """
         self.desc = desc
         self.params = params

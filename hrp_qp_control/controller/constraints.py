@@ -164,8 +164,10 @@ class Constraint(abc.ABC):
     rows: ConstraintRows
 
     def __init__(self, name: str):
-        """Args:
-        name: the constraint's name.
+        """A constraint named `name` (its sizes: class or instance attributes).
+
+        Args:
+            name: the constraint's name.
         """
         self.name = name
 
@@ -236,14 +238,16 @@ class ContactSurface(Constraint):
     n_eq = 6
 
     def __init__(self, name: str, frame_id: int, vertices: np.ndarray, mu: float, kp, kv, model: str = "pyramid"):
-        """Args:
-        name: the sole's name.
-        frame_id: its centre frame in the model (z normal to the sole).
-        vertices: (k, 3) the polygon's vertices in the sole frame.
-        mu: the friction coefficient.
-        kp: (6,) surface-frame stiffness of (34), [x y z roll pitch yaw].
-        kv: (6,) surface-frame damping of (34).
-        model: "pyramid" (the paper's generators) or "wrench" (a 6D wrench and its cone).
+        """A sole's contact.
+
+        Args:
+            name: the sole's name.
+            frame_id: its centre frame in the model (z normal to the sole).
+            vertices: (k, 3) the polygon's vertices in the sole frame.
+            mu: the friction coefficient.
+            kp: (6,) surface-frame stiffness of (34), [x y z roll pitch yaw].
+            kv: (6,) surface-frame damping of (34).
+            model: "pyramid" (the paper's generators) or "wrench" (a 6D wrench and its cone).
         """
         if model not in CONTACT_MODELS:
             raise ValueError(f"contact model must be one of {CONTACT_MODELS}, got '{model}'")

@@ -38,9 +38,11 @@ class Constant:
     """A set point with zero rate: the step command of the paper's bowing scenario."""
 
     def __init__(self, pos=None, rot=None):
-        """Args:
-        pos: the desired vector value (a position, joint angles), or None.
-        rot: the desired (3, 3) rotation (world), or None.
+        """A set point.
+
+        Args:
+            pos: the desired vector value (a position, joint angles), or None.
+            rot: the desired (3, 3) rotation (world), or None.
         """
         self._s = Sample()
         if pos is not None:

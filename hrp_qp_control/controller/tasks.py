@@ -145,13 +145,15 @@ class Task(abc.ABC):
     config_keys: ClassVar[tuple[str, ...]] = ("mask",)
 
     def __init__(self, name: str, *, weight: float, kp: float, kv: float, mask=None, active: bool = True):
-        """Args:
-        name: the task's name.
-        weight: its weight in the cost (22), times the mask.
-        kp: stiffness of its PD objective (eqs. 24-26).
-        kv: damping of its PD objective.
-        mask: per-row weights, `dim` numbers (default all ones).
-        active: in the cost from the start.
+        """A task with its settings (the controller's setters change them later).
+
+        Args:
+            name: the task's name.
+            weight: its weight in the cost (22), times the mask.
+            kp: stiffness of its PD objective (eqs. 24-26).
+            kv: damping of its PD objective.
+            mask: per-row weights, `dim` numbers (default all ones).
+            active: in the cost from the start.
         """
         self.name = name
         self._mask_given = None if mask is None else np.asarray(mask, dtype=float)
@@ -327,7 +329,7 @@ class PostureTask(Task):
     config_keys = ()  # its dimension is the robot's joint count: no mask
 
     def __init__(self, name: str, *, weight: float, kp: float, kv: float, active: bool = True):
-        """Args: as `Task` (no mask: every joint is weighted alike)."""
+        """A posture task: the arguments as `Task`'s, without a mask (every joint weighted alike)."""
         super().__init__(name, weight=weight, kp=kp, kv=kv, active=active)
 
     def setup(self, dyn: RobotDynamics, robot: RobotDescription) -> None:
@@ -369,9 +371,11 @@ class FrameTask(Task):
     def __init__(
         self, name: str, *, frame: str | int, weight: float, kp: float, kv: float, mask=None, active: bool = True
     ):
-        """Args:
-        name, weight, kp, kv, mask, active: as `Task`.
-        frame: a robot-description frame (e.g. "right_hand"), an MJCF body or site, or a frame id.
+        """A task on `frame`.
+
+        Args:
+            name, weight, kp, kv, mask, active: as `Task`.
+            frame: a robot-description frame (e.g. "right_hand"), an MJCF body or site, or a frame id.
         """
         super().__init__(name, weight=weight, kp=kp, kv=kv, mask=mask, active=active)
         self.frame = frame
@@ -490,10 +494,12 @@ class PoseTask(FrameTask):
         active: bool = True,
         sole: str | None = None,
     ):
-        """Args:
-        name, frame, weight, kp, kv, mask, active: as `PositionTask`.
-        sole: a sole of the robot description whose contact this task replaces while the sole is
-            released (active only then).
+        """A pose task on `frame`.
+
+        Args:
+            name, frame, weight, kp, kv, mask, active: as `PositionTask`.
+            sole: a sole of the robot description whose contact this task replaces while the sole is
+                released (active only then).
         """
         super().__init__(name, frame=frame, weight=weight, kp=kp, kv=kv, mask=mask, active=active)
         self.sole = sole or None

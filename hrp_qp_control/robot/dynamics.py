@@ -41,8 +41,10 @@ class RobotDynamics:
     """
 
     def __init__(self, model: pin.Model):
-        """Args:
-        model: the controller's pinocchio model (build_controller_model).
+        """Allocate the model's Data and the views read each tick.
+
+        Args:
+            model: the controller's pinocchio model (build_controller_model).
         """
         self.model = model
         self.data = model.createData()
