@@ -105,8 +105,9 @@ def test_a_users_copy_of_a_builtin_task_gives_the_builtins_commands(desc, mode):
     assert type(b.tasks["right_hand"]) is UserPose and b.stack.frame_tasks is not None  # the others compiled
     assert len(tau_a) == len(tau_b) == 100
     scale = np.abs(tau_a).max()
-    assert np.abs(tau_a - tau_b).max() < 1e-4 * scale, np.abs(tau_a - tau_b).max()
-    assert np.abs(alpha_a - alpha_b).max() < 1e-6
+    # measured: 1e-9 N m of 88 N m, alpha_r within 3e-12 (the rows agree to rounding, the solves follow)
+    assert np.abs(tau_a - tau_b).max() < 1e-7 * scale, np.abs(tau_a - tau_b).max()
+    assert np.abs(alpha_a - alpha_b).max() < 1e-9
     moved = np.abs(np.diff(alpha_a, axis=0)).max()
     assert moved > 1e-3  # the integral state did change over the run (the comparison tested something)
 
