@@ -33,18 +33,18 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .constraints import JointLimits
-from .config import ControllerConfig
+from .constraints import Constraint, JointLimits
+from .config import ControllerConfig, TaskConfig, check_constraint, check_task, task_from_config
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from .qp.formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
-from hrp_qp_control.robot.model import joint_map
+from hrp_qp_control.robot.model import build_controller_model, joint_map
 from .qp.solver import DenseQP
-from .reference import Sample
+from .reference import Reference, Sample
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
 from hrp_qp_control.robot.state import RobotState
 from .task_stack import TaskStack, as_slice
-from .tasks import Task, task_from_config
+from .tasks import PoseTask, Task
 from .torque import TorqueLaw
 
 # What `WholeBodyController.phase_s` times, in step order.
@@ -59,6 +59,14 @@ def _finite(x) -> bool:
 
 @dataclass
 class Command:
+    """What a tick answers (`WholeBodyController.step`).
+
+    task_errors: per active task, the norm of its tracked error rows: a pose task's mixes its
+    position (m) and orientation (rad) rows; read `WholeBodyController.tasks[name].error` for the
+    rows themselves. rho: the soles' variables in the description's order, then the extra
+    constraints' (`formulation.var_cols`). stamp: the answered state's (ns).
+    """
+
     tau: np.ndarray  # (nj,) joint torques, description order, clipped to the limits
     tau_unclipped: np.ndarray
     alpha_dot_r: np.ndarray  # (nv,) QP reference acceleration
@@ -82,17 +90,42 @@ class WholeBodyController:
     """The controller: its parts, each readable alone, put together for one tick (`step`).
 
     tasks (controller/tasks.py) write their rows into the task stack (controller/task_stack.py); the
-    formulation (controller/qp/formulation.py) makes the QP (22), (32)-(34) from them, the contacts and the
-    limits; the solver (controller/qp/solver.py) solves it; the torque law (controller/torque.py) turns the solution
-    and the integral term (controller/integral.py) into torques. Here: building them from a
-    ControllerConfig, the setters, and the answer to a failed QP (the module docstring)."""
+    formulation (controller/qp/formulation.py) makes the QP (22), (32)-(34) from them, the contacts,
+    the limits and the extra constraints; the solver (controller/qp/solver.py) solves it; the torque
+    law (controller/torque.py) turns the solution and the integral term (controller/integral.py)
+    into torques. Here: building them from a ControllerConfig, the setters, and the answer to a
+    failed QP (the module docstring).
+
+    Attributes:
+        tasks: name -> Task, this controller's (the config's objects copied, its entries built).
+        constraints: name -> Constraint, the config's extra constraints (copies).
+        soles: name -> ContactSurface, every sole of the robot (in contact or released).
+        dyn: the RobotDynamics of the tick (the model's terms at the last loaded state).
+        integral: the integral term L s (alpha_r, s, anti-windup).
+        formulation: the QP's arrays (problem(): this tick's QPProblem).
+        qp: the solver (its status, iterations, time).
+        skipped_tasks: task -> why it was left out (a frame role this robot does not map).
+    """
 
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
+        """Build the controller for a robot.
+
+        Args:
+            desc: the robot description.
+            config: a ControllerConfig (copied: setters reach only this controller) or the params
+                file's mapping.
+            model: the controller's pinocchio model; default the robot as described
+                (`build_controller_model(desc)`, no mass errors).
+
+        Raises:
+            ConfigError: naming the parameter or task a problem is in (an unknown sole or frame,
+                a task's bad setting, a constraint's bad sizes).
+        """
         # Its own copy: setters (gains, weights) must not reach the caller's config or other controllers.
         cfg = copy.deepcopy(config) if isinstance(config, ControllerConfig) else ControllerConfig.from_dict(config)
         self.desc, self.config = desc, cfg
         self.period = cfg.period
-        model = model if model is not None else pin.buildModelFromMJCF(str(desc.model_path))
+        model = model if model is not None else build_controller_model(desc)
         self.dyn = dyn = RobotDynamics(model)
         jm = joint_map(desc, model)
         nv, nj = dyn.nv, desc.nj
@@ -126,20 +159,42 @@ class WholeBodyController:
         dyn.update(self._q, self._v)
         self.soles = contact_surfaces(desc, jm, dyn, cfg.contacts) if self.floating else {}
 
-        # Tasks.
+        # Tasks: the params file's entries built by their type's class, one's own objects (the
+        # config's copies) as they are; each set up for this robot, then bound to the stack's rows.
         self.tasks: dict[str, Task] = {}
         self._sole_task: dict[str, Task] = {}
         self.skipped_tasks: dict[str, str] = {}  # task -> why: its frame is a role this robot does not map
-        for name, tc in cfg.tasks.items():
-            if tc.frame in FRAME_ROLES and tc.frame not in desc.frames:
-                self.skipped_tasks[name] = f"robot {desc.name} maps no '{tc.frame}' frame"
+        for name, entry in cfg.tasks.items():
+            frame = entry.frame if isinstance(entry, TaskConfig) else getattr(entry, "frame", None)
+            if isinstance(frame, str) and frame in FRAME_ROLES and frame not in desc.frames:
+                self.skipped_tasks[name] = f"robot {desc.name} maps no '{frame}' frame"
                 continue
-            self.tasks[name] = task_from_config(tc, desc, dyn, jm.q_idx, jm.v_idx)
-            if tc.sole:
-                if tc.sole not in self.soles:
-                    raise ConfigError(f"tasks.{name}.sole: '{tc.sole}' is not a sole of the robot description")
-                self._sole_task[tc.sole] = self.tasks[name]
-        self.stack = TaskStack(self.tasks, nv, dyn)
+            if isinstance(entry, TaskConfig):
+                task = task_from_config(entry)
+            else:
+                check_task(entry, cfg.source)
+                if entry.name != name:
+                    raise ConfigError(f"tasks.{name}: holds a task named '{entry.name}'")
+                task = entry
+            task.setup(dyn, desc)
+            self.tasks[name] = task
+            sole = task.sole if isinstance(task, PoseTask) else None
+            if sole:
+                if sole not in self.soles:
+                    raise ConfigError(f"tasks.{name}.sole: '{sole}' is not a sole of the robot description")
+                self._sole_task[sole] = task
+        try:
+            self.stack = TaskStack(self.tasks, nv, dyn)
+        except ValueError as e:  # a mask whose length the task's setup decided
+            raise ConfigError(f"tasks: {e}") from None
+
+        # Constraints of one's own (the config's copies), beside the soles and the limits.
+        self.constraints: dict[str, Constraint] = {}
+        for name, c in cfg.extra_constraints.items():
+            check_constraint(c, cfg.source)
+            c.setup(dyn, desc)
+            check_constraint(c, cfg.source)  # sizes setup may have set
+            self.constraints[name] = c
 
         # The QP, the torque law and the integral term.
         lim = cfg.limits
@@ -157,6 +212,7 @@ class WholeBodyController:
             self.joint_limits,
             lim.torque_limit_fraction * self.torque_limits,
             self.stack.n_dense,
+            list(self.constraints.values()),
         )
         self.nx = form.nx
         self.qp = DenseQP(self.nx, form.n_in, cfg.qp)
@@ -197,8 +253,8 @@ class WholeBodyController:
 
     # -- public API -------------------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
-        """Hold everything where it is: alpha_r <- alpha, references <- current values, contacts
-        of the configuration anchored where the soles are."""
+        """Hold everything where it is: alpha_r <- alpha (s = 0), every task's reference <- its
+        current value (`Task.hold`), the configuration's contacts anchored where the soles are."""
         self._load_state(state)
         self.integral.reset(self._v)
         for t in self.tasks.values():
@@ -216,23 +272,55 @@ class WholeBodyController:
         self._last_solution = None
         self.reset_count += 1
 
-    def set_reference(self, task: str, ref) -> None:
+    def set_reference(self, task: str, ref: Reference) -> None:
+        """What a task tracks from now on: any object with `sample(t) -> Sample` (its desired value,
+        rate and acceleration at the controller's time t: q_d, p_d, R_d of eqs. 24-26 and theirs).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._task(task).reference = ref
 
     def set_task_gains(self, task: str, kp: float, kv: float) -> None:
+        """A task's PD gains (kp, kv of eqs. 24-26), both checked before either is set.
+
+        Raises:
+            KeyError: no such task.
+            ValueError: a gain is not finite.
+        """
         t = self._task(task)
         kp, kv = t._finite("kp", kp), t._finite("kv", kv)  # both checked before either is set
         t.kp, t.kv = kp, kv
 
     def set_task_weight(self, task: str, weight: float) -> None:
+        """A task's weight in the cost (22): W = diag(mask) * weight.
+
+        Raises:
+            KeyError: no such task.
+            ValueError: the weight is not finite.
+        """
         self._task(task).weight = float(weight)
 
     def set_task_active(self, task: str, active: bool) -> None:
+        """Put a task into the cost (22) or take it out (its rows then weigh nothing).
+
+        Raises:
+            KeyError: no such task.
+        """
         self._task(task).active = bool(active)
 
     def set_contact(self, sole: str, active: bool, t: float | None = None) -> None:
         """Make a sole a contact (anchored where it is now) or release it: its force bound then
-        ramps to zero over contacts.release_duration before its pose task takes over."""
+        ramps to zero over contacts.release_duration before its pose task takes over.
+
+        Args:
+            sole: a sole of the robot description.
+            active: True to make contact, False to release.
+            t: when the release starts (default: the last step's time).
+
+        Raises:
+            KeyError: no such sole.
+        """
         if sole not in self.soles:
             raise KeyError(f"unknown sole '{sole}' (soles: {sorted(self.soles)})")
         c = self.soles[sole]
@@ -251,9 +339,16 @@ class WholeBodyController:
                 task.hold(self.dyn)
 
     def contact_state(self, sole: str) -> str:
+        """'active', 'releasing' (its force bound ramping to zero) or 'released'."""
         return self.soles[sole].state
 
     def set_mode(self, mode: str) -> None:
+        """The integral term's mode: none (L = 0, eq. 2), decoupled (lambda diag(M) on the joints)
+        or passivity (L = C + K, section II-B); alpha_r restarts from alpha.
+
+        Raises:
+            ValueError: an unknown mode.
+        """
         self.integral.mode = mode
         self.integral.reset(self._v)
 
@@ -264,7 +359,11 @@ class WholeBodyController:
 
     def set_integral_lambda(self, value: float, mode: str | None = None) -> None:
         """Change lambda of a mode (default: the current one), e.g. to derate it for a measured
-        state-to-torque delay: with K = lambda M the discrete error decays as (1 - lambda T)."""
+        state-to-torque delay: with K = lambda M the discrete error decays as (1 - lambda T).
+
+        Raises:
+            ValueError: lambda not > 0, or a mode without an integral gain.
+        """
         mode = mode or self.integral.mode
         if not value > 0:
             raise ValueError(f"lambda must be > 0, got {value}")
@@ -277,9 +376,15 @@ class WholeBodyController:
 
     @property
     def mode(self) -> str:
+        """The integral term's mode (none | decoupled | passivity)."""
         return self.integral.mode
 
     def current_value(self, task: str) -> Sample:
+        """What a task tracks, at the last state loaded (by `reset` or `step`).
+
+        Raises:
+            KeyError: no such task.
+        """
         return self._task(task).current_value(self.dyn)
 
     def _task(self, name: str) -> Task:
@@ -294,6 +399,21 @@ class WholeBodyController:
 
     # -- the tick ---------------------------------------------------------------------------------
     def step(self, state: RobotState, t: float) -> Command:
+        """One tick: the QP (22) under (32)-(34) at this state, then the torque law (30).
+
+        The model's terms at the measured (q, alpha); L s (s = alpha_r - alpha, with its
+        anti-windup); every active task's rows at time t; the contacts', limits' and extra
+        constraints' rows; the solve; u = M alpha_dot_r + C alpha + g - D rho + L s, its actuated rows
+        clipped to the torque limits; alpha_r <- alpha_r + T alpha_dot_r. A failed QP never raises
+        (the module docstring: the previous solution held, or the safe command).
+
+        Args:
+            state: the measured state (pinocchio convention, joints in the description's order).
+            t: the controller's time (s), at which the references are sampled.
+
+        Returns:
+            the Command: torques, the QP's solution, diagnostics.
+        """
         self._t = t
         clock, phase = time.perf_counter, self.phase_s
         t0 = clock()
@@ -322,14 +442,14 @@ class WholeBodyController:
         refusal = self._refusal()
         if refusal is None:
             form.cost(stack, self.config.regularization)
-            form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+            form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware, t)
             form.regularise_forces(self.config.regularization)
             t2 = clock()
             ok = self.qp.solve(*form.problem())
         else:  # refused on the objective alone: no cost, no solve; the constraints only for D when
             # the previous solution is held (the torque law at this tick's D)
             if self._holds_on_failure():
-                form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware)
+                form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware, t)
             t2 = clock()
             ok = self.qp.refuse(refusal)
         t3 = clock()
@@ -421,6 +541,8 @@ class WholeBodyController:
         )
 
     def diagnostics(self) -> dict:
+        """Counters since construction: ticks, QP failures, clipped ticks and joints, windup ticks,
+        the mode and the last QP status."""
         return {
             "ticks": self.ticks,
             "qp_failures": self.qp_failures,
