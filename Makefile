@@ -1,5 +1,6 @@
 # The README's commands: `make demo` (main job) and `make test` (whole test suite);
-# `make test-fast` (unit tier) and `make lint` (ruff, mypy) for quick checks while changing code.
+# `make test-fast` (unit tier) and `make lint` (ruff, mypy) for quick checks while changing code;
+# `make docs` regenerates the generated parts of docs/ (docs/setup.md).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -51,9 +52,12 @@ bench: $(STAMP)
 
 # Reference pages into docs/. The API reference: docs/api/index.html, from the docstrings of the
 # names `hrp_qp_control` exports (pdoc, the docs extra; Google-style docstrings).
+# Then the generated pages: docs/parameters.md, the hrpqp reference of docs/commands.md and the
+# measured tables, from the committed JSON they name (docs/setup.md).
 docs: $(STAMP)
 	$(BIN)/python -c "import pdoc" 2>/dev/null || $(BIN)/python -m pip install --quiet -e '.[docs]'
 	$(BIN)/pdoc --docformat google --no-show-source --no-search -o docs/api hrp_qp_control '!hrp_qp_control\.'
+	$(BIN)/python -m hrp_qp_control.cli.docs
 
 # The peer controllers of `hrpqp bench --peers`, in their own venvs under .venv-peers/.
 bench-peers:

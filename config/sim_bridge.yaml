@@ -6,7 +6,7 @@ sim_bridge:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
     physics_dt: 0.001                    # physics time step [s, > 0]
-    integrator: discrete                 # MuJoCo integrator (see README) [discrete | implicitfast | implicit]
+    integrator: discrete                 # MuJoCo integrator (see docs/simulator.md) [discrete | implicitfast | implicit]
     actuator:
       torque_scale: 0.9                  # unknown torque scale between command and motor (paper IV-A) [> 0]
       enable_torque_scale: true          # apply the torque scale

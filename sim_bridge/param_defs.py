@@ -23,7 +23,10 @@ SIM_BRIDGE_PARAMS = Schema(
         Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
         Param("physics_dt", 0.001, "physics time step", "s", positive=True),
         Param(
-            "integrator", "discrete", "MuJoCo integrator (see README)", choices=("discrete", "implicitfast", "implicit")
+            "integrator",
+            "discrete",
+            "MuJoCo integrator (see docs/simulator.md)",
+            choices=("discrete", "implicitfast", "implicit"),
         ),
         Param(
             "actuator.torque_scale", 0.9, "unknown torque scale between command and motor (paper IV-A)", positive=True

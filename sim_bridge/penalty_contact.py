@@ -5,7 +5,7 @@ normal force K d + B d_dot (depth d, no pull), friction mu(v) Fn against the sli
 static coefficient up to the stick-slip threshold velocity and a kinetic one beyond. MuJoCo's soft
 contact cannot be held to that stiffness: its force per unit depth is its reference acceleration
 times the contact's effective mass in the constraint metric, which changes with the posture and
-the joint friction (see README, Simulator). So in the `table2` contact model the sole geoms leave
+the joint friction (see docs/simulator.md). So in the `table2` contact model the sole geoms leave
 MuJoCo's collision and this module computes each vertex's force from its depth below the floor
 plane and its velocity, at the state of each physics step, and applies it through `xfrc_applied`
 on the foot body (force at the vertex = force + moment about the body's centre of mass).

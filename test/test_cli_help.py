@@ -1,4 +1,4 @@
-"""Every `hrpqp` command and sub-command prints its help (the README points users at it)."""
+"""Every `hrpqp` command and sub-command prints its help (docs/commands.md points users at it)."""
 
 import argparse
 

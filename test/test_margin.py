@@ -167,7 +167,12 @@ def test_margins_per_set_up_combine_into_the_whole(tmp_path, capsys):
         files[-1].write_text(json.dumps(part))
     out = tmp_path / "all.json"
     assert hrpqp(["margin", "--from", *map(str, files), "--json", str(out)]) == 0
-    assert json.loads(out.read_text()) == json.loads(json.dumps(whole))
+    written = json.loads(out.read_text())
+    assert written.pop("provenance")["command"] == "hrpqp " + " ".join(["margin", "--from", *map(str, files)]) + (
+        f" --json {out}"
+    )
+    assert written.pop("inputs") == [{"file": str(f), "provenance": None} for f in files]  # the parts named none
+    assert written == json.loads(json.dumps(whole))
     assert "| table2 | 10 | 10 | 2 | 8 |" in capsys.readouterr().out
     parts[1]["torque_scale"] = 1.0
     with pytest.raises(ValueError, match="different settings"):

@@ -34,7 +34,7 @@ def _run(load=None):
     )
     # Pinned to the DDS backend: this flood is sustained, not flow-controlled, and on rclpy (the
     # minimal Jazzy, a loaded machine) the task manager rejected 84,712 of 132,570 malformed goals
-    # within 30 s of the run's end (README "Known shortfalls").
+    # within 30 s of the run's end (docs/ros2.md, "Known limits").
     b.env["HRP_ROS_BACKEND"] = "dds"
     b.start()
     hogs, sent = [], 0

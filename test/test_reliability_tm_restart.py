@@ -54,8 +54,8 @@ def test_task_manager_follows_a_restarted_simulator():
     nodes = node_commands(realtime=True)
     b = Bringup(nodes)
     # Nodes on the DDS backend, as in test_reliability_restarts.py: the timeline logic is the same on
-    # both, and the test times the CoM's move in realtime; on rclpy (slower ticks, README "Known
-    # shortfalls") the move once took 4.1 s of the 0.5 s slack beyond its 1.7 s (CI dry run).
+    # both, and the test times the CoM's move in realtime; on rclpy (slower ticks, docs/ros2.md "Known
+    # limits") the move once took 4.1 s of the 0.5 s slack beyond its 1.7 s (CI dry run).
     b.env["HRP_ROS_BACKEND"] = "dds"
     b.start()
     try:

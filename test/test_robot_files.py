@@ -40,6 +40,12 @@ def test_packaged_names_and_paths_name_the_same_robot():
         robot_file("nao")
 
 
+def test_outputs_name_a_packaged_robot_by_its_files_in_the_package_and_a_users_by_its_path(little):
+    ident = RobotDescription.load("talos").identity()
+    assert (ident["file"], ident["model"]) == ("config/robots/talos.yaml", "models/talos/talos.xml")
+    assert RobotDescription.load(little).identity()["file"] == str(little)
+
+
 def test_box_sole_gives_its_bottom_face_and_the_posture_touches_the_floor(little, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path.parent)  # the model path resolves from the robot file's folder, not from here
     desc = RobotDescription.load(str(little))
@@ -158,7 +164,7 @@ def test_a_robot_brought_from_scratch_stands_and_lifts_its_feet(little, tmp_path
         s = yaml.safe_load(out)
         assert code == 0 and s["completed"] and not s["fell"], err
         assert s["robot"]["name"] == "little" and s["robot"]["joints"] == 20
-        # a hard tick may exhaust the QP's iteration caps and be held (README, safety): rare, never all
+        # a hard tick may exhaust the QP's iteration caps and be held (docs/safety.md): rare, never all
         assert s["torque_limit_violations"] == 0 and s["qp_failures"] <= s["ticks"] // 100 and not s["every_qp_failed"]
     assert s["scenario_phase"] == "completed" and s["left_foot_rise_m"] > 0.04
 

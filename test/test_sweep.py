@@ -50,7 +50,9 @@ def test_dask_cluster_gives_the_same_sweep_json(local_sweep, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert hrpqp(ARGS + ["--scheduler", cluster.scheduler_address, "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "sweep.json").read_text() == (local_sweep / "sweep.json").read_text()
+    dask, local = (json.loads((d / "sweep.json").read_text()) for d in (tmp_path, local_sweep))
+    assert "--scheduler" in dask.pop("provenance")["command"] and "--jobs" in local.pop("provenance")["command"]
+    assert dask == local
 
 
 def test_success_is_completed_without_fall_nor_torque_limit_violation():

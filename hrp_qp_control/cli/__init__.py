@@ -12,6 +12,8 @@ import sys
 
 from hrp_qp_control.ros import BackendError  # light: the backend itself loads on first use
 
+from . import json_output
+
 # name -> (module, one-line help)
 COMMANDS = {
     "demo": ("hrp_qp_control.cli.demo", "the main job: what `make demo` runs"),
@@ -50,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
 
         reexec_with_aligned_heap()
     args = build_parser().parse_args(argv)
+    json_output.set_command_line(sys.argv[1:] if argv is None else argv)
     try:
         return int(args._run(args) or 0)
     except BackendError as e:  # raised wherever a command first uses the ROS layer

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from hrp_qp_control.experiments.setups import SETUPS
+from .json_output import with_provenance
 from .robot_option import add_robot_argument
 
 MODES = ("decoupled", "passivity")
@@ -73,10 +74,14 @@ def run(args) -> int:
 
     if args.sources:
         try:
-            margin = mg.combine([json.loads(Path(p).read_text()) for p in args.sources])
+            inputs = [json.loads(Path(p).read_text()) for p in args.sources]
+            margin = mg.combine(inputs)
         except (OSError, ValueError, KeyError) as e:
             print(f"hrpqp margin: --from: {type(e).__name__}: {e}", file=sys.stderr)
             return 2
+        margin["inputs"] = [
+            {"file": p, "provenance": d.get("provenance")} for p, d in zip(args.sources, inputs, strict=True)
+        ]
         return _write(args, margin)
     if args.seeds < 1 or any(lam <= 0 for lam in args.lambdas):
         print("hrpqp margin: --seeds must be at least 1 and every lambda > 0", file=sys.stderr)
@@ -108,7 +113,7 @@ def _write(args, margin) -> int:
 
     wrote = []
     if args.json:
-        Path(args.json).write_text(json.dumps(margin, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps(with_provenance(margin), indent=2) + "\n")
         wrote.append(args.json)
     if args.plot:
         wrote.append(str(mg.figure(margin, args.plot)))

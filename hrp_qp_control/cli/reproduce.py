@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+from .json_output import with_provenance
 from .robot_option import add_robot_argument
 
 
@@ -61,7 +62,7 @@ SCENARIO_KEYS = {
 
 
 # Table II's contact: closer to the paper than `current`, and every run of `reproduce` stands
-# under it (README, "Reproducing the paper").
+# under it (docs/reproducing.md).
 DEFAULT_SETUP = "table2"
 
 
@@ -196,7 +197,7 @@ def run(args) -> int:
     body = {"settings": settings, "runs": summaries}
     if margin is not None:
         body["margin"] = {k: margin[k] for k in ("setups", "modes", "lambdas", "seeds", "largest_stable_lambda")}
-    (out / "summary.json").write_text(json.dumps(body, indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(with_provenance(body), indent=2) + "\n")
     report = report_md.write_report(out, quick=args.quick)
     print(final_table(summaries))
     print(f"report: {report}")

@@ -13,6 +13,7 @@ import json
 import sys
 from pathlib import Path
 
+from .json_output import with_provenance
 from .reproduce import default_out_dir
 from .robot_option import add_robot_argument
 
@@ -105,7 +106,7 @@ def write_outputs(out: Path, sweep: dict) -> list[Path]:
     from hrp_qp_control.experiments.report import figures, report_md
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(sweep, indent=2) + "\n")
+    (out / "sweep.json").write_text(json.dumps(with_provenance(sweep), indent=2) + "\n")
     paths = [out / "sweep.json", report_md.write_sweep_md(out, sweep), *figures.sweep_success(sweep, out)]
     if (out / "summary.json").exists():
         paths.append(report_md.write_report(out))

@@ -13,7 +13,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from hrp_qp_control.runtime.resources import robot_file
+from hrp_qp_control.runtime.resources import robot_file, share_dir
 from hrp_qp_control.params.errors import ConfigError, load_yaml
 from .model_defaults import GENERATED_KEYFRAME, Defaults, SoleSites, box_sole_sites, check_polygon, derive, has_floor
 
@@ -71,11 +71,12 @@ class RobotDescription:
         return len(self.joint_names)
 
     def identity(self) -> dict:
-        """What every output says about the robot that ran."""
+        """What every output says about the robot that ran; a packaged file relative to the package's
+        share directory (outputs committed with the docs name no machine's paths)."""
         return {
             "name": self.name,
-            "file": str(self.source) if self.source else None,
-            "model": str(self.model_source or self.model_path),
+            "file": _shown(self.source) if self.source else None,
+            "model": _shown(self.model_source or self.model_path),
             "joints": self.nj,
             "mass_kg": round(self.mass, 3),
         }
@@ -273,3 +274,11 @@ class RobotDescription:
             mass=mass,
             scenario_overrides=dict(raw.get("scenario_overrides") or {}),
         )
+
+
+def _shown(path: Path) -> str:
+    """`path` relative to the share directory when it is one of the package's files, else as given."""
+    try:
+        return Path(path).resolve().relative_to(share_dir().resolve()).as_posix()
+    except ValueError:
+        return str(path)

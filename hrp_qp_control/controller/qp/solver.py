@@ -13,8 +13,8 @@ Primal infeasibility is tested at every Newton step (proxsuite's `eps_primal_inf
 step), but the test does not catch every infeasible QP: the benchmark's (no joint may move) runs
 to the outer cap on 11 of its 20 ticks with the pyramid model. The caps bound counts, not time: Newton
 steps that change many active constraints, and multiplier (mu) updates, each a rank update of
-the factorisation, make a failing solve's outer iteration cost up to 3x a legitimate one's (README,
-"Bounded solve").
+the factorisation, make a failing solve's outer iteration cost up to 3x a legitimate one's
+(docs/safety.md, "Bounded solve").
 """
 
 from __future__ import annotations

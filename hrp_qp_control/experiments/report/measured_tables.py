@@ -1,0 +1,261 @@
+"""The docs pages' tables of measured numbers, each generated from committed JSON that records the
+command and the commit that produced it (the `provenance` every hrpqp JSON starts with), so that no
+table can silently go stale: a table sits in its page between
+
+    <!-- measured:NAME -->  ...  <!-- /measured:NAME -->
+
+and `make docs` rewrites what is between from TABLES[NAME]'s files; the line above each table says
+which command, at which commit, produced it. A JSON without a provenance (commit and command) is
+refused rather than shown.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from hrp_qp_control.experiments.report import margin as mg
+from hrp_qp_control.experiments.report import report_md
+
+REPO = Path(__file__).resolve().parents[3]
+DOCS = REPO / "docs"
+BLOCK = re.compile(r"(<!-- measured:([\w-]+) -->\n)(.*?)(<!-- /measured:\2 -->)", re.S)
+
+
+class ProvenanceError(ValueError):
+    """A measured JSON that does not say what produced it."""
+
+
+@dataclass(frozen=True)
+class Table:
+    files: tuple[str, ...]  # repository-relative JSON files, read in this order
+    render: Callable[[list[dict]], str]  # their contents -> Markdown (without the provenance)
+
+
+def provenance_line(path: str, data: dict) -> str:
+    """Which command, at which commit, produced `data` (ProvenanceError when it does not say)."""
+    p = data.get("provenance") or {}
+    if not p.get("commit") or not p.get("command"):
+        raise ProvenanceError(f"{path}: no provenance (commit and command): re-run the command that writes it")
+    changed = f", with local changes to {', '.join(p['modified'])}" if p.get("modified") else ""
+    load, cores = p.get("load_average"), p.get("cores")
+    context = (f"; load average {load[0]:g}" + (f" on {cores} cores" if cores else "")) if load else ""
+    late = f"; provenance recorded {p['recorded']}" if p.get("recorded") else ""  # not by the command itself
+    return f"`{p['command']}` at commit {p['commit'][:7]}{changed} ({p.get('date', '?')[:10]}{context}; `{path}`{late})"
+
+
+def render_block(table: Table) -> str:
+    datas = [json.loads((REPO / f).read_text()) for f in table.files]
+    sources = [provenance_line(f, d) for f, d in zip(table.files, datas, strict=True)]
+    head = (
+        "Measured by " + "; ".join(sources) + "."
+        if len(sources) == 1
+        else "Measured by:\n\n" + "\n".join(f"- {s}" for s in sources)
+    )
+    return f"{head}\n\n{table.render(datas).rstrip()}\n"
+
+
+def update_page(text: str, tables: dict[str, Table] | None = None) -> str:
+    """`text` with each measured block regenerated (KeyError naming an unknown block)."""
+    tables = TABLES if tables is None else tables
+
+    def fill(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in tables:
+            raise KeyError(f"measured block {name!r}: no such table (known: {sorted(tables)})")
+        return m.group(1) + render_block(tables[name]) + m.group(4)
+
+    return BLOCK.sub(fill, text)
+
+
+def pages() -> list[Path]:
+    return sorted(DOCS.glob("*.md"))
+
+
+# -- renderers --------------------------------------------------------------------------------------
+
+
+def _us(s: dict | None, key: str = "median_us") -> str:
+    return "-" if not s or s.get(key) is None else f"{s[key]:.0f}"
+
+
+def _step(s: dict) -> str:
+    return f"{_us(s)} / {_us(s, 'p99_us')} / {_us(s, 'max_us')} us (thread CPU median {_us(s, 'cpu_median_us')} us)"
+
+
+def _phases(s: dict) -> str:
+    return ", ".join(_us(s["breakdown"][p]) for p in ("dynamics", "assembly", "solve", "torque")) + " us"
+
+
+def _paired(v: dict | None) -> str:
+    return "not run" if v is None else f"{v['median']:.2f} [{v['min']:.2f}..{v['max']:.2f}]"
+
+
+def bench_table(datas: list[dict]) -> str:
+    """`hrpqp bench --json`: the step of each contact model with its phases, the floors, the peers,
+    the worst tick, the closed loops and the goal flood."""
+    (r,) = datas
+    st = r["settings"]
+    rows = [
+        ("ours, passivity, wrench (headline): median / p99 / max", _step(r["ours_wrench"])),
+        ("  dynamics, assembly, solve, torque (medians)", _phases(r["ours_wrench"])),
+        ("ours, passivity, pyramid: median / p99 / max", _step(r["ours_pyramid"])),
+        ("  dynamics, assembly, solve, torque (medians)", _phases(r["ours_pyramid"])),
+        ("ours, none / decoupled (wrench): median", f"{_us(r['modes']['none'])} / {_us(r['modes']['decoupled'])} us"),
+    ]
+    for key in ("ours_wrench", "ours_pyramid"):
+        s = r[key]
+        q = s["qp_size"]
+        rows.append(
+            (
+                f"QP n / n_eq / n_in, QP failures ({s['contact_model']})",
+                f"{q['n']} / {q['n_eq']} / {q['n_in']}, {s['qp_failures']} in {s['repeats']} x {s['steps']} ticks",
+            )
+        )
+    for key in ("floor", "floor_pyramid"):
+        f = r[key]
+        rows.append(
+            (
+                f"floor, {f['contact_model']}: pinocchio (same quantities) + one cold QP solve",
+                f"{_us(f['pinocchio'])} + {_us(f['qp_cold'])} us",
+            )
+        )
+    rows.append(
+        (
+            "own code / pinocchio floor, same ticks: wrench, pyramid",
+            f"{r['floor']['own_over_pinocchio_same_ticks']['median']:.2f}, "
+            f"{r['floor_pyramid']['own_over_pinocchio_same_ticks']['median']:.2f}",
+        )
+    )
+    rows.append(
+        (
+            "of our own code (wrench): its pinocchio calls + the rest",
+            f"{_us(r['floor']['own_pinocchio_calls'])} + {_us(r['floor']['own_python_numpy'])} us",
+        )
+    )
+    for peer, name in (("tsid", "TSID"), ("placo", "PlaCo")):
+        p, paired = r[peer], r["ratios_paired"]
+        if p is None:
+            rows.append((f"{name}", r["peers_reasons"].get(peer, "not run")))
+            continue
+        rows += [
+            (f"{name} {p['version']}: median / p99", f"{_us(p)} / {_us(p, 'p99_us')} us"),
+            (
+                f"ours / {name}, paired by repeat, wrench; pyramid: median [min..max]",
+                f"{_paired(paired[f'ours_over_{peer}'])}; {_paired(paired[f'ours_pyramid_over_{peer}'])}",
+            ),
+        ]
+    for model, w in r["worst_tick"].items():
+        rows.append(
+            (
+                f"worst tick with pathological episodes, {model}: wall / thread CPU",
+                f"{w['max_tick_us'] / 1e3:.1f} / {w['cpu_max_tick_us'] / 1e3:.1f} ms",
+            )
+        )
+    cl = r["closed_loop"]
+    ip, nodes, rt, fl = cl["inprocess"], cl["nodes"], cl["middleware_roundtrip"], cl["goal_flood"]
+    rows += [
+        (
+            f"in-process closed loop ({ip['scenario']}, {ip['simulated_s']:g} s simulated)",
+            f"{ip['rtf']:.2f} x real time",
+        ),
+        (f"three nodes over DDS, lockstep ({nodes['simulated_s']:g} s simulated)", f"{nodes['rtf']:.2f} x real time"),
+        (
+            "sim -> command round trip through the nodes: median / p99",
+            f"{nodes['roundtrip_median_us'] / 1e3:.2f} / {nodes['roundtrip_p99_us'] / 1e3:.2f} ms",
+        ),
+        (
+            f"middleware round trip ({rt['backend']}, two processes): median / p99",
+            f"{rt['median_us'] / 1e3:.2f} / {rt['p99_us'] / 1e3:.2f} ms",
+        ),
+        _flood_row(fl),
+    ]
+    robot = r["robot"]
+    lines = [
+        f"Robot {robot['name']} ({robot['joints']} joints); {st['repeats']} repeats x {st['steps']} steps; wall time "
+        "unless said.",
+        "",
+        "| | measured |",
+        "|---|---|",
+    ]
+    return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])
+
+
+def _flood_row(fl: dict) -> tuple[str, str]:
+    if fl.get("goals_per_s") is None:
+        return "goal flood (realtime)", f"not measured ({fl.get('reason', 'no reason recorded')})"
+    return (
+        f"goal flood ({fl['goals']} CoM goals, realtime): goals/s; 200 Hz ticks skipped, max cycle",
+        f"{fl['goals_per_s']:.0f}; {fl['during']['skipped_ticks']}, {fl['during']['max_cycle_ms']:.2f} ms "
+        f"(before the flood: {fl['before']['skipped_ticks']}, {fl['before']['max_cycle_ms']:.2f} ms)",
+    )
+
+
+def reproduce_tables(datas: list[dict]) -> str:
+    """`hrpqp reproduce`'s summary.json: its runs and the paper's claims, as report.md has them."""
+    (s,) = datas
+    settings = s["settings"]
+    return "\n".join(
+        [
+            f"Set-up `{settings['setup']}` ({settings['setup_summary']}); {report_md.robot_line(settings['robot'])}",
+            "",
+            report_md.runs_table(s["runs"]),
+            "",
+            report_md.claims_table(s["runs"], s.get("margin"), settings["setup"]),
+        ]
+    )
+
+
+EXTRA_COLUMNS = [
+    ("phase at the end", lambda s: s.get("scenario_phase") or "-"),
+    ("L foot rise [mm]", lambda s: "-" if s.get("left_foot_rise_m") is None else f"{1e3 * s['left_foot_rise_m']:.0f}"),
+    ("windup ticks", lambda s: "-" if s.get("windup_ticks") is None else f"{s['windup_ticks']} of {s['ticks']}"),
+]
+
+
+def runs_table(datas: list[dict]) -> str:
+    """Several JSON files of runs (a reproduce summary's runs, `hrpqp simulate --json` summaries) as
+    one table of runs: report.md's columns, the phase reached, the left foot's rise and the ticks with
+    the anti-windup active."""
+    runs = [r for d in datas for r in (d["runs"] if "runs" in d else [dict(d, name=_simulate_name(d))])]
+    columns = [*report_md.COLUMNS, *EXTRA_COLUMNS]
+    rows = ["| " + " | ".join(c for c, _ in columns) + " |", "|" + "---|" * len(columns)]
+    return "\n".join(rows + ["| " + " | ".join(f(s) for _, f in columns) + " |" for s in runs])
+
+
+def _simulate_name(summary: dict) -> str:
+    return f"{summary['scenario']}_{summary['mode']}"
+
+
+def sweep_table(datas: list[dict]) -> str:
+    (sweep,) = datas
+    failures = report_md.sweep_failures(sweep)
+    return "\n".join(
+        [report_md.sweep_table(sweep), *(["", "Runs that did not succeed:", "", *failures] if failures else [])]
+    )
+
+
+def margin_tables(datas: list[dict]) -> str:
+    (m,) = datas
+    return "\n\n".join([mg.margin_table(m), mg.rate_table(m), mg.comparison_table(m)])
+
+
+TABLES = {
+    "bench": Table(("docs/data/bench.json",), bench_table),
+    "reproduce-table2": Table(("docs/data/reproduce_table2.json",), reproduce_tables),
+    "reproduce-current": Table(("docs/data/reproduce_current.json",), reproduce_tables),
+    "talos": Table(
+        (
+            "docs/data/talos_reproduce_current.json",
+            "docs/data/talos_stand_none.json",
+            "docs/data/talos_stand_decoupled.json",
+            "docs/data/talos_stand_passivity.json",
+        ),
+        runs_table,
+    ),
+    "sweep": Table(("docs/data/sweep.json",), sweep_table),
+    "margin": Table(("docs/margin.json",), margin_tables),
+}
