@@ -10,6 +10,7 @@ controller:
     period: 0.005                        # controller tick T [s, > 0]
     qp:
       regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]
+      solver: proxsuite                  # the QP backend (docs/solvers.md: each measured on recorded QPs); all but proxsuite are extras [proxsuite | proxsuite_primal | daqp | quadprog | piqp]
       eps_abs: 1.0e-6                    # the solver's absolute tolerance [> 0]
       eps_rel: 0.0                       # the solver's relative tolerance [>= 0]
       max_iter: 12                       # outer iterations; with max_iter_in they bound a tick's solve [> 0]

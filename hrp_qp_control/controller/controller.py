@@ -39,7 +39,7 @@ from hrp_qp_control.robot.dynamics import RobotDynamics
 from .qp.formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
 from hrp_qp_control.robot.model import build_controller_model, joint_map
-from .qp.solver import DenseQP
+from .qp.solver import make_solver
 from .reference import Reference, Sample
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
 from hrp_qp_control.robot.state import RobotState
@@ -215,7 +215,7 @@ class WholeBodyController:
             list(self.constraints.values()),
         )
         self.nx = form.nx
-        self.qp = DenseQP(self.nx, form.n_in, cfg.qp)
+        self.qp = make_solver(self.nx, form.n_in, cfg.qp)
         self.torque_law = TorqueLaw(nv, self._act_v, self._unact_v, self.torque_limits)
         self.torque_law.warm_up(dyn, form.D)
         self.integral = IntegralTerm(nv, self.act_v, self.torque_limits, cfg.period, cfg.integral)
@@ -445,7 +445,7 @@ class WholeBodyController:
             form.constraints(dyn, self._q, self._v, Ls, MinvLs, aware, t)
             form.regularise_forces(self.config.regularization)
             t2 = clock()
-            ok = self.qp.solve(*form.problem())
+            ok = self.qp.solve(form.problem())
         else:  # refused on the objective alone: no cost, no solve; the constraints only for D when
             # the previous solution is held (the torque law at this tick's D)
             if self._holds_on_failure():

@@ -15,6 +15,9 @@ from .schema import Param, Schema
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (controller/integral.py)
 GAINS = ("mass", "identity")  # the passivity term's K
 CONTACT_MODELS = ("pyramid", "wrench")  # each a ContactSurface model, controller/constraints.py
+# QP backends (controller/qp/solver.py, backends.py): proxsuite's two dense factorisations, DAQP,
+# Goldfarb-Idnani (quadprog), PIQP
+SOLVERS = ("proxsuite", "proxsuite_primal", "daqp", "quadprog", "piqp")
 TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
 TASK_TYPES = ("posture", *TASK_DIMS)
 FRAME_TASKS = ("position", "orientation", "pose")
@@ -80,6 +83,12 @@ CONTROLLER_PARAMS = Schema(
             "gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations "
             "and the contact forces' internal part (docs/architecture.md)",
             positive=True,
+        ),
+        Param(
+            "qp.solver",
+            "proxsuite",
+            "the QP backend (docs/solvers.md: each measured on recorded QPs); all but proxsuite are extras",
+            choices=SOLVERS,
         ),
         Param("qp.eps_abs", 1.0e-6, "the solver's absolute tolerance", positive=True),
         Param("qp.eps_rel", 0.0, "the solver's relative tolerance", low=0.0),

@@ -390,7 +390,7 @@ class Formulation:
         self._H_diag[self.nv :] += gamma
 
     def problem(self) -> QPProblem:
-        """This tick's QP (its arrays: valid until the next fill), DenseQP.solve's arguments in order."""
+        """This tick's QP (its arrays: valid until the next fill), what QPSolver.solve takes."""
         n = self.n_eq
         return QPProblem(
             self.H, self.g, self.A_eq[:n], self.b_eq[:n], self.C_in, self.l_in, self.u_in, self.l_box, self.u_box

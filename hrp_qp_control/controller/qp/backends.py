@@ -1,0 +1,170 @@
+"""The optional QP backends behind `qp.solver` (controller/qp/solver.py has the interface and the
+multipliers' convention): DAQP and Goldfarb-Idnani (quadprog), dual active-set methods, and PIQP,
+a proximal interior-point method. Each package is an extra of setup.py (`make venv` installs
+them); a missing one is a one-line ConfigError when the controller is built.
+
+The active-set methods need a positive definite Hessian, and ours is only semidefinite: the
+contact forces' regularisation gamma P leaves out the net wrench on the base (formulation.py), a
+direction the equalities (32) fix. They are handed H + c A^T A and g - c A^T b instead, which
+equals the cost plus c/2 ||A x - b||^2 minus a constant: the same function wherever A x = b, so
+the same minimiser and multipliers, and positive definite because H is on A's null space. c
+scales A^T A's largest diagonal entry to the cost's largest curvature (1: formulation.cost
+normalises it).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from hrp_qp_control.robot.description import ConfigError
+from .problem import QPProblem
+from .solver import QPSettings, QPSolver
+
+# Iteration cap of the active-set methods: each iteration adds or drops one constraint of the
+# working set, which starts from the previous tick's; a cold start needs about as many as end
+# active (the recorded QPs: docs/solvers.md).
+ACTIVE_SET_ITER_PER_ROW = 4
+
+
+def _require(module: str, solver: str):
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ConfigError(
+            f"qp.solver: '{solver}' needs the Python package '{module}' (pip install {module}, or make venv)"
+        ) from None
+
+
+def augmented_cost(p: QPProblem) -> tuple[np.ndarray, np.ndarray]:
+    """(H + c A^T A, g - c A^T b): the module docstring's positive definite form of the cost."""
+    if not p.A.shape[0]:
+        return p.H, p.g
+    AtA = p.A.T @ p.A
+    c = 1.0 / max(1.0, float(AtA.diagonal().max()))
+    return p.H + c * AtA, p.g - c * (p.A.T @ p.b)
+
+
+class DAQP(QPSolver):
+    """DAQP (Arnstroem et al. 2022): dual active set on the Cholesky factor of H, one workspace per
+    equality count, warm-started from its previous working set."""
+
+    name = "daqp"
+
+    def __init__(self, n: int, n_in: int, settings: QPSettings):
+        super().__init__(n, n_in, settings)
+        self._daqp = _require("daqp", self.name)
+        self._models: dict[int, object] = {}
+        self._sense: dict[int, np.ndarray] = {}
+
+    def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
+        n, n_eq = self.n, p.A.shape[0]
+        H, g = augmented_cost(p)
+        rows = np.vstack([p.A, p.C])
+        upper = np.concatenate([p.u_box, p.b, p.u])
+        lower = np.concatenate([p.l_box, p.b, p.l])
+        model = self._models.get(n_eq)
+        if model is None:
+            model = self._models[n_eq] = self._daqp.Model()
+            sense = np.zeros(n + n_eq + self.n_in, dtype=np.int32)
+            sense[n : n + n_eq] = 5  # equality rows
+            self._sense[n_eq] = sense
+            model.setup(H, g, rows, upper, lower, sense)
+            model.settings = {
+                "primal_tol": self.settings.eps_abs,
+                "iter_limit": ACTIVE_SET_ITER_PER_ROW * (n + n_eq + self.n_in),
+                "eps_prox": 0.0,
+            }
+        else:  # the working set of its previous solve is kept (its sense left out)
+            model.update(H=H, f=g, A=rows, bupper=upper, blower=lower)
+        x, _, flag, info = model.solve()
+        lam = np.asarray(info["lam"])
+        self.z_box[:], self.y, self.z[:] = lam[:n], lam[n : n + n_eq], lam[n + n_eq :]
+        self.iterations, self.outer_iterations = int(info["iterations"]), 1
+        return _DAQP_STATUS.get(int(flag), f"exitflag {flag}"), np.asarray(x)
+
+    def _forget(self, n_eq: int) -> None:
+        self._models.pop(n_eq, None)
+
+
+_DAQP_STATUS = {1: "solved", 2: "solved", -1: "primal_infeasible", -2: "cycling", -3: "unbounded", -4: "max_iter"}
+
+
+class GoldfarbIdnani(QPSolver):
+    """Goldfarb and Idnani's dual method (1983), the peers' eiquadprog algorithm, through PyPI's
+    quadprog: one-sided rows C^T x >= b, so each finite bound is a row; cold every tick (its Python
+    binding takes no starting set)."""
+
+    name = "quadprog"
+
+    def __init__(self, n: int, n_in: int, settings: QPSettings):
+        super().__init__(n, n_in, settings)
+        self._quadprog = _require("quadprog", self.name)
+
+    def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
+        n, n_eq, eye = self.n, p.A.shape[0], np.eye(self.n)
+        H, g = augmented_cost(p)
+        lo, hi = np.isfinite(p.l), np.isfinite(p.u)
+        blo, bhi = np.isfinite(p.l_box), np.isfinite(p.u_box)
+        rows = np.vstack([p.A, p.C[lo], -p.C[hi], eye[blo], -eye[bhi]])
+        rhs = np.concatenate([p.b, p.l[lo], -p.u[hi], p.l_box[blo], -p.u_box[bhi]])
+        try:
+            x, _, _, _, lam, _ = self._quadprog.solve_qp(H, -g, rows.T, rhs, n_eq)
+        except ValueError as e:
+            if "inconsistent" in str(e):  # its infeasibility answer
+                self.iterations = self.outer_iterations = 0
+                return "primal_infeasible", self.x
+            raise
+        k = np.cumsum([n_eq, lo.sum(), hi.sum(), blo.sum()])
+        self.y = -lam[:n_eq]
+        self.z[:] = 0.0
+        self.z[lo] -= lam[k[0] : k[1]]
+        self.z[hi] += lam[k[1] : k[2]]
+        self.z_box[:] = 0.0
+        self.z_box[blo] -= lam[k[2] : k[3]]
+        self.z_box[bhi] += lam[k[3] :]
+        self.iterations, self.outer_iterations = int((lam[n_eq:] > 0).sum()), 1  # its count is not returned
+        return "solved", x
+
+
+class PIQP(QPSolver):
+    """PIQP (Schwan et al. 2023), a proximal interior-point method, dense: one solver per equality
+    count, set up once and updated (an interior-point method is not warm-started by a solution)."""
+
+    name = "piqp"
+
+    def __init__(self, n: int, n_in: int, settings: QPSettings):
+        super().__init__(n, n_in, settings)
+        self._piqp = piqp = _require("piqp", self.name)
+        self._solvers: dict[int, object] = {}
+        self._status = {
+            piqp.PIQP_SOLVED: "solved",
+            piqp.PIQP_PRIMAL_INFEASIBLE: "primal_infeasible",
+            piqp.PIQP_MAX_ITER_REACHED: "max_iter",
+        }
+
+    def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
+        n_eq, piqp = p.A.shape[0], self._piqp
+        solver = self._solvers.get(n_eq)
+        if solver is None:
+            solver = self._solvers[n_eq] = piqp.DenseSolver()
+            solver.settings.eps_abs = self.settings.eps_abs
+            solver.settings.eps_rel = self.settings.eps_rel
+            solver.settings.verbose = False
+            solver.setup(*p)
+        else:
+            solver.update(*p)
+        status = solver.solve()
+        r = solver.result
+        self.y = np.asarray(r.y)
+        self.z[:] = np.asarray(r.z_u) - np.asarray(r.z_l)
+        self.z_box[:] = np.asarray(r.z_bu) - np.asarray(r.z_bl)
+        self.iterations, self.outer_iterations = int(r.info.iter), 1
+        return self._status.get(status, str(status).rsplit(".", 1)[-1].lower().removeprefix("piqp_")), np.asarray(r.x)
+
+    def _forget(self, n_eq: int) -> None:
+        self._solvers.pop(n_eq, None)
+
+
+BACKENDS: dict[str, type[QPSolver]] = {"daqp": DAQP, "quadprog": GoldfarbIdnani, "piqp": PIQP}
