@@ -32,6 +32,16 @@ def add_arguments(parser):
         action="store_true",
         help=f"a quick check that everything runs ({TINY['steps']} steps, 1 repeat, short closed loop)",
     )
+    parser.add_argument(
+        "--solvers",
+        action="store_true",
+        help="only the QP backends on the recorded QP set (bench/qp_set.npz): times, iterations, residuals",
+    )
+    parser.add_argument(
+        "--record-qps",
+        metavar="FILE",
+        help="record the QP set from the controller's runs into FILE (a few minutes), then stop",
+    )
     add_robot_argument(parser)
 
 
@@ -57,6 +67,11 @@ def run(args) -> int:
             os.execve(sys.executable, [sys.executable, "-c", entry, *sys.argv[1:]], {**os.environ, **SINGLE_THREAD_ENV})
         os.environ.update(SINGLE_THREAD_ENV)
 
+    progress = lambda msg: print(f"hrpqp bench: {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    if args.record_qps or args.solvers:
+        _pin_to_one_core()
+        return _record_qps(args, progress) if args.record_qps else _solvers(args, progress)
+
     from hrp_qp_control.experiments.bench.suite import BenchSettings, format_table, run_bench
 
     settings = BenchSettings(
@@ -69,14 +84,46 @@ def run(args) -> int:
         return 2
     cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     core = _pin_to_one_core()
-    report = run_bench(
-        settings, progress=lambda msg: print(f"hrpqp bench: {msg}", file=sys.stderr, flush=True), all_cores=cores
-    )
+    report = run_bench(settings, progress=progress, all_cores=cores)
     report["settings"].update({"pinned_core": core, "blas_threads": 1})
     write_json(report, args.json)
     if args.plot:
         from hrp_qp_control.experiments.bench.plot import plot_bench
 
         plot_bench(report, args.plot)
+    print(format_table(report), file=sys.stderr if args.json == "-" else sys.stdout)
+    return 0
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
+def _record_qps(args, progress) -> int:
+    from pathlib import Path
+
+    from hrp_qp_control.experiments.bench import qp_set
+
+    qps = qp_set.record(progress)
+    qp_set.save(qps, Path(args.record_qps), _commit(), "hrpqp bench --record-qps " + args.record_qps)
+    bad = sum(not q.feasible for q in qps)
+    print(f"{len(qps)} QPs ({bad} infeasible) written to {args.record_qps}")
+    return 0
+
+
+def _solvers(args, progress) -> int:
+    from hrp_qp_control.experiments.bench.solvers import format_table, run_solver_bench
+
+    repeats = 1 if args.tiny else args.repeats
+    report = run_solver_bench(repeats=repeats, progress=progress)
+    report["command"] = "hrpqp bench --solvers" + (f" --repeats {args.repeats}" if args.repeats != 3 else "")
+    report["commit"] = _commit()
+    write_json(report, args.json)
     print(format_table(report), file=sys.stderr if args.json == "-" else sys.stdout)
     return 0
