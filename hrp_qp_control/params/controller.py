@@ -90,6 +90,11 @@ CONTROLLER_PARAMS = Schema(
             "the QP backend (docs/solvers.md: each measured on recorded QPs); all but proxsuite are extras",
             choices=SOLVERS,
         ),
+        Param(
+            "qp.eliminate_equalities",
+            False,
+            "solve the reduced QP: the equality rows (32), (34) eliminated (controller/qp/reduced.py)",
+        ),
         Param("qp.eps_abs", 1.0e-6, "the solver's absolute tolerance", positive=True),
         Param("qp.eps_rel", 0.0, "the solver's relative tolerance", low=0.0),
         Param("qp.max_iter", 12, "outer iterations; with max_iter_in they bound a tick's solve", positive=True),

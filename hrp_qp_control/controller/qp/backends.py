@@ -93,8 +93,13 @@ _DAQP_STATUS = {1: "solved", 2: "solved", -1: "primal_infeasible", -2: "cycling"
 
 class GoldfarbIdnani(QPSolver):
     """Goldfarb and Idnani's dual method (1983), the peers' eiquadprog algorithm, through PyPI's
-    quadprog: one-sided rows C^T x >= b, so each finite bound is a row; cold every tick (its Python
-    binding takes no starting set)."""
+    quadprog: one-sided rows C^T x >= b after its equality rows, so each finite bound is a row, and
+    a variable whose bounds are equal (a released sole's forces, bounded to [0, 0]) an equality
+    row; rows on such variables alone (that sole's contact-model rows) are constants, checked and
+    left out. The method needs linearly independent active rows: with those rows in, as two
+    opposite inequalities or beside the fixed variables' rows, it called feasible QPs
+    inconsistent (the recorded lifting_feet ticks). Cold every tick (its Python binding takes no
+    starting set)."""
 
     name = "quadprog"
 
@@ -103,28 +108,49 @@ class GoldfarbIdnani(QPSolver):
         self._quadprog = _require("quadprog", self.name)
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
-        n, n_eq, eye = self.n, p.A.shape[0], np.eye(self.n)
+        n_eq, eye = p.A.shape[0], np.eye(self.n)
         H, g = augmented_cost(p)
-        lo, hi = np.isfinite(p.l), np.isfinite(p.u)
-        blo, bhi = np.isfinite(p.l_box), np.isfinite(p.u_box)
-        rows = np.vstack([p.A, p.C[lo], -p.C[hi], eye[blo], -eye[bhi]])
-        rhs = np.concatenate([p.b, p.l[lo], -p.u[hi], p.l_box[blo], -p.u_box[bhi]])
+        fixed, fixed_box = p.l == p.u, p.l_box == p.u_box
+        constant = ~(p.C[:, ~fixed_box] != 0.0).any(axis=1)  # rows on fixed variables alone
+        if constant.any():
+            value = p.C[constant][:, fixed_box] @ p.l_box[fixed_box]
+            tol = self.settings.eps_abs
+            if np.any(value < p.l[constant] - tol) or np.any(value > p.u[constant] + tol):
+                self.iterations = self.outer_iterations = 0
+                return "primal_infeasible", self.x
+        fixed &= ~constant
+        lo, hi = np.isfinite(p.l) & ~fixed & ~constant, np.isfinite(p.u) & ~fixed & ~constant
+        blo, bhi = np.isfinite(p.l_box) & ~fixed_box, np.isfinite(p.u_box) & ~fixed_box
+        parts = [
+            (p.A, p.b, None, None, 1.0),  # (rows, rhs, into z or z_box, which, sign of the multiplier)
+            (p.C[fixed], p.l[fixed], self.z, fixed, -1.0),
+            (eye[fixed_box], p.l_box[fixed_box], self.z_box, fixed_box, -1.0),
+            (p.C[lo], p.l[lo], self.z, lo, -1.0),
+            (-p.C[hi], -p.u[hi], self.z, hi, 1.0),
+            (eye[blo], p.l_box[blo], self.z_box, blo, -1.0),
+            (-eye[bhi], -p.u_box[bhi], self.z_box, bhi, 1.0),
+        ]
+        meq = n_eq + int(fixed.sum() + fixed_box.sum())
+        rows = np.vstack([r for r, *_ in parts])
+        rhs = np.concatenate([b for _, b, *_ in parts])
         try:
-            x, _, _, _, lam, _ = self._quadprog.solve_qp(H, -g, rows.T, rhs, n_eq)
+            x, _, _, _, lam, _ = self._quadprog.solve_qp(H, -g, rows.T, rhs, meq)
         except ValueError as e:
             if "inconsistent" in str(e):  # its infeasibility answer
                 self.iterations = self.outer_iterations = 0
                 return "primal_infeasible", self.x
             raise
-        k = np.cumsum([n_eq, lo.sum(), hi.sum(), blo.sum()])
-        self.y = -lam[:n_eq]
         self.z[:] = 0.0
-        self.z[lo] -= lam[k[0] : k[1]]
-        self.z[hi] += lam[k[1] : k[2]]
         self.z_box[:] = 0.0
-        self.z_box[blo] -= lam[k[2] : k[3]]
-        self.z_box[bhi] += lam[k[3] :]
-        self.iterations, self.outer_iterations = int((lam[n_eq:] > 0).sum()), 1  # its count is not returned
+        k = 0
+        for r, _, into, which, sign in parts:
+            m = lam[k : k + r.shape[0]]
+            if into is None:
+                self.y = -m
+            else:
+                into[which] += sign * m
+            k += r.shape[0]
+        self.iterations, self.outer_iterations = int((lam[meq:] > 0).sum()), 1  # its count is not returned
         return "solved", x
 
 

@@ -43,6 +43,7 @@ class QPSettings:
     """The `qp.*` parameters (params/controller.py: their definitions) but qp.regularization."""
 
     solver: str = default("qp.solver")  # one of SOLVERS
+    eliminate_equalities: bool = default("qp.eliminate_equalities")  # the reduced QP (controller/qp/reduced.py)
     eps_abs: float = default("qp.eps_abs")
     eps_rel: float = default("qp.eps_rel")
     max_iter: int = default("qp.max_iter")  # proxsuite: outer iterations; the others: their own cap
@@ -171,6 +172,15 @@ def make_solver(n: int, n_in: int, settings: QPSettings) -> QPSolver:
     name = settings.solver
     if name not in SOLVERS:
         raise ConfigError(f"qp.solver: must be one of {list(SOLVERS)}, got {name!r}")
+    if settings.eliminate_equalities:
+        from dataclasses import replace
+
+        from .reduced import Reduced
+
+        make_solver(1, 0, replace(settings, eliminate_equalities=False))  # a missing package: said now
+        return Reduced(
+            n, n_in, settings, lambda n_r, n_in_r, s: make_solver(n_r, n_in_r, replace(s, eliminate_equalities=False))
+        )
     if name == "proxsuite":
         return ProxQP(n, n_in, settings)
     if name == "proxsuite_primal":

@@ -79,15 +79,18 @@ def feasible(p: QPProblem) -> bool:
 
 
 def reference(p: QPProblem) -> tuple[np.ndarray, float]:
-    """(DAQP's cold solution to 1e-9, its largest difference from quadprog's)."""
+    """(DAQP's cold solution to 1e-9, its largest difference from quadprog's: inf where quadprog
+    did not solve it).
+
+    Raises:
+        RuntimeError: DAQP did not solve a QP HiGHS found feasible.
+    """
     n, n_in = p.H.shape[0], p.C.shape[0]
-    out = []
-    for name in ("daqp", "quadprog"):
-        s = make_solver(n, n_in, QPSettings(solver=name, eps_abs=1e-9))
-        if not s.solve(p):
-            raise RuntimeError(f"{name}: {s.status} on a QP HiGHS found feasible")
-        out.append(s.x.copy())
-    return out[0], float(np.abs(out[0] - out[1]).max())
+    ref = make_solver(n, n_in, QPSettings(solver="daqp", eps_abs=1e-9))
+    if not ref.solve(p):
+        raise RuntimeError(f"daqp: {ref.status} on a QP HiGHS found feasible")
+    check = make_solver(n, n_in, QPSettings(solver="quadprog"))
+    return ref.x.copy(), float(np.abs(ref.x - check.x).max()) if check.solve(p) else float("inf")
 
 
 class QPTap:
@@ -233,6 +236,10 @@ def record(progress=print) -> list[RecordedQP]:
     return _finish(taken, nj)
 
 
+def _json_float(x: float) -> float | None:
+    return x if np.isfinite(x) else None
+
+
 def save(qps: list[RecordedQP], path: Path, commit: str, command: str) -> None:
     """The set as one compressed .npz: per QP i the arrays under 'i/<name>', and 'meta' (JSON)."""
     arrays: dict[str, np.ndarray] = {}
@@ -252,7 +259,7 @@ def save(qps: list[RecordedQP], path: Path, commit: str, command: str) -> None:
                 "first": q.first,
                 "feasible": q.feasible,
                 "n_torque_rows": q.n_torque_rows,
-                "reference_gap": getattr(q, "reference_gap", 0.0),
+                "reference_gap": _json_float(getattr(q, "reference_gap", 0.0)),
             }
         )
     header = {"format": FORMAT, "commit": commit, "command": command, "qps": meta}

@@ -47,12 +47,24 @@ def residuals(p: QPProblem, s: QPSolver) -> tuple[float, float]:
     return primal, dual
 
 
-def available(names=SOLVERS) -> tuple[list[str], dict[str, str]]:
-    """(the backends that can be built here, {missing one: why})."""
+REDUCED = "_reduced"  # a variant's suffix: the backend on the reduced QP (qp.eliminate_equalities)
+VARIANTS = (*SOLVERS, *(name + REDUCED for name in SOLVERS))
+
+
+def variant_settings(base: QPSettings, variant: str) -> QPSettings:
+    """The settings of a variant: a backend of SOLVERS, on the reduced QP with the suffix."""
+    from dataclasses import replace
+
+    reduced = variant.endswith(REDUCED)
+    return replace(base, solver=variant.removesuffix(REDUCED), eliminate_equalities=reduced)
+
+
+def available(names=VARIANTS) -> tuple[list[str], dict[str, str]]:
+    """(the variants that can be built here, {missing one: why})."""
     ok, missing = [], {}
     for name in names:
         try:
-            make_solver(2, 1, QPSettings(solver=name))
+            make_solver(2, 1, variant_settings(QPSettings(), name))
             ok.append(name)
         except ConfigError as e:
             missing[name] = str(e)
@@ -77,7 +89,7 @@ def run_repeat(qps: list[RecordedQP], names: list[str], settings: QPSettings) ->
         p0 = seg[0].problem
         solvers = {}
         for name in names:
-            s = solvers[name] = make_solver(p0.H.shape[0], p0.C.shape[0], _settings(settings, name))
+            s = solvers[name] = make_solver(p0.H.shape[0], p0.C.shape[0], variant_settings(settings, name))
             s.solve(p0)
         for q in seg[1:]:
             p = q.problem
@@ -99,16 +111,11 @@ def run_repeat(qps: list[RecordedQP], names: list[str], settings: QPSettings) ->
                 if ok:
                     rec["primal"], rec["dual"] = residuals(p, s)
                     if tau_ref is not None:
-                        rec["torque_err"] = float(np.abs(torques(p, s.x, q.n_torque_rows) - tau_ref).max())
+                        rec["tau"] = torques(p, s.x, q.n_torque_rows)
+                        rec["torque_err"] = float(np.abs(rec["tau"] - tau_ref).max())
                 out[name].append(rec)
             k += 1
     return out
-
-
-def _settings(base: QPSettings, name: str) -> QPSettings:
-    from dataclasses import replace
-
-    return replace(base, solver=name)
 
 
 def summarise(repeats: list[list[dict]]) -> dict:
@@ -166,6 +173,26 @@ def summarise(repeats: list[list[dict]]) -> dict:
     }
 
 
+def compare(full: list[list[dict]], reduced: list[list[dict]]) -> dict:
+    """The reduced QP against the full one with the same backend, QP for QP: the largest torque
+    difference where both solved, and the time ratio reduced / full of each QP (solved seconds
+    apart, interleaved), its median and p99 over the set, the median over repeats."""
+    diffs = [
+        float(np.abs(a["tau"] - b["tau"]).max())
+        for a, b in zip(full[0], reduced[0])
+        if a["ok"] and b["ok"] and "tau" in a and "tau" in b
+    ]
+    ratios = [
+        np.array([b["wall_s"] / a["wall_s"] for a, b in zip(f, r) if a["feasible"]]) for f, r in zip(full, reduced)
+    ]
+    return {
+        "torque_diff_max_nm": max(diffs, default=None),
+        "both_solved": len(diffs),
+        "time_ratio_median": float(np.median([np.median(x) for x in ratios])),
+        "time_ratio_p99": float(np.median([np.percentile(x, 99) for x in ratios])),
+    }
+
+
 def run_solver_bench(
     names: list[str] | None = None, repeats: int = 3, settings: QPSettings | None = None, path=QP_SET, progress=print
 ) -> dict:
@@ -179,6 +206,7 @@ def run_solver_bench(
         for name, recs in run_repeat(qps, names, settings).items():
             runs[name].append(recs)
     solvers = {name: summarise(runs[name]) for name in names}
+    reduced = {name: compare(runs[name], runs[name + REDUCED]) for name in names if name + REDUCED in runs}
     passing = [n for n in names if solvers[n]["passes_bar"]]
     return {
         "qp_set": {
@@ -192,8 +220,11 @@ def run_solver_bench(
             "infeasible": sum(not q.feasible for q in qps),
         },
         "bar": {"residual": RESIDUAL_BAR, "torque_nm": TORQUE_BAR},
-        "settings": {k: getattr(settings, k) for k in ("eps_abs", "eps_rel", "max_iter", "max_iter_in", "eps_primal_inf")},
+        "settings": {
+            k: getattr(settings, k) for k in ("eps_abs", "eps_rel", "max_iter", "max_iter_in", "eps_primal_inf")
+        },
         "solvers": solvers,
+        "reduced_vs_full": reduced,
         "missing": missing,
         "passing": passing,
         "fastest_passing": min(passing, key=lambda n: solvers[n]["feasible"]["median_us"]) if passing else None,
@@ -203,7 +234,19 @@ def run_solver_bench(
 
 def format_table(r: dict) -> str:
     """The solver table: one row per backend."""
-    head = ("solver", "median us", "p99 us", "max us", "iter med/max", "primal", "dual", "tau err", "solved", "infeas det", "bar")
+    head = (
+        "solver",
+        "median us",
+        "p99 us",
+        "max us",
+        "iter med/max",
+        "primal",
+        "dual",
+        "tau err",
+        "solved",
+        "infeas det",
+        "bar",
+    )
     rows = [head]
     for name, s in r["solvers"].items():
         f, i = s["feasible"], s["infeasible"]

@@ -1,0 +1,166 @@
+"""The reduced QP: the equality rows (32), (34) eliminated, an inequality-only QP solved by any
+backend (`qp.eliminate_equalities`).
+
+With the equality rows A x = b split by columns into basic ones B (as many as rows, A_B
+invertible) and the others N,
+
+    x_B = A_B^-1 (b - A_N x_N) = x0_B + Z_B x_N,
+
+and the QP over x_N alone (Z = [Z_B; I], x0 = [x0_B; 0]):
+
+    min 1/2 x_N^T (Z^T H Z) x_N + (Z^T (H x0 + g))^T x_N
+    s.t.  l - C x0 <= C Z x_N <= u - C x0,   l_box,B - x0_B <= Z_B x_N <= u_box,B - x0_B,
+          l_box,N <= x_N <= u_box,N
+
+(the basic variables' bounds become rows). Z^T H Z is positive definite where H is on A's null
+space, as ours is (the active-set backends need no augmented cost here). The basic columns are
+chosen by a QR factorisation of A with column pivoting when a shape is first solved (and after
+a failure), then kept: the warm start stays one of the same rows. The full problem's solution
+and multipliers are recovered: x from x_N; z, z_box from the rows they came from; y from the
+basic columns' stationarity, y = -A_B^-T (H x + g + C^T z + z_box)_B (the other columns' holds
+by the reduced QP's own).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from .kernels import kernel
+from .problem import QPProblem
+from .solver import QPSettings, QPSolver
+
+
+@kernel
+def reduce_qp(H, g, A, b, C, l, u, lb, ub, B, N, H_r, g_r, C_r, l_r, u_r, lb_r, ub_r, x0_B, Z_B):
+    """The reduced QP's arrays (the module docstring) into the outputs; x0_B, Z_B kept for `expand`."""
+    r, nN, n_in = B.size, N.size, C.shape[0]
+    A_B = np.empty((r, r))
+    rhs = np.empty((r, nN + 1))
+    for i in range(r):
+        for j in range(r):
+            A_B[i, j] = A[i, B[j]]
+        rhs[i, 0] = b[i]
+        for j in range(nN):
+            rhs[i, j + 1] = -A[i, N[j]]
+    sol = np.linalg.solve(A_B, rhs)
+    x0_B[:] = sol[:, 0]
+    Z_B[:, :] = sol[:, 1:]
+    H_BB = np.empty((r, r))
+    H_BN = np.empty((r, nN))
+    for i in range(r):
+        for j in range(r):
+            H_BB[i, j] = H[B[i], B[j]]
+        for j in range(nN):
+            H_BN[i, j] = H[B[i], N[j]]
+    T = H_BB @ Z_B + H_BN  # (H Z)_B
+    HZ_N = H_BN.T @ Z_B  # (H Z)_N without H_NN
+    ZtT = Z_B.T @ T
+    hx0_B = H_BB @ x0_B
+    hx0_N = H_BN.T @ x0_B
+    for i in range(nN):
+        for j in range(nN):
+            H_r[i, j] = H[N[i], N[j]] + HZ_N[i, j] + ZtT[i, j]
+    gB = np.empty(r)
+    for i in range(r):
+        gB[i] = g[B[i]] + hx0_B[i]
+    zg = Z_B.T @ gB
+    for i in range(nN):
+        g_r[i] = g[N[i]] + hx0_N[i] + zg[i]
+        lb_r[i] = lb[N[i]]
+        ub_r[i] = ub[N[i]]
+    C_B = np.empty((n_in, r))
+    for i in range(n_in):
+        for j in range(r):
+            C_B[i, j] = C[i, B[j]]
+    CZ = C_B @ Z_B
+    Cx0 = C_B @ x0_B
+    for i in range(n_in):
+        for j in range(nN):
+            C_r[i, j] = C[i, N[j]] + CZ[i, j]
+        l_r[i] = l[i] - Cx0[i]
+        u_r[i] = u[i] - Cx0[i]
+    for i in range(r):
+        for j in range(nN):
+            C_r[n_in + i, j] = Z_B[i, j]
+        l_r[n_in + i] = lb[B[i]] - x0_B[i]
+        u_r[n_in + i] = ub[B[i]] - x0_B[i]
+
+
+class _Shape:
+    """The reduced QP's arrays and basis for one equality count."""
+
+    def __init__(self, p: QPProblem, B: np.ndarray, N: np.ndarray, solver: QPSolver):
+        r, nN, n_in = B.size, N.size, p.C.shape[0]
+        self.B, self.N, self.solver = B, N, solver
+        self.H, self.g = np.zeros((nN, nN)), np.zeros(nN)
+        self.C, self.l, self.u = np.zeros((n_in + r, nN)), np.zeros(n_in + r), np.zeros(n_in + r)
+        self.lb, self.ub = np.zeros(nN), np.zeros(nN)
+        self.x0_B, self.Z_B = np.zeros(r), np.zeros((r, nN))
+        self.problem = QPProblem(
+            self.H, self.g, np.zeros((0, nN)), np.zeros(0), self.C, self.l, self.u, self.lb, self.ub
+        )
+
+
+def basis(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(basic columns, the others) of A: the first rows-many pivots of its QR with column pivoting.
+
+    Raises:
+        ValueError: A's rows are dependent.
+    """
+    R, piv = scipy.linalg.qr(A, pivoting=True, mode="r")
+    r = A.shape[0]
+    d = np.abs(np.diag(R))
+    if r and d[-1] <= 1e-10 * d[0]:
+        raise ValueError(f"the {r} equality rows are dependent (QR pivot ratio {d[-1] / d[0]:.1e})")
+    return np.sort(piv[:r]).astype(np.int64), np.sort(piv[r:]).astype(np.int64)
+
+
+class Reduced(QPSolver):
+    """A backend (`inner`, a QPSolver factory of (n, n_in, settings)) on the reduced QP."""
+
+    def __init__(self, n: int, n_in: int, settings: QPSettings, inner):
+        super().__init__(n, n_in, settings)
+        self._inner = inner
+        self._shapes: dict[int, _Shape] = {}
+        self.name = f"{settings.solver}_reduced"
+
+    def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
+        n_eq = p.A.shape[0]
+        if not n_eq:  # nothing to eliminate: the inner backend on the problem itself
+            return self._direct(p)
+        shape = self._shapes.get(n_eq)
+        if shape is None:
+            B, N = basis(p.A)
+            shape = self._shapes[n_eq] = _Shape(p, B, N, self._inner(N.size, p.C.shape[0] + B.size, self.settings))
+        s = shape
+        reduce_qp(*p, s.B, s.N, s.H, s.g, s.C, s.l, s.u, s.lb, s.ub, s.x0_B, s.Z_B)
+        inner = s.solver
+        inner.solve(s.problem)
+        self.iterations, self.outer_iterations = inner.iterations, inner.outer_iterations
+        status = inner.status
+        w = inner.x
+        x = np.empty(self.n)
+        x[s.N] = w
+        x[s.B] = s.x0_B + s.Z_B @ w
+        n_in = self.n_in
+        self.z[:] = inner.z[:n_in]
+        self.z_box[s.N] = inner.z_box
+        self.z_box[s.B] = inner.z[n_in:]
+        grad = p.H @ x + p.g + p.C.T @ self.z + self.z_box
+        self.y = -np.linalg.solve(p.A[:, s.B].T, grad[s.B])
+        return status, x
+
+    def _direct(self, p: QPProblem) -> tuple[str, np.ndarray]:
+        shape = self._shapes.get(0)
+        if shape is None:
+            B, N = np.zeros(0, dtype=np.int64), np.arange(self.n, dtype=np.int64)
+            shape = self._shapes[0] = _Shape(p, B, N, self._inner(self.n, self.n_in, self.settings))
+        inner = shape.solver
+        inner.solve(p)
+        self.iterations, self.outer_iterations = inner.iterations, inner.outer_iterations
+        self.y, self.z[:], self.z_box[:] = inner.y, inner.z, inner.z_box
+        return inner.status, inner.x.copy()
+
+    def _forget(self, n_eq: int) -> None:
+        self._shapes.pop(n_eq, None)
