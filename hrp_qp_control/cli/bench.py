@@ -37,6 +37,7 @@ def add_arguments(parser):
         action="store_true",
         help="only the QP backends on the recorded QP set (bench/qp_set.npz): times, iterations, residuals",
     )
+    parser.add_argument("--page", metavar="FILE", help="with --solvers: write the docs page (docs/solvers.md) there")
     parser.add_argument(
         "--record-qps",
         metavar="FILE",
@@ -105,6 +106,14 @@ def _commit() -> str:
     return out.stdout.strip()
 
 
+def _load() -> str:
+    """The machine's load averages (1, 5, 15 min) and its cores, as the report states them."""
+    if not hasattr(os, "getloadavg"):
+        return "unknown"
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.1f} / {five:.1f} / {fifteen:.1f} (1 / 5 / 15 min) on {os.cpu_count()} cores"
+
+
 def _record_qps(args, progress) -> int:
     from pathlib import Path
 
@@ -121,9 +130,21 @@ def _solvers(args, progress) -> int:
     from hrp_qp_control.experiments.bench.solvers import format_table, run_solver_bench
 
     repeats = 1 if args.tiny else args.repeats
+    load_before = _load()
     report = run_solver_bench(repeats=repeats, progress=progress)
     report["command"] = "hrpqp bench --solvers" + (f" --repeats {args.repeats}" if args.repeats != 3 else "")
+    report["pinned_core"] = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     report["commit"] = _commit()
+    report["load"] = f"before: {load_before}; after: {_load()}"
     write_json(report, args.json)
+    if args.plot:
+        from hrp_qp_control.experiments.bench.plot import plot_solvers
+
+        plot_solvers(report, args.plot)
+    if args.page:
+        from hrp_qp_control.experiments.bench.solvers import write_page
+
+        figure = os.path.relpath(args.plot, os.path.dirname(args.page) or ".") if args.plot else None
+        write_page(report, args.page, figure)
     print(format_table(report), file=sys.stderr if args.json == "-" else sys.stdout)
     return 0

@@ -83,3 +83,29 @@ def plot_bench(report: dict, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_solvers(report: dict, path: str | Path) -> None:
+    """`hrpqp bench --solvers`' report as one figure: per backend and formulation, the solve time
+    on the feasible recorded QPs (median bar, p99 whisker, max dot) and on the infeasible ones."""
+    names = list(report["solvers"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 0.45 * len(names) + 1.6), sharey=True)
+    for ax, key, title in zip(axes, ("feasible", "infeasible"), ("feasible QPs", "infeasible QPs")):
+        for i, name in enumerate(names):
+            s = report["solvers"][name][key]
+            if "median_us" not in s:
+                continue
+            ok = report["solvers"][name]["passes_bar"]
+            ax.barh(i, s["median_us"], color="tab:blue" if ok else "tab:gray")
+            ax.plot([s["median_us"], s["p99_us"]], [i, i], color="black", lw=1)
+            ax.plot(s["max_us"], i, "o", color="tab:red", ms=3)
+        ax.set_xscale("log")
+        ax.set_xlabel("solve time [us] (bar median, line to p99, dot max)")
+        ax.set_title(f"{title} ({report['solvers'][names[0]][key]['qps']})")
+        ax.grid(axis="x", which="both", alpha=0.3)
+    axes[0].set_yticks(range(len(names)), names)
+    axes[0].invert_yaxis()
+    fig.suptitle("QP backends on the recorded QP set (blue: within the accuracy bar on every QP)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
