@@ -97,8 +97,17 @@ CONTROLLER_PARAMS = Schema(
         ),
         Param("qp.eps_abs", 1.0e-6, "the solver's absolute tolerance", positive=True),
         Param("qp.eps_rel", 0.0, "the solver's relative tolerance", low=0.0),
-        Param("qp.max_iter", 12, "outer iterations; with max_iter_in they bound a tick's solve", positive=True),
-        Param("qp.max_iter_in", 6, "inner (Newton) iterations per outer one", positive=True),
+        Param(
+            "qp.max_iter", 12, "proxsuite: outer iterations; with max_iter_in they bound a tick's solve", positive=True
+        ),
+        Param("qp.max_iter_in", 6, "proxsuite: inner (Newton) iterations per outer one", positive=True),
+        Param(
+            "qp.active_set_max_iter",
+            100,
+            "daqp: iterations (one working-set change each) that bound a tick's solve; the recorded "
+            "legitimate QPs took at most 17 from a cold start (docs/solvers.md)",
+            positive=True,
+        ),
         Param(
             "qp.eps_primal_inf",
             1.0e-7,

@@ -19,13 +19,9 @@ import importlib
 import numpy as np
 
 from hrp_qp_control.robot.description import ConfigError
+from .kernels import kernel
 from .problem import QPProblem
 from .solver import QPSettings, QPSolver
-
-# Iteration cap of the active-set methods: each iteration adds or drops one constraint of the
-# working set, which starts from the previous tick's; a cold start needs about as many as end
-# active (the recorded QPs: docs/solvers.md).
-ACTIVE_SET_ITER_PER_ROW = 4
 
 
 def _require(module: str, solver: str):
@@ -37,13 +33,37 @@ def _require(module: str, solver: str):
         ) from None
 
 
-def augmented_cost(p: QPProblem) -> tuple[np.ndarray, np.ndarray]:
-    """(H + c A^T A, g - c A^T b): the module docstring's positive definite form of the cost."""
+@kernel
+def augment_cost(H, g, A, b, H_out, g_out):
+    """H_out = H + c A^T A, g_out = g - c A^T b (the module docstring), over A's nonzero entries."""
+    m, n = A.shape
+    diag = 1.0
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += A[i, j] * A[i, j]
+        diag = max(diag, s)
+    c = 1.0 / diag
+    H_out[:, :] = H
+    g_out[:] = g
+    for i in range(m):
+        for j in range(n):
+            a = c * A[i, j]
+            if a != 0.0:
+                g_out[j] -= a * b[i]
+                for k in range(n):
+                    H_out[j, k] += a * A[i, k]
+
+
+def augmented_cost(p: QPProblem, H_out: np.ndarray | None = None, g_out: np.ndarray | None = None):
+    """(H + c A^T A, g - c A^T b): the module docstring's positive definite form of the cost, into
+    H_out and g_out when given."""
     if not p.A.shape[0]:
         return p.H, p.g
-    AtA = p.A.T @ p.A
-    c = 1.0 / max(1.0, float(AtA.diagonal().max()))
-    return p.H + c * AtA, p.g - c * (p.A.T @ p.b)
+    H_out = np.empty_like(p.H) if H_out is None else H_out
+    g_out = np.empty_like(p.g) if g_out is None else g_out
+    augment_cost(p.H, p.g, np.ascontiguousarray(p.A), p.b, H_out, g_out)
+    return H_out, g_out
 
 
 class DAQP(QPSolver):
@@ -56,11 +76,11 @@ class DAQP(QPSolver):
         super().__init__(n, n_in, settings)
         self._daqp = _require("daqp", self.name)
         self._models: dict[int, object] = {}
-        self._sense: dict[int, np.ndarray] = {}
+        self._H, self._g = np.zeros((n, n)), np.zeros(n)
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
         n, n_eq = self.n, p.A.shape[0]
-        H, g = augmented_cost(p)
+        H, g = augmented_cost(p, self._H, self._g)
         rows = np.vstack([p.A, p.C])
         upper = np.concatenate([p.u_box, p.b, p.u])
         lower = np.concatenate([p.l_box, p.b, p.l])
@@ -69,11 +89,10 @@ class DAQP(QPSolver):
             model = self._models[n_eq] = self._daqp.Model()
             sense = np.zeros(n + n_eq + self.n_in, dtype=np.int32)
             sense[n : n + n_eq] = 5  # equality rows
-            self._sense[n_eq] = sense
             model.setup(H, g, rows, upper, lower, sense)
             model.settings = {
                 "primal_tol": self.settings.eps_abs,
-                "iter_limit": ACTIVE_SET_ITER_PER_ROW * (n + n_eq + self.n_in),
+                "iter_limit": self.settings.active_set_max_iter,
                 "eps_prox": 0.0,
             }
         else:  # the working set of its previous solve is kept (its sense left out)

@@ -120,9 +120,11 @@ class Reduced(QPSolver):
     """A backend (`inner`, a QPSolver factory of (n, n_in, settings)) on the reduced QP."""
 
     def __init__(self, n: int, n_in: int, settings: QPSettings, inner):
+        self._pending = None
         super().__init__(n, n_in, settings)
         self._inner = inner
         self._shapes: dict[int, _Shape] = {}
+        self._pending: tuple | None = None
         self.name = f"{settings.solver}_reduced"
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
@@ -147,9 +149,22 @@ class Reduced(QPSolver):
         self.z[:] = inner.z[:n_in]
         self.z_box[s.N] = inner.z_box
         self.z_box[s.B] = inner.z[n_in:]
-        grad = p.H @ x + p.g + p.C.T @ self.z + self.z_box
-        self.y = -np.linalg.solve(p.A[:, s.B].T, grad[s.B])
+        self._pending = (p, x, s.B)  # y when read (the controller reads none)
         return status, x
+
+    @property
+    def y(self) -> np.ndarray:
+        """The equality rows' multipliers, from the basic columns' stationarity (the module docstring)."""
+        if self._pending is not None:
+            p, x, B = self._pending
+            grad = p.H @ x + p.g + p.C.T @ self.z + self.z_box
+            self._y = -np.linalg.solve(p.A[:, B].T, grad[B])
+            self._pending = None
+        return self._y
+
+    @y.setter
+    def y(self, value: np.ndarray) -> None:
+        self._y, self._pending = value, None
 
     def _direct(self, p: QPProblem) -> tuple[str, np.ndarray]:
         shape = self._shapes.get(0)

@@ -48,6 +48,7 @@ class QPSettings:
     eps_rel: float = default("qp.eps_rel")
     max_iter: int = default("qp.max_iter")  # proxsuite: outer iterations; the others: their own cap
     max_iter_in: int = default("qp.max_iter_in")  # proxsuite: inner (Newton) iterations per outer one
+    active_set_max_iter: int = default("qp.active_set_max_iter")  # daqp: working-set changes per solve
     # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS),
     # and so did 1e-6 in 7 ticks of the wrench model's extreme-task test once gamma was defined
     # on the normalised cost (the first one checked: solved cold, feasible for HiGHS); 1e-7: none

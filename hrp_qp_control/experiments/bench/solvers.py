@@ -345,7 +345,7 @@ def write_page(report: dict, path, figure: str | None = None) -> None:
         f"of our controller in {qs['segments']} segments of consecutive ticks ({qs['timed']} timed, each "
         "segment's first one warms the solvers): the benchmark scenario with both contact models and the "
         "three integral modes, lifting_feet around every change of the contact set, and the "
-        f"\"no joint may move\" episode ({qs['infeasible']} QPs infeasible, HiGHS's verdict). Each QP keeps "
+        f'"no joint may move" episode ({qs["infeasible"]} QPs infeasible, HiGHS\'s verdict). Each QP keeps '
         "the controller's previous solution and working set and a reference solution (DAQP to 1e-9, "
         "checked against Goldfarb-Idnani). `bench/qp_set.py` says how they were recorded.",
         "",
@@ -383,7 +383,15 @@ def write_page(report: dict, path, figure: str | None = None) -> None:
     )
     lines += ["", "## Infeasible QPs", ""]
     lines += _md_table(
-        ("backend", "reported infeasible", "reported solved", "other statuses", "median us", "max us", "iterations max"),
+        (
+            "backend",
+            "reported infeasible",
+            "reported solved",
+            "other statuses",
+            "median us",
+            "max us",
+            "iterations max",
+        ),
         inf_rows,
     )
     lines += ["", "## The reduced QP against the full one (same backend, QP for QP)", ""]
@@ -410,6 +418,4 @@ def write_page(report: dict, path, figure: str | None = None) -> None:
 
 
 # Why the default is what it is: prose on the measured tables (kept beside the code that makes them).
-DEFAULT_WHY = (
-    "Read with the tables above:",
-)
+DEFAULT_WHY = ("Read with the tables above:",)
