@@ -75,18 +75,25 @@ class DAQP(QPSolver):
     def __init__(self, n: int, n_in: int, settings: QPSettings):
         super().__init__(n, n_in, settings)
         self._daqp = _require("daqp", self.name)
-        self._models: dict[int, object] = {}
+        self._models: dict[int, tuple] = {}  # n_eq -> (its model, its stacked rows and bounds)
         self._H, self._g = np.zeros((n, n)), np.zeros(n)
+        # compiled (or loaded from numba's cache) here, not in the first tick (14 ms of CPU time)
+        augment_cost(self._H, self._g, np.zeros((1, n)), np.zeros(1), np.zeros((n, n)), np.zeros(n))
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
-        n, n_eq = self.n, p.A.shape[0]
+        n, n_eq, n_in = self.n, p.A.shape[0], self.n_in
         H, g = augmented_cost(p, self._H, self._g)
-        rows = np.vstack([p.A, p.C])
-        upper = np.concatenate([p.u_box, p.b, p.u])
-        lower = np.concatenate([p.l_box, p.b, p.l])
-        model = self._models.get(n_eq)
+        entry = self._models.get(n_eq)
+        if entry is None:  # its arrays: the equality rows above C's, the bounds of x first
+            m = n_eq + n_in
+            entry = (None, np.zeros((m, n)), np.zeros(n + m), np.zeros(n + m))
+        model, rows, upper, lower = entry
+        rows[:n_eq], rows[n_eq:] = p.A, p.C
+        upper[:n], upper[n : n + n_eq], upper[n + n_eq :] = p.u_box, p.b, p.u
+        lower[:n], lower[n : n + n_eq], lower[n + n_eq :] = p.l_box, p.b, p.l
         if model is None:
-            model = self._models[n_eq] = self._daqp.Model()
+            model = self._daqp.Model()
+            self._models[n_eq] = (model, rows, upper, lower)
             sense = np.zeros(n + n_eq + self.n_in, dtype=np.int32)
             sense[n : n + n_eq] = 5  # equality rows
             model.setup(H, g, rows, upper, lower, sense)

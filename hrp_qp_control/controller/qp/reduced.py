@@ -90,7 +90,7 @@ def reduce_qp(H, g, A, b, C, l, u, lb, ub, B, N, H_r, g_r, C_r, l_r, u_r, lb_r, 
 class _Shape:
     """The reduced QP's arrays and basis for one equality count."""
 
-    def __init__(self, p: QPProblem, B: np.ndarray, N: np.ndarray, solver: QPSolver):
+    def __init__(self, p: QPProblem, B: np.ndarray, N: np.ndarray, solver: QPSolver | None):
         r, nN, n_in = B.size, N.size, p.C.shape[0]
         self.B, self.N, self.solver = B, N, solver
         self.H, self.g = np.zeros((nN, nN)), np.zeros(nN)
@@ -120,12 +120,21 @@ class Reduced(QPSolver):
     """A backend (`inner`, a QPSolver factory of (n, n_in, settings)) on the reduced QP."""
 
     def __init__(self, n: int, n_in: int, settings: QPSettings, inner):
-        self._pending = None
+        self._pending: tuple | None = None  # before the base's y is set (the property's setter)
         super().__init__(n, n_in, settings)
         self._inner = inner
         self._shapes: dict[int, _Shape] = {}
-        self._pending: tuple | None = None
         self.name = f"{settings.solver}_reduced"
+        self._warm_up()
+
+    @staticmethod
+    def _warm_up() -> None:
+        """reduce_qp compiled (or loaded from numba's cache) here, not in the first tick (28 ms
+        of CPU time), on a QP of one equality row over two variables."""
+        z = np.zeros
+        p = QPProblem(np.eye(2), z(2), np.ones((1, 2)), z(1), np.ones((1, 2)), z(1), z(1), z(2), z(2))
+        s = _Shape(p, np.array([0]), np.array([1]), None)
+        reduce_qp(*p, s.B, s.N, s.H, s.g, s.C, s.l, s.u, s.lb, s.ub, s.x0_B, s.Z_B)
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
         n_eq = p.A.shape[0]

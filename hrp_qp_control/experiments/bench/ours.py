@@ -48,6 +48,8 @@ class BenchSetup:
     seed: int = 0
     robot: str | None = None  # a packaged robot or a robot file; None: the config's
     contact_model: str | None = None  # contacts.model; None: the config's
+    qp_solver: str | None = None  # qp.solver; None: the config's
+    eliminate_equalities: bool | None = None  # qp.eliminate_equalities; None: the config's
 
 
 class _Precomputed:
@@ -101,6 +103,10 @@ class Bench:
         cfg.integral.mode = mode
         if setup.contact_model is not None:
             cfg.contacts.model = setup.contact_model
+        if setup.qp_solver is not None:
+            cfg.qp.solver = setup.qp_solver
+        if setup.eliminate_equalities is not None:
+            cfg.qp.eliminate_equalities = setup.eliminate_equalities
         robot = setup.robot or cfg.robot
         self.desc = RobotDescription.load(robot)
         self.ctrl = WholeBodyController(self.desc, cfg, build_controller_model(self.desc, setup.mass_error, setup.seed))
