@@ -89,7 +89,7 @@ def test_a_failing_solve_stops_at_the_iteration_caps(case):
     assert len(failed) >= 4  # these QPs are not solved within the caps (or are infeasible)
     if case == "infeasible":
         assert_failure_path([c for c, _ in cmds], loop.ctrl.torque_limits)
-        assert {c.qp_status for c, _ in cmds} <= {"proxqp_primal_infeasible", "proxqp_max_iter_reached"}
+        assert {c.qp_status for c, _ in cmds} <= {"primal_infeasible", "max_iter"}
 
 
 def test_the_objective_guard_is_far_from_a_legitimate_tick():

@@ -3,7 +3,8 @@
     min_x 1/2 x^T H x + g^T x   s.t.  A x = b,  l <= C x <= u,  l_box <= x <= u_box
 
 Every backend (`qp.solver`: SOLVERS) answers the same way: `solve(problem)` True with `x` the
-solution, `status` (solved, primal_infeasible, max_iter, error: ...), the iteration count, the
+solution, `status` (solved, primal_infeasible, max_iter: its iteration cap, error: ..., or the
+backend's own word), the iteration count, the
 solve's wall time, and the multipliers in one convention,
 
     H x + g + A^T y + C^T z + z_box = 0,   z, z_box > 0 at an upper bound, < 0 at a lower one,
@@ -35,7 +36,11 @@ from hrp_qp_control.params.controller import SOLVERS, default
 from hrp_qp_control.robot.description import ConfigError
 from .problem import QPProblem
 
-_SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
+_PROXQP_STATUS = {  # in the backends' common words (QPSolver.status)
+    proxqp.QPSolverOutput.PROXQP_SOLVED: "solved",
+    proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE: "primal_infeasible",
+    proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: "max_iter",
+}
 
 
 @dataclass
@@ -158,7 +163,7 @@ class ProxQP(QPSolver):
         self.iterations, self.outer_iterations = int(r.info.iter), int(r.info.iter_ext)
         self.y, self.z[:], self.z_box[:] = r.y, r.z[: self.n_in], r.z[self.n_in :]
         status = r.info.status
-        return ("solved" if status == _SOLVED else str(status).rsplit(".", 1)[-1].lower().removeprefix("proxqp_")), r.x
+        return _PROXQP_STATUS.get(status, str(status).rsplit(".", 1)[-1].lower()), r.x
 
     def _forget(self, n_eq: int) -> None:
         self._initialised.discard(n_eq)
