@@ -37,7 +37,6 @@ def add_arguments(parser):
         action="store_true",
         help="only the QP backends on the recorded QP set (bench/qp_set.npz): times, iterations, residuals",
     )
-    parser.add_argument("--page", metavar="FILE", help="with --solvers: write the docs page (docs/solvers.md) there")
     parser.add_argument(
         "--record-qps",
         metavar="FILE",
@@ -70,7 +69,6 @@ def run(args) -> int:
 
     progress = lambda msg: print(f"hrpqp bench: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     if args.record_qps or args.solvers:
-        _pin_to_one_core()
         return _record_qps(args, progress) if args.record_qps else _solvers(args, progress)
 
     from hrp_qp_control.experiments.bench.suite import BenchSettings, format_table, run_bench
@@ -96,31 +94,15 @@ def run(args) -> int:
     return 0
 
 
-def _commit() -> str:
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return out.stdout.strip()
-
-
-def _load() -> str:
-    """The machine's load averages (1, 5, 15 min) and its cores, as the report states them."""
-    if not hasattr(os, "getloadavg"):
-        return "unknown"
-    one, five, fifteen = os.getloadavg()
-    return f"load average {one:.1f} / {five:.1f} / {fifteen:.1f} (1 / 5 / 15 min) on {os.cpu_count()} cores"
-
-
 def _record_qps(args, progress) -> int:
     from pathlib import Path
 
     from hrp_qp_control.experiments.bench import qp_set
 
+    from .json_output import provenance
+
     qps = qp_set.record(progress)
-    qp_set.save(qps, Path(args.record_qps), _commit(), "hrpqp bench --record-qps " + args.record_qps)
+    qp_set.save(qps, Path(args.record_qps), provenance())
     bad = sum(not q.feasible for q in qps)
     print(f"{len(qps)} QPs ({bad} infeasible) written to {args.record_qps}")
     return 0
@@ -130,21 +112,15 @@ def _solvers(args, progress) -> int:
     from hrp_qp_control.experiments.bench.solvers import format_table, run_solver_bench
 
     repeats = 1 if args.tiny else args.repeats
-    load_before = _load()
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
+    core = _pin_to_one_core()
     report = run_solver_bench(repeats=repeats, progress=progress)
-    report["command"] = "hrpqp bench --solvers" + (f" --repeats {args.repeats}" if args.repeats != 3 else "")
-    report["pinned_core"] = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
-    report["commit"] = _commit()
-    report["load"] = f"before: {load_before}; after: {_load()}"
-    write_json(report, args.json)
+    report["settings"].update({"pinned_core": core, "blas_threads": 1})
+    report["load_average_before"] = [round(x, 2) for x in load_before] if load_before else None
+    write_json(report, args.json)  # its provenance: the load average at the end
     if args.plot:
         from hrp_qp_control.experiments.bench.plot import plot_solvers
 
         plot_solvers(report, args.plot)
-    if args.page:
-        from hrp_qp_control.experiments.bench.solvers import write_page
-
-        figure = os.path.relpath(args.plot, os.path.dirname(args.page) or ".") if args.plot else None
-        write_page(report, args.page, figure)
     print(format_table(report), file=sys.stderr if args.json == "-" else sys.stdout)
     return 0

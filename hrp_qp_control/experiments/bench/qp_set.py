@@ -240,8 +240,9 @@ def _json_float(x: float) -> float | None:
     return x if np.isfinite(x) else None
 
 
-def save(qps: list[RecordedQP], path: Path, commit: str, command: str) -> None:
-    """The set as one compressed .npz: per QP i the arrays under 'i/<name>', and 'meta' (JSON)."""
+def save(qps: list[RecordedQP], path: Path, provenance: dict) -> None:
+    """The set as one compressed .npz: per QP i the arrays under 'i/<name>', and 'meta' (JSON: the
+    format, the provenance of the command that recorded it, each QP's particulars)."""
     arrays: dict[str, np.ndarray] = {}
     meta = []
     for i, q in enumerate(qps):
@@ -262,12 +263,12 @@ def save(qps: list[RecordedQP], path: Path, commit: str, command: str) -> None:
                 "reference_gap": _json_float(getattr(q, "reference_gap", 0.0)),
             }
         )
-    header = {"format": FORMAT, "commit": commit, "command": command, "qps": meta}
+    header = {"format": FORMAT, "provenance": provenance, "qps": meta}
     np.savez_compressed(path, meta=np.array(json.dumps(header)), **arrays)
 
 
 def load(path: Path = QP_SET) -> tuple[dict, list[RecordedQP]]:
-    """(the file's header: format, commit, command; its QPs in order).
+    """(the file's header: format, provenance, each QP's particulars; its QPs in order).
 
     Raises:
         ValueError: a file of another format.

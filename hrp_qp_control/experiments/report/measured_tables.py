@@ -243,6 +243,90 @@ def margin_tables(datas: list[dict]) -> str:
     return "\n\n".join([mg.margin_table(m), mg.rate_table(m), mg.comparison_table(m)])
 
 
+def _table(head: tuple, rows: list[tuple]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join([*lines, *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
+
+
+def _e(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1e}"
+
+
+def solver_tables(datas: list[dict]) -> str:
+    """`hrpqp bench --solvers --json`: every backend and formulation on the recorded QPs (feasible
+    ones, infeasible ones), and the reduced QP against the full one."""
+    (r,) = datas
+    qs, bar, st = r["qp_set"], r["bar"], r["settings"]
+    before = r.get("load_average_before")
+    intro = (
+        f"{qs['qps']} QPs in {qs['segments']} segments ({qs['timed']} timed, {qs['infeasible']} infeasible), "
+        f"recorded by `{qs['recorded_by']}` at commit {str(qs['recorded_at_commit'])[:7]}; "
+        f"{r['repeats']} repeats, backends interleaved QP by QP, pinned to core {st.get('pinned_core')}"
+        + (f", load average {before[0]:g} before" if before else "")
+        + f". Bar: residuals <= {bar['residual']:g}, torques within {bar['torque_nm']:g} N m of the reference."
+    )
+    feasible, infeasible = [], []
+    for name, s in r["solvers"].items():
+        f, i = s["feasible"], s["infeasible"]
+        feasible.append(
+            (
+                f"`{name}`",
+                _us(f),
+                _us(f, "p99_us"),
+                _us(f, "max_us"),
+                _us(f.get("cpu")),
+                f"{f['iterations_median']:.0f} / {f['iterations_max']}",
+                _e(f["primal_max"]),
+                _e(f["dual_max"]),
+                _e(f["torque_err_max_nm"]),
+                f"{f['solved']} / {f['qps']}",
+                f"{f['within_bar']} / {f['qps']}",
+                "**pass**" if s["passes_bar"] else "fail",
+            )
+        )
+        infeasible.append(
+            (
+                f"`{name}`",
+                f"{i['detected']} / {i['qps']}",
+                i["reported_solved"],
+                ", ".join(i["other_statuses"]) or "-",
+                _us(i),
+                _us(i, "max_us"),
+                i["iterations_max"],
+            )
+        )
+    reduced = [
+        (
+            f"`{name}`",
+            _e(c["torque_diff_max_nm"]),
+            c["both_solved"],
+            f"{c['time_ratio_median']:.2f}",
+            f"{c['time_ratio_p99']:.2f}",
+        )
+        for name, c in r["reduced_vs_full"].items()
+    ]
+    head = ("backend", "median us", "p99 us", "max us", "cpu median us", "iterations median / max")
+    head += ("primal max", "dual max", "torque error max [N m]", "solved", "within bar", "bar")
+    return "\n\n".join(
+        [
+            intro,
+            "Feasible QPs:",
+            _table(head, feasible),
+            "Infeasible QPs:",
+            _table(
+                ("backend", "reported infeasible", "reported solved", "else", "median us", "max us", "iterations max"),
+                infeasible,
+            ),
+            "The reduced QP against the full one, same backend, QP for QP:",
+            _table(
+                ("backend", "torque difference max [N m]", "both solved", "time reduced / full, median", "p99"), reduced
+            ),
+            f"Within the bar on every QP: {', '.join(f'`{n}`' for n in r['passing']) or 'none'}; the fastest of them "
+            f"(median, feasible QPs): `{r['fastest_passing']}`.",
+        ]
+    )
+
+
 TABLES = {
     "bench": Table(("docs/data/bench.json",), bench_table),
     "reproduce-table2": Table(("docs/data/reproduce_table2.json",), reproduce_tables),
@@ -258,4 +342,5 @@ TABLES = {
     ),
     "sweep": Table(("docs/data/sweep.json",), sweep_table),
     "margin": Table(("docs/margin.json",), margin_tables),
+    "solvers": Table(("docs/data/solvers.json",), solver_tables),
 }
