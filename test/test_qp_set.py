@@ -76,7 +76,8 @@ def test_the_working_set_marks_the_bounds_a_point_meets():
         np.array([np.inf, 2.0]),
     )
     np.testing.assert_array_equal(qp_set.working_set(p, np.array([0.0, 1.0])), [1, -1, 0])
-    np.testing.assert_array_equal(qp_set.working_set(p, np.array([0.5, 2.0])), [0, 0, 1])
+    np.testing.assert_array_equal(qp_set.working_set(p, np.array([0.5, 0.5])), [1, 0, 0])
+    np.testing.assert_array_equal(qp_set.working_set(p, np.array([0.2, -1.2])), [-1, 0, 0])
 
 
 def _segments(*names):
