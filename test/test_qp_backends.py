@@ -150,3 +150,33 @@ def test_the_controller_stands_with_each_backend(name):
     summary = loop.run(0.5)
     assert not summary["fell"]
     assert bool(loop.log.ok.all()), name
+
+
+@pytest.mark.parametrize("name", [n for n in INSTALLED if n in ("daqp", "quadprog")])
+def test_the_reduced_qp_follows_the_contact_set_at_the_same_row_count(name):
+    """Single support on the right sole, then on the left (12 equality rows each, other columns):
+    one reduced solver, each QP's torques the exact optimum's (recorded lifting_feet QPs)."""
+    from hrp_qp_control.experiments.bench.qp_set import load, torques
+
+    _, qps = load()
+    single = [q for q in qps if q.feasible and q.problem.A.shape[0] == 12 and q.problem.H.shape[0] == 53]
+    pattern = {(q.problem.A[6:] != 0).any(axis=0).tobytes() for q in single}  # the sole's rows (34)
+    assert len(pattern) == 2  # the two single supports
+    first = (single[0].problem.A[6:] != 0).any(axis=0).tobytes()
+    other = next(q for q in single if (q.problem.A[6:] != 0).any(axis=0).tobytes() != first)
+    s = make_solver(53, single[0].problem.C.shape[0], QPSettings(solver=name, eliminate_equalities=True))
+    for q in (single[0], other, single[0]):
+        assert s.solve(q.problem), s.status
+        np.testing.assert_allclose(
+            torques(q.problem, s.x, q.n_torque_rows), torques(q.problem, q.x_ref, q.n_torque_rows), atol=1e-6
+        )
+    # a kept basis that no longer fits the rows (here: singular, the last columns, on which the
+    # sole's rows (34) are zero): a new basis chosen and the QP solved again
+    from hrp_qp_control.controller.qp.reduced import _Shape
+
+    key = (12, (other.problem.A != 0.0).tobytes())
+    n = other.problem.H.shape[0]
+    stale = s._shapes[key] = _Shape(other.problem, np.arange(n - 12, n), np.arange(n - 12), s._shapes[key].solver)
+    assert s.solve(other.problem), s.status
+    assert s._shapes[key] is not stale
+    np.testing.assert_allclose(torques(other.problem, s.x, 35), torques(other.problem, other.x_ref, 35), atol=1e-6)

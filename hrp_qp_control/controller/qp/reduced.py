@@ -14,8 +14,9 @@ and the QP over x_N alone (Z = [Z_B; I], x0 = [x0_B; 0]):
 
 (the basic variables' bounds become rows). Z^T H Z is positive definite where H is on A's null
 space, as ours is (the active-set backends need no augmented cost here). The basic columns are
-chosen by a QR factorisation of A with column pivoting when a shape is first solved (and after
-a failure), then kept: the warm start stays one of the same rows. The full problem's solution
+chosen by a QR factorisation of A with column pivoting when a contact set (the rows' nonzero
+pattern) is first solved, after a failure, and when the eliminated rows stop holding (a basis
+gone singular), then kept: the warm start stays one of the same rows. The full problem's solution
 and multipliers are recovered: x from x_N; z, z_box from the rows they came from; y from the
 basic columns' stationarity, y = -A_B^-T (H x + g + C^T z + z_box)_B (the other columns' holds
 by the reduced QP's own).
@@ -123,7 +124,7 @@ class Reduced(QPSolver):
         self._pending: tuple | None = None  # before the base's y is set (the property's setter)
         super().__init__(n, n_in, settings)
         self._inner = inner
-        self._shapes: dict[int, _Shape] = {}
+        self._shapes: dict[tuple[int, bytes], _Shape] = {}  # (rows, their nonzero pattern) -> its arrays
         self.name = f"{settings.solver}_reduced"
         self._warm_up()
 
@@ -140,11 +141,28 @@ class Reduced(QPSolver):
         n_eq = p.A.shape[0]
         if not n_eq:  # nothing to eliminate: the inner backend on the problem itself
             return self._direct(p)
-        shape = self._shapes.get(n_eq)
-        if shape is None:
-            B, N = basis(p.A)
-            shape = self._shapes[n_eq] = _Shape(p, B, N, self._inner(N.size, p.C.shape[0] + B.size, self.settings))
-        s = shape
+        key = (n_eq, (p.A != 0.0).tobytes())  # the rows' nonzero pattern: which soles are in contact
+        s = self._shapes.get(key)
+        if s is not None:
+            # the eliminated rows hold to rounding unless the kept basis has become singular (a leg
+            # stretched straight): then a new basis for this contact set, and the tick solved again
+            try:
+                status, x = self._reduced_solve(p, s)
+                if status != "solved" or np.abs(p.A @ x - p.b).max() <= self._eq_tol(p):
+                    return status, x
+            except np.linalg.LinAlgError:
+                pass
+        return self._reduced_solve(p, self._new_shape(key, p))
+
+    def _eq_tol(self, p: QPProblem) -> float:
+        return self.settings.eps_abs * (1.0 + float(np.abs(p.b).max()))
+
+    def _new_shape(self, key, p: QPProblem) -> _Shape:
+        B, N = basis(p.A)
+        s = self._shapes[key] = _Shape(p, B, N, self._inner(N.size, p.C.shape[0] + B.size, self.settings))
+        return s
+
+    def _reduced_solve(self, p: QPProblem, s: _Shape) -> tuple[str, np.ndarray]:
         reduce_qp(*p, s.B, s.N, s.H, s.g, s.C, s.l, s.u, s.lb, s.ub, s.x0_B, s.Z_B)
         inner = s.solver
         inner.solve(s.problem)
@@ -176,10 +194,10 @@ class Reduced(QPSolver):
         self._y, self._pending = value, None
 
     def _direct(self, p: QPProblem) -> tuple[str, np.ndarray]:
-        shape = self._shapes.get(0)
+        shape = self._shapes.get((0, b""))
         if shape is None:
             B, N = np.zeros(0, dtype=np.int64), np.arange(self.n, dtype=np.int64)
-            shape = self._shapes[0] = _Shape(p, B, N, self._inner(self.n, self.n_in, self.settings))
+            shape = self._shapes[(0, b"")] = _Shape(p, B, N, self._inner(self.n, self.n_in, self.settings))
         inner = shape.solver
         inner.solve(p)
         self.iterations, self.outer_iterations = inner.iterations, inner.outer_iterations
@@ -187,4 +205,5 @@ class Reduced(QPSolver):
         return inner.status, inner.x.copy()
 
     def _forget(self, n_eq: int) -> None:
-        self._shapes.pop(n_eq, None)
+        for key in [k for k in self._shapes if k[0] == n_eq]:
+            del self._shapes[key]
