@@ -16,6 +16,7 @@ $(STAMP): setup.py setup.cfg package.xml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,lint]'
 	$(BIN)/python -m pip install --quiet -e '.[fast]' || echo "numba did not install: the QP is assembled by numpy (slower)"
+	$(BIN)/python -m pip install --quiet -e '.[solvers]' || echo "quadprog or piqp did not install: qp.solver quadprog / piqp unavailable (hrpqp bench --solvers skips them)"
 	$(BIN)/python -c "$$WARM_UP"
 	touch $(STAMP)
 

@@ -35,6 +35,7 @@ setup(
         "numpy>=2,<3",
         "pin==4.1.*",
         "proxsuite==0.8.*",
+        "daqp>=0.11,<0.12",  # the default QP backend (qp.solver, docs/solvers.md)
         "mujoco==4.0.*",
         "cyclonedds==11.0.*",
         "rosbags==0.11.*",
@@ -58,6 +59,8 @@ setup(
         "cluster": ["dask[distributed]>=2024.1"],
         # The QP assembly's kernels compiled (controller/qp/kernels.py); without it, its numpy version.
         "fast": ["numba>=0.60"],
+        # The other QP backends of qp.solver (controller/qp/backends.py); proxsuite and daqp are required.
+        "solvers": ["quadprog>=0.1.13,<0.2", "piqp>=0.6,<0.8"],
         "lint": ["ruff==0.17.*", "mypy==2.4.*"],
         # make docs: the API reference (docs/api/) from the docstrings
         "docs": ["pdoc>=15,<17"],

@@ -10,14 +10,14 @@ controller:
     period: 0.005                        # controller tick T [s, > 0]
     qp:
       regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]
-      solver: proxsuite                  # the QP backend (docs/solvers.md: each measured on recorded QPs); all but proxsuite are extras [proxsuite | proxsuite_primal | daqp | quadprog | piqp]
+      solver: daqp                       # the QP backend (docs/solvers.md: each measured on our recorded QPs); quadprog and piqp are the solvers extra [proxsuite | proxsuite_primal | daqp | quadprog | piqp]
       eliminate_equalities: false        # solve the reduced QP: the equality rows (32), (34) eliminated (controller/qp/reduced.py)
       eps_abs: 1.0e-6                    # the solver's absolute tolerance [> 0]
       eps_rel: 0.0                       # the solver's relative tolerance [>= 0]
       max_iter: 12                       # proxsuite: outer iterations; with max_iter_in they bound a tick's solve [> 0]
       max_iter_in: 6                     # proxsuite: inner (Newton) iterations per outer one [> 0]
       active_set_max_iter: 100           # daqp: iterations (one working-set change each) that bound a tick's solve; the recorded legitimate QPs took at most 17 from a cold start (docs/solvers.md) [> 0]
-      eps_primal_inf: 1.0e-7             # infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called feasible wrench-model QPs infeasible) [> 0]
+      eps_primal_inf: 1.0e-7             # proxsuite: infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called feasible wrench-model QPs infeasible) [> 0]
       max_task_acceleration: 10000.0     # a task objective beyond it fails the tick unsolved [m/s^2, rad/s^2, > 0]
     integral:
       mode: passivity                    # the integral term L s of (30) [none | decoupled | passivity]

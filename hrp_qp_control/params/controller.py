@@ -86,8 +86,9 @@ CONTROLLER_PARAMS = Schema(
         ),
         Param(
             "qp.solver",
-            "proxsuite",
-            "the QP backend (docs/solvers.md: each measured on recorded QPs); all but proxsuite are extras",
+            "daqp",
+            "the QP backend (docs/solvers.md: each measured on our recorded QPs); quadprog and piqp are the "
+            "solvers extra",
             choices=SOLVERS,
         ),
         Param(
@@ -111,7 +112,7 @@ CONTROLLER_PARAMS = Schema(
         Param(
             "qp.eps_primal_inf",
             1.0e-7,
-            "infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called "
+            "proxsuite: infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called "
             "feasible wrench-model QPs infeasible)",
             positive=True,
         ),

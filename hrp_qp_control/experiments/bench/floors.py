@@ -4,8 +4,8 @@
   the Jacobians and classical drifts of the controller's contact and task frames, the CoM Jacobian,
   the Coriolis matrix in passivity mode (L = C + K), and with an integral term the Cholesky
   factorisation of M and one solve (M^-1 L s of (31) and (34));
-- QP: one cold proxsuite dense solve of the tick's QP (the very arrays our controller solved), on
-  a fresh solver object with `compute_preconditioner=False`, default initial guess, our settings.
+- QP: one cold solve of the tick's QP (the very arrays our controller solved) by a fresh solver
+  object of the configured backend (`qp.solver`), our settings.
 Both are timed per tick; the floor of a tick is their sum.
 
 Beside them, `OurPinocchioCalls` times the pinocchio calls our tick makes, as it makes them (the
@@ -21,9 +21,8 @@ import time
 
 import numpy as np
 import pinocchio as pin
-from proxsuite import proxqp
-
 from hrp_qp_control.controller.controller import WholeBodyController
+from hrp_qp_control.controller.qp.solver import make_solver
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from hrp_qp_control.controller.tasks import OrientationTask, PoseTask, PositionTask
 
@@ -121,22 +120,13 @@ class OurPinocchioCalls:
         return time.perf_counter() - t0
 
 
-def cold_qp_solve(problem: tuple, settings) -> tuple[float, bool]:
-    """(seconds, solved) for init + solve of `problem` = (H, g, A, b, C, l, u, l_box, u_box)
-    on a new solver (its allocation is outside the timed region)."""
-    H, g, A, b, C, l, u, l_box, u_box = problem
-    qp = proxqp.dense.QP(H.shape[0], A.shape[0], C.shape[0], True)
-    qp.settings.eps_abs = settings.eps_abs
-    qp.settings.eps_rel = settings.eps_rel
-    qp.settings.max_iter = settings.max_iter
-    qp.settings.max_iter_in = settings.max_iter_in
-    qp.settings.eps_primal_inf = settings.eps_primal_inf
-    qp.settings.verbose = False
+def cold_qp_solve(problem, settings) -> tuple[float, bool]:
+    """(seconds, solved) for one solve of `problem` (a QPProblem) by a new solver of the configured
+    backend (`settings.solver`, controller/qp/solver.py; its construction outside the timed region)."""
+    qp = make_solver(problem.H.shape[0], problem.C.shape[0], settings)
     t0 = time.perf_counter()
-    qp.init(H, g, A, b, C, l, u, l_box, u_box, compute_preconditioner=False)
-    qp.solve()
-    elapsed = time.perf_counter() - t0
-    return elapsed, qp.results.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
+    ok = qp.solve(problem)
+    return time.perf_counter() - t0, ok
 
 
 class FloorProbe:

@@ -34,7 +34,7 @@ def _rows(report: dict) -> list[tuple[str, dict, list[tuple[str, float, str]]]]:
                 f,
                 [
                     ("pinocchio", f["pinocchio"]["median_us"], "tab:green"),
-                    ("cold proxsuite solve", f["qp_cold"]["median_us"], "tab:olive"),
+                    ("cold QP solve", f["qp_cold"]["median_us"], "tab:olive"),
                 ],
             )
         )

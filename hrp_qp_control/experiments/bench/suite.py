@@ -173,8 +173,14 @@ def measure_floors(settings: BenchSettings, model: str = HEADLINE_MODEL) -> dict
 
 
 def _qp_size(ctrl) -> dict:
-    """Variables, equalities (two soles in contact), inequality rows (box bounds not counted)."""
-    return {"n": int(ctrl.nx), "n_eq": int(ctrl.qp.problem[2].shape[0]), "n_in": int(ctrl.qp.n_in)}
+    """Variables, equalities (two soles in contact), inequality rows (box bounds not counted), the backend."""
+    qp = ctrl.config.qp
+    return {
+        "n": int(ctrl.nx),
+        "n_eq": int(ctrl.qp.problem[2].shape[0]),
+        "n_in": int(ctrl.qp.n_in),
+        "solver": qp.solver + (" (reduced QP)" if qp.eliminate_equalities else ""),  # qp.solver
+    }
 
 
 @contextmanager
@@ -359,7 +365,7 @@ def format_table(r: dict) -> str:
         row("  our tick's own pinocchio calls", f["own_pinocchio_calls"], "the same calls, same ticks")
         row("  our own code less those calls", f["own_python_numpy"], "Python and numpy")
         row(
-            "  cold proxsuite solve",
+            "  cold QP solve",
             f["qp_cold"],
             f"{f['qp_cold']['unsolved']} unsolved" if f["qp_cold"]["unsolved"] else "",
         )

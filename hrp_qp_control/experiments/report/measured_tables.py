@@ -112,7 +112,8 @@ def bench_table(datas: list[dict]) -> str:
         rows.append(
             (
                 f"QP n / n_eq / n_in, QP failures ({s['contact_model']})",
-                f"{q['n']} / {q['n_eq']} / {q['n_in']}, {s['qp_failures']} in {s['repeats']} x {s['steps']} ticks",
+                f"{q['n']} / {q['n_eq']} / {q['n_in']}, {s['qp_failures']} in {s['repeats']} x {s['steps']} ticks"
+                + (f", {q['solver']}" if "solver" in q else ""),
             )
         )
     for key in ("floor", "floor_pyramid"):
