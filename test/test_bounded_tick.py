@@ -1,7 +1,7 @@
 """A tick's QP work is bounded whatever the references or the QP's feasibility (checked by
 iteration counts and calls, never by wall time): pathological or non-finite objectives are refused
 before the cost and the constraints are assembled and before the solve, an infeasible QP stops at
-proxsuite's caps, and both take the failure path (the previous solution held for
+the solver's caps, and both take the failure path (the previous solution held for
 failure_hold_ticks, then the safe command). The bench's worst-tick episodes (bench/worst_tick.py)
 are driven as the bench drives them."""
 
@@ -82,11 +82,13 @@ def test_a_failing_solve_stops_at_the_iteration_caps(case):
     else:
         pathological(loop.ctrl, "gains")
     cmds = [loop.tick() for _ in range(8)]
+    solver = loop.ctrl.qp
     for cmd, outer in cmds:
-        assert 1 <= outer <= qp.max_iter
-        assert cmd.qp_iterations <= qp.max_iter * (qp.max_iter_in + 1)
+        assert 1 <= outer <= solver.outer_cap
+        assert cmd.qp_iterations <= solver.iteration_cap
     failed = [c for c, _ in cmds if not c.ok]
-    assert len(failed) >= 4  # these QPs are not solved within the caps (or are infeasible)
+    if case == "infeasible" or qp.solver == "proxsuite":  # proxsuite does not solve these to tolerance
+        assert len(failed) >= 4  # within the caps (or infeasible)
     if case == "infeasible":
         assert_failure_path([c for c, _ in cmds], loop.ctrl.torque_limits)
         assert {c.qp_status for c, _ in cmds} <= {"primal_infeasible", "max_iter"}
@@ -179,10 +181,10 @@ def test_a_refused_tick_assembles_no_cost_and_holds_at_this_ticks_contact_map():
 def test_the_bench_worst_tick_episodes_stop_at_the_caps(model):
     """The episodes of `hrpqp bench`'s worst tick, as it drives them: the CoM target 1000 km away and
     the gains of 1e12 are refused unsolved, the infeasible QP stops within the caps, every tick
-    (the episode's and the recovery after it) within max_iter outer and
-    max_iter * (max_iter_in + 1) counted inner iterations."""
+    (the episode's and the recovery after it) within the solver's caps (proxsuite: max_iter outer
+    and max_iter * (max_iter_in + 1) counted inner iterations; DAQP: qp.active_set_max_iter)."""
     bench = Bench("passivity", BenchSetup(contact_model=model))
-    qp = bench.ctrl.config.qp
+    solver = bench.ctrl.qp
     start, steps = 20, 20 + EPISODE_TICKS + 20
     for name in EPISODES:
         episode, ticks = Episode(bench, name, start), []
@@ -194,7 +196,7 @@ def test_the_bench_worst_tick_episodes_stop_at_the_caps(model):
         run = bench.run(steps, on_tick=on_tick)
         assert run["steps"] == steps and not run["fell"]
         for inner, outer, _ in ticks:
-            assert outer <= qp.max_iter and inner <= qp.max_iter * (qp.max_iter_in + 1)
+            assert outer <= solver.outer_cap and inner <= solver.iteration_cap
         during = ticks[start : start + EPISODE_TICKS]
         if name == "infeasible":
             assert all(status != "solved" and outer >= 1 for _, outer, status in during)
@@ -214,7 +216,8 @@ def test_the_closed_loop_summary_reports_the_solved_ticks_iterations():
     summary = loop.run(0.2)
     stats, log = summary["qp_iterations"], loop.log
     assert log.ok.all() and log.n == 40
-    assert stats["outer_max"] == log.qp_outer_iterations.max() <= cfg.qp.max_iter
-    assert stats["inner_max"] == log.qp_iterations.max() <= cfg.qp.max_iter * (cfg.qp.max_iter_in + 1)
+    assert stats["outer_max"] == log.qp_outer_iterations.max() <= ctrl.qp.outer_cap
+    assert stats["inner_max"] == log.qp_iterations.max() <= ctrl.qp.iteration_cap
     assert 0 < stats["outer_p99_9"] <= stats["outer_max"] and stats["solved_at_outer_cap"] == 0
+    assert stats["solved_at_iteration_cap"] == 0
     assert log.qp_outer_iterations[-1] == ctrl.qp.outer_iterations and log.qp_iterations[-1] == ctrl.qp.iterations

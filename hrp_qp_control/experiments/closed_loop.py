@@ -208,21 +208,32 @@ class ClosedLoop:
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
             "windup_ticks": int(ctrl.integral.windup_ticks),
             "qp_status_last": ctrl.qp.status,
-            "qp_iterations": qp_iteration_stats(log, ctrl.config.qp.max_iter),
+            "qp_iterations": qp_iteration_stats(log, ctrl.qp),
         }
 
 
-def qp_iteration_stats(log: TickLog, max_iter: int) -> dict:
-    """The solved ticks' QP iterations (what the caps qp.max_iter, qp.max_iter_in must leave room
-    for): inner (Newton, proxsuite's count) and outer, max and 99.9th percentile, and the solved
-    ticks that needed every one of the max_iter outer iterations."""
+def qp_iteration_stats(log: TickLog, solver) -> dict:
+    """The solved ticks' QP iterations (what the solver's caps must leave room for: `iteration_cap`,
+    `outer_cap` of controller/qp/solver.py): inner (the backend's count: proxsuite's Newton steps,
+    DAQP's working-set changes) and outer (proxsuite's; 1 for the others), max and 99.9th
+    percentile, the solved ticks that needed every outer iteration (proxsuite) and those that
+    reached the iteration cap."""
     inner, outer = log.qp_iterations[log.ok], log.qp_outer_iterations[log.ok]
     if not inner.size:
-        return {"inner_max": 0, "inner_p99_9": 0.0, "outer_max": 0, "outer_p99_9": 0.0, "solved_at_outer_cap": 0}
+        return {
+            "inner_max": 0,
+            "inner_p99_9": 0.0,
+            "outer_max": 0,
+            "outer_p99_9": 0.0,
+            "solved_at_outer_cap": 0,
+            "solved_at_iteration_cap": 0,
+        }
+    cap = solver.iteration_cap
     return {
         "inner_max": int(inner.max()),
         "inner_p99_9": float(np.percentile(inner, 99.9)),
         "outer_max": int(outer.max()),
         "outer_p99_9": float(np.percentile(outer, 99.9)),
-        "solved_at_outer_cap": int(np.count_nonzero(outer >= max_iter)),
+        "solved_at_outer_cap": int(np.count_nonzero(outer >= solver.outer_cap)) if solver.outer_cap > 1 else 0,
+        "solved_at_iteration_cap": int(np.count_nonzero(inner >= cap)) if cap is not None else 0,
     }

@@ -77,6 +77,7 @@ class DAQP(QPSolver):
         self._daqp = _require("daqp", self.name)
         self._models: dict[int, tuple] = {}  # n_eq -> (its model, its stacked rows and bounds)
         self._H, self._g = np.zeros((n, n)), np.zeros(n)
+        self.iteration_cap = settings.active_set_max_iter
         # compiled (or loaded from numba's cache) here, not in the first tick (14 ms of CPU time)
         augment_cost(self._H, self._g, np.zeros((1, n)), np.zeros(1), np.zeros((n, n)), np.zeros(n))
 
@@ -189,6 +190,7 @@ class PIQP(QPSolver):
     def __init__(self, n: int, n_in: int, settings: QPSettings):
         super().__init__(n, n_in, settings)
         self._piqp = piqp = _require("piqp", self.name)
+        self.iteration_cap = piqp.DenseSolver().settings.max_iter  # its own default
         self._solvers: dict[int, object] = {}
         self._status = {
             piqp.PIQP_SOLVED: "solved",

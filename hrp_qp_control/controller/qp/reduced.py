@@ -126,6 +126,8 @@ class Reduced(QPSolver):
         self._inner = inner
         self._shapes: dict[tuple[int, bytes], _Shape] = {}  # (rows, their nonzero pattern) -> its arrays
         self.name = f"{settings.solver}_reduced"
+        caps = inner(1, 0, settings)
+        self.iteration_cap, self.outer_cap = caps.iteration_cap, caps.outer_cap
         self._warm_up()
 
     @staticmethod

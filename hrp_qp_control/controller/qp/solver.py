@@ -67,6 +67,10 @@ class QPSolver:
     name = ""
 
     def __init__(self, n: int, n_in: int, settings: QPSettings):
+        # what bounds a solve's work: `iterations` and `outer_iterations` never exceed these
+        # (None: the method's own finite bound, no cap of ours)
+        self.iteration_cap: int | None = None
+        self.outer_cap = 1
         self.n, self.n_in = n, n_in
         self.settings = settings
         self.x = np.zeros(n)
@@ -127,6 +131,8 @@ class ProxQP(QPSolver):
     def __init__(self, n: int, n_in: int, settings: QPSettings, backend: str = "PrimalDualLDLT"):
         super().__init__(n, n_in, settings)
         self._backend = getattr(proxqp.dense.DenseBackend, backend)
+        self.iteration_cap = settings.max_iter * (settings.max_iter_in + 1)  # the module docstring
+        self.outer_cap = settings.max_iter
         self._solvers: dict[int, proxqp.dense.QP] = {}
         self._initialised: set[int] = set()
 
