@@ -174,7 +174,9 @@ def test_the_reduced_qp_follows_the_contact_set_at_the_same_row_count(name):
     # sole's rows (34) are zero): a new basis chosen and the QP solved again
     from hrp_qp_control.controller.qp.reduced import _Shape
 
-    key = (12, (other.problem.A != 0.0).tobytes())
+    from hrp_qp_control.controller.qp.reduced import pattern
+
+    key = (12, pattern(other.problem.A))
     n = other.problem.H.shape[0]
     stale = s._shapes[key] = _Shape(other.problem, np.arange(n - 12, n), np.arange(n - 12), s._shapes[key].solver)
     assert s.solve(other.problem), s.status

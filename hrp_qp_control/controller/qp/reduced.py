@@ -103,6 +103,17 @@ class _Shape:
         )
 
 
+def pattern(A: np.ndarray) -> bytes:
+    """Which contact set A's rows are: the columns each sparse row touches (a sole's rows (34): the
+    base's and its leg's), entries beyond 1e-8 of the row's largest; the dense rows (the mass
+    matrix's of (32), whose rounding, 1e-19 to 1e-16, and small couplings come and go from tick to
+    tick) as dense."""
+    a = np.abs(A)
+    nz = a > 1e-8 * a.max(axis=1, keepdims=True)
+    nz[nz.sum(axis=1) > A.shape[1] // 2] = True
+    return nz.tobytes()
+
+
 def basis(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(basic columns, the others) of A: the first rows-many pivots of its QR with column pivoting.
 
@@ -143,7 +154,7 @@ class Reduced(QPSolver):
         n_eq = p.A.shape[0]
         if not n_eq:  # nothing to eliminate: the inner backend on the problem itself
             return self._direct(p)
-        key = (n_eq, (p.A != 0.0).tobytes())  # the rows' nonzero pattern: which soles are in contact
+        key = (n_eq, pattern(p.A))  # which soles are in contact
         s = self._shapes.get(key)
         if s is not None:
             # the eliminated rows hold to rounding unless the kept basis has become singular (a leg
