@@ -182,3 +182,54 @@ def test_the_reduced_qp_follows_the_contact_set_at_the_same_row_count(name):
     assert s.solve(other.problem), s.status
     assert s._shapes[key] is not stale
     np.testing.assert_allclose(torques(other.problem, s.x, 35), torques(other.problem, other.x_ref, 35), atol=1e-6)
+
+
+@pytest.mark.parametrize("name,reduced", [(n, r) for n, r in VARIANTS if n in ("daqp", "quadprog", "proxsuite")])
+def test_a_backend_returns_to_a_contact_set_it_left(name, reduced):
+    """lifting_feet's QPs in the order a controller meets them, double support, single support,
+    double support again (recorded, pyramid model): every one solved, the active-set backends'
+    torques the exact optimum's."""
+    from hrp_qp_control.experiments.bench.qp_set import load, torques
+
+    _, qps = load()
+    run = [q for q in qps if q.segment.startswith("lifting_feet/pyramid/switch") and q.feasible]
+    n_eq = [q.problem.A.shape[0] for q in run]
+    assert 18 in n_eq and 12 in n_eq and n_eq.index(12) < len(n_eq) - 1 - n_eq[::-1].index(18)  # 18 after 12
+    p0 = run[0].problem
+    s = make_solver(p0.H.shape[0], p0.C.shape[0], QPSettings(solver=name, eliminate_equalities=reduced))
+    for q in run:
+        assert s.solve(q.problem), (q.segment, q.tick, s.status)
+        if name != "proxsuite":
+            tau, ref = torques(q.problem, s.x, q.n_torque_rows), torques(q.problem, q.x_ref, q.n_torque_rows)
+            np.testing.assert_allclose(tau, ref, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_lifting_feet_under_table2_solves_every_tick_with_the_default_backend():
+    """The whole lifting_feet scenario (passivity, Table II contact, 24 s): no QP failure. With
+    DAQP warm-started at a touch-down from the double-support working set it had left seconds
+    before, two ticks returned NaN (ticks 2200 and 3901)."""
+    from dataclasses import replace
+
+    from hrp_qp_control.controller.config import ControllerConfig
+    from hrp_qp_control.controller.controller import WholeBodyController
+    from hrp_qp_control.experiments.closed_loop import ClosedLoop
+    from hrp_qp_control.experiments.scenario_runner import ScenarioHook
+    from hrp_qp_control.experiments.setups import SETUPS
+    from hrp_qp_control.robot.description import RobotDescription
+    from hrp_qp_control.robot.model import build_controller_model
+    from sim_bridge.params import load_sim_params
+    from sim_bridge.simulator import Simulator
+
+    cfg = ControllerConfig.load()
+    assert cfg.qp.solver == "daqp" and not cfg.qp.eliminate_equalities
+    desc = RobotDescription.load(cfg.robot)
+    ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.10, 0))
+    setup = SETUPS["table2"]
+    loop = ClosedLoop(
+        Simulator(desc, setup.sim_params(replace(load_sim_params(), robot=cfg.robot))), ctrl, setup.velocity
+    )
+    hook = ScenarioHook(loop, "lifting_feet")
+    summary = hook.finish(loop.run(hook.duration, hook=hook))
+    assert summary["completed"] and not summary["fell"]
+    assert summary["qp_failures"] == 0

@@ -75,7 +75,8 @@ class DAQP(QPSolver):
     def __init__(self, n: int, n_in: int, settings: QPSettings):
         super().__init__(n, n_in, settings)
         self._daqp = _require("daqp", self.name)
-        self._models: dict[int, tuple] = {}  # n_eq -> (its model, its stacked rows and bounds)
+        self._models: dict[int, tuple] = {}  # n_eq -> (its model, its stacked rows and bounds, cold sense)
+        self._last_n_eq: int | None = None  # the equality count of the last solve: its working set is warm
         self._H, self._g = np.zeros((n, n)), np.zeros(n)
         self.iteration_cap = settings.active_set_max_iter
         # compiled (or loaded from numba's cache) here, not in the first tick (14 ms of CPU time)
@@ -87,32 +88,45 @@ class DAQP(QPSolver):
         entry = self._models.get(n_eq)
         if entry is None:  # its arrays: the equality rows above C's, the bounds of x first
             m = n_eq + n_in
-            entry = (None, np.zeros((m, n)), np.zeros(n + m), np.zeros(n + m))
-        model, rows, upper, lower = entry
+            sense = np.zeros(n + m, dtype=np.int32)
+            sense[n : n + n_eq] = 5  # equality rows
+            entry = (None, np.zeros((m, n)), np.zeros(n + m), np.zeros(n + m), sense)
+        model, rows, upper, lower, sense = entry
         rows[:n_eq], rows[n_eq:] = p.A, p.C
         upper[:n], upper[n : n + n_eq], upper[n + n_eq :] = p.u_box, p.b, p.u
         lower[:n], lower[n : n + n_eq], lower[n + n_eq :] = p.l_box, p.b, p.l
         if model is None:
             model = self._daqp.Model()
-            self._models[n_eq] = (model, rows, upper, lower)
-            sense = np.zeros(n + n_eq + self.n_in, dtype=np.int32)
-            sense[n : n + n_eq] = 5  # equality rows
+            self._models[n_eq] = (model, rows, upper, lower, sense)
             model.setup(H, g, rows, upper, lower, sense)
             model.settings = {
                 "primal_tol": self.settings.eps_abs,
                 "iter_limit": self.settings.active_set_max_iter,
                 "eps_prox": 0.0,
             }
-        else:  # the working set of its previous solve is kept (its sense left out)
+        elif n_eq == self._last_n_eq:  # the working set of its previous solve is kept (no sense given)
             model.update(H=H, f=g, A=rows, bupper=upper, blower=lower)
+        else:  # back to an equality count after others: its old working set is cold (a stale one
+            # made NaN solutions at lifting_feet's touch-downs), so none
+            model.update(H=H, f=g, A=rows, bupper=upper, blower=lower, sense=sense)
+        self._last_n_eq = n_eq
         x, _, flag, info = model.solve()
+        x = np.asarray(x)
+        if flag > 0 and not np.isfinite(x).all():  # a numerical breakdown of the warm start: once cold
+            model.update(H=H, f=g, A=rows, bupper=upper, blower=lower, sense=sense)
+            x, _, flag, info = model.solve()
+            x = np.asarray(x)
         lam = np.asarray(info["lam"])
         self.z_box[:], self.y, self.z[:] = lam[:n], lam[n : n + n_eq], lam[n + n_eq :]
         self.iterations, self.outer_iterations = int(info["iterations"]), 1
-        return _DAQP_STATUS.get(int(flag), f"exitflag {flag}"), np.asarray(x)
+        return _DAQP_STATUS.get(int(flag), f"exitflag {flag}"), x
+
+    def cold_start(self) -> None:
+        self._last_n_eq = None
 
     def _forget(self, n_eq: int) -> None:
         self._models.pop(n_eq, None)
+        self._last_n_eq = None
 
 
 _DAQP_STATUS = {1: "solved", 2: "solved", -1: "primal_infeasible", -2: "cycling", -3: "unbounded", -4: "max_iter"}

@@ -136,6 +136,7 @@ class Reduced(QPSolver):
         super().__init__(n, n_in, settings)
         self._inner = inner
         self._shapes: dict[tuple[int, bytes], _Shape] = {}  # (rows, their nonzero pattern) -> its arrays
+        self._last_key: tuple[int, bytes] | None = None
         self.name = f"{settings.solver}_reduced"
         caps = inner(1, 0, settings)
         self.iteration_cap, self.outer_cap = caps.iteration_cap, caps.outer_cap
@@ -156,6 +157,9 @@ class Reduced(QPSolver):
             return self._direct(p)
         key = (n_eq, pattern(p.A))  # which soles are in contact
         s = self._shapes.get(key)
+        if s is not None and key != self._last_key:  # back to a contact set: its warm start is stale
+            s.solver.cold_start()
+        self._last_key = key
         if s is not None:
             # the eliminated rows hold to rounding unless the kept basis has become singular (a leg
             # stretched straight): then a new basis for this contact set, and the tick solved again
@@ -212,6 +216,9 @@ class Reduced(QPSolver):
             B, N = np.zeros(0, dtype=np.int64), np.arange(self.n, dtype=np.int64)
             shape = self._shapes[(0, b"")] = _Shape(p, B, N, self._inner(self.n, self.n_in, self.settings))
         inner = shape.solver
+        if self._last_key != (0, b""):
+            inner.cold_start()
+        self._last_key = (0, b"")
         inner.solve(p)
         self.iterations, self.outer_iterations = inner.iterations, inner.outer_iterations
         self.y, self.z[:], self.z_box[:] = inner.y, inner.z, inner.z_box

@@ -122,6 +122,10 @@ class QPSolver:
     def _forget(self, n_eq: int) -> None:
         """Drop the warm start of this equality count."""
 
+    def cold_start(self) -> None:
+        """Start the next solve without the previous one's warm start (the caller's problem has
+        changed beyond what a warm start is for)."""
+
 
 class ProxQP(QPSolver):
     """proxsuite's dense ProxQP (`backend`: its dense factorisation, PrimalDualLDLT by default)."""
@@ -173,6 +177,9 @@ class ProxQP(QPSolver):
 
     def _forget(self, n_eq: int) -> None:
         self._initialised.discard(n_eq)
+
+    def cold_start(self) -> None:
+        self._initialised.clear()
 
 
 def make_solver(n: int, n_in: int, settings: QPSettings) -> QPSolver:

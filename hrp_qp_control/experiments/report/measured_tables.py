@@ -275,7 +275,7 @@ def solver_tables(datas: list[dict]) -> str:
                 _us(f),
                 _us(f, "p99_us"),
                 _us(f, "max_us"),
-                _us(f.get("cpu")),
+                f"{_us(f.get('cpu'))} / {_us(f.get('cpu'), 'p99_us')}",
                 f"{f['iterations_median']:.0f} / {f['iterations_max']}",
                 _e(f["primal_max"]),
                 _e(f["dual_max"]),
@@ -306,7 +306,7 @@ def solver_tables(datas: list[dict]) -> str:
         )
         for name, c in r["reduced_vs_full"].items()
     ]
-    head = ("backend", "median us", "p99 us", "max us", "cpu median us", "iterations median / max")
+    head = ("backend", "median us", "p99 us", "max us", "thread CPU median / p99 us", "iterations median / max")
     head += ("primal max", "dual max", "torque error max [N m]", "solved", "within bar", "bar")
     return "\n\n".join(
         [
