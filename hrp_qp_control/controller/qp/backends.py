@@ -15,6 +15,7 @@ normalises it).
 from __future__ import annotations
 
 import importlib
+from typing import Any
 
 import numpy as np
 
@@ -205,7 +206,7 @@ class PIQP(QPSolver):
         super().__init__(n, n_in, settings)
         self._piqp = piqp = _require("piqp", self.name)
         self.iteration_cap = piqp.DenseSolver().settings.max_iter  # its own default
-        self._solvers: dict[int, object] = {}
+        self._solvers: dict[int, Any] = {}  # n_eq -> its piqp.DenseSolver
         self._status = {
             piqp.PIQP_SOLVED: "solved",
             piqp.PIQP_PRIMAL_INFEASIBLE: "primal_infeasible",

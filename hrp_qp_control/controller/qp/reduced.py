@@ -91,7 +91,7 @@ def reduce_qp(H, g, A, b, C, l, u, lb, ub, B, N, H_r, g_r, C_r, l_r, u_r, lb_r, 
 class _Shape:
     """The reduced QP's arrays and basis for one equality count."""
 
-    def __init__(self, p: QPProblem, B: np.ndarray, N: np.ndarray, solver: QPSolver | None):
+    def __init__(self, p: QPProblem, B: np.ndarray, N: np.ndarray, solver: QPSolver):
         r, nN, n_in = B.size, N.size, p.C.shape[0]
         self.B, self.N, self.solver = B, N, solver
         self.H, self.g = np.zeros((nN, nN)), np.zeros(nN)
@@ -148,8 +148,8 @@ class Reduced(QPSolver):
         of CPU time), on a QP of one equality row over two variables."""
         z = np.zeros
         p = QPProblem(np.eye(2), z(2), np.ones((1, 2)), z(1), np.ones((1, 2)), z(1), z(1), z(2), z(2))
-        s = _Shape(p, np.array([0]), np.array([1]), None)
-        reduce_qp(*p, s.B, s.N, s.H, s.g, s.C, s.l, s.u, s.lb, s.ub, s.x0_B, s.Z_B)
+        B, N = np.array([0]), np.array([1])
+        reduce_qp(*p, B, N, z((1, 1)), z(1), z((2, 1)), z(2), z(2), z(1), z(1), z(1), z((1, 1)))
 
     def _solve(self, p: QPProblem) -> tuple[str, np.ndarray]:
         n_eq = p.A.shape[0]
