@@ -24,7 +24,7 @@ damping time `stale_damping_time`) on top of the last fresh command, torque-limi
 lets the robot sag onto its knees within a second; never a silent hold of a stale torque); logged
 once per stale episode, counted.
 
-Commands are used whole or not at all (ros/validation.py): a stamp out of range, names that are not
+Commands are used whole or not at all (ros/state_topics.py): a stamp out of range, names that are not
 exactly the robot's joints, an effort array of another length, a non-finite effort or one beyond
 `effort_limit_factor` times the joint's torque limit reject the message (counted, logged at most
 once a second with the count); the previous command stays in force, for at most the stale-command
@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from hrp_qp_control.ros.node_params import NodeParam
+from hrp_qp_control.ros.startup import NodeParam
 from hrp_qp_control.runtime.scheduling import checked_priority, node_loop
 
 from .param_defs import SIM_BRIDGE_PARAMS
@@ -78,10 +78,9 @@ class SimBridge:
         self.physics_ns = int(round(params.physics_dt * 1e9))
         self.nj = self.desc.nj
         from hrp_qp_control.controller.safety import SafeHold
-        from hrp_qp_control.ros import validation
 
-        self.validation, self.rejects = validation, validation.Rejects()
-        self.command_names = validation.JointNames(self.desc.joint_names)
+        self.rejects = st.Rejects()
+        self.command_joints = st.JointMap(self.desc.joint_names)
         self.torque_limits = np.asarray(self.desc.torque_limits, dtype=float)
         self.safe_hold = SafeHold(
             self.torque_limits, float(self.cfg["stale_full_torque_error"]), float(self.cfg["stale_damping_time"])
@@ -122,12 +121,12 @@ class SimBridge:
 
     # -- topics -------------------------------------------------------------------------------
     def _on_command(self, msg):
-        v = self.validation
+        st = self.st
         try:
-            stamp, tau = v.joint_command(
-                msg, self.command_names, self.torque_limits, float(self.cfg["effort_limit_factor"])
+            stamp, tau = st.joint_command(
+                msg, self.command_joints, self.torque_limits, float(self.cfg["effort_limit_factor"])
             )
-        except v.Invalid as e:
+        except st.Invalid as e:
             self.bad_commands += 1
             self.rejects.add("/joint_commands", e)
             self.log.error(

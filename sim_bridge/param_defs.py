@@ -4,8 +4,8 @@ ContactParams, and config/sim_bridge.yaml come from here. No heavy imports."""
 
 from __future__ import annotations
 
+from hrp_qp_control.params.common import PRIORITY_HELP
 from hrp_qp_control.params.schema import Param, Schema
-from hrp_qp_control.runtime.scheduling import PRIORITY_HELP
 
 CONTACT_MODELS = ("mujoco_soft", "table2")  # MuJoCo's soft contact; Table II's per-vertex penalty contact
 

@@ -202,7 +202,7 @@ class Bringup:
 
     def publish(self, ros_type: str, topic: str, fill, timeout: float = 10.0):
         """Publish one message (built by `fill(msg)`), waiting for the subscriber and the ack."""
-        from hrp_qp_control.ros.oneshot import publish_once
+        from hrp_qp_control.ros.middleware.oneshot import publish_once
 
         cls = self.ros.msgs.get(ros_type)
         msg = cls()

@@ -40,7 +40,7 @@ class InProcess:
                 os.environ[k] = v
 
     def _values(self, file_name, section, node_params, params):
-        from hrp_qp_control.ros.node_params import packaged_defaults
+        from hrp_qp_control.ros.startup import packaged_defaults
 
         values = packaged_defaults(file_name, section)
         values.update({k: p.default for k, p in node_params.items()})
@@ -53,15 +53,16 @@ class InProcess:
         node = self.ros.create_node(name)
         ctrl = m.ControllerNode(self.ros, node, self._values(m.PARAMS_FILE, m.SECTION, m.NODE_PARAMS, params))
         ctrl.published = []  # (stamp, efforts) of every /joint_commands message, in order
-        publish = ctrl._publish
+        publish = ctrl.commands.publish
 
-        def record(jmsg, emsg, cmsg):
+        def record(messages):
+            jmsg = messages[0]
             ctrl.published.append(
                 (jmsg.header.stamp.sec * 1_000_000_000 + jmsg.header.stamp.nanosec, np.array(jmsg.effort, dtype=float))
             )
-            publish(jmsg, emsg, cmsg)
+            publish(messages)
 
-        ctrl._publish = record
+        ctrl.commands.publish = record
         return ctrl
 
     def sim_bridge(self, name="sim_bridge", **params):

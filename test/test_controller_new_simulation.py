@@ -37,16 +37,16 @@ def test_a_new_simulation_drops_the_old_timelines_pending_items_only(harness):
     for _ in range(60):
         tick()
     applied = []
-    node._schedule(int(2.0e9), "old reference", lambda: applied.append("old"))
-    node._settings_seen[("gains", "com")] = int(1.0e9)
-    node.sync = object()  # a heartbeat of the old timeline
+    node.refs.pending.push(int(2.0e9), "old reference", lambda: applied.append("old"))
+    node.refs._settings_seen[("gains", "com")] = int(1.0e9)
+    node.refs.sync = object()  # a heartbeat of the old timeline
 
     loop.sim.reset()  # a new simulation: its time starts at 0 again
     resets = node.ctrl.reset_count
     clock()
     state()  # its first state arrives; the task manager, seeing it too, publishes for the new timeline
-    assert node._pending == [] and node._settings_seen == {} and node.sync is None
-    node._schedule(int(0.2e9), "new reference", lambda: applied.append("new"))
+    assert len(node.refs.pending) == 0 and node.refs._settings_seen == {} and node.refs.sync is None
+    node.refs.pending.push(int(0.2e9), "new reference", lambda: applied.append("new"))
     node._on_timer()  # only now the timer steps the new state
     assert node.ctrl.reset_count == resets + 1 and node.last_stamp == 0
     loop.sim.step(node.published[-1][1], loop.steps)

@@ -144,9 +144,9 @@ def test_controller_state_callbacks_reject_and_count_every_hostile_state(nodes):
     @FUZZ
     @given(joint=hostile_joint_states(names), odom=hostile_odometry())
     def run(joint, odom):
-        before = ctrl.safety.rejects.total
+        before = ctrl.states.rejects.total
         cb[st.JOINT_STATES](_joint_state(h.ros, *joint))
-        assert ctrl.safety.rejects.total == before + 1
+        assert ctrl.states.rejects.total == before + 1
         frame, child, pos, quat, lin, ang, stamp = odom
         m = h.ros.msgs.get("nav_msgs/msg/Odometry")()
         m.header.frame_id, m.child_frame_id = frame, child
@@ -156,7 +156,7 @@ def test_controller_state_callbacks_reject_and_count_every_hostile_state(nodes):
         st.set_xyz(m.twist.twist.angular, ang)
         _stamp(m, *stamp)
         cb[st.ODOM](m)
-        assert ctrl.safety.rejects.total == before + 2
+        assert ctrl.states.rejects.total == before + 2
         assert ctrl.callback_errors == 0, ctrl.last_error
 
     run()
@@ -239,10 +239,10 @@ def _multi_dof(ros, names, pts, frame, stamp):
 
 def _counted(ctrl, fn):
     """Feed one reference/settings message: rejected (counted) or scheduled, nothing escapes."""
-    rejected, seq = ctrl.rejected_inputs, ctrl._seq
+    rejected, seq = ctrl.refs.rejected, ctrl.refs.pending.arrivals
     fn()
     assert ctrl.callback_errors == 0, ctrl.last_error
-    return ctrl.rejected_inputs - rejected, ctrl._seq - seq
+    return ctrl.refs.rejected - rejected, ctrl.refs.pending.arrivals - seq
 
 
 def test_controller_reference_callbacks(nodes):
@@ -262,7 +262,7 @@ def test_controller_reference_callbacks(nodes):
         assert (rejected, scheduled) in ((1, 0), (0, 1))
 
     run()
-    ctrl._pending.clear()
+    ctrl.refs.pending.clear()
 
 
 @S.composite
@@ -322,7 +322,7 @@ def test_controller_settings_callback(nodes):
         assert rejected == (0 if valid else 1)
 
     run()
-    ctrl._pending.clear()
+    ctrl.refs.pending.clear()
 
 
 def test_sim_bridge_command_callback_rejects_and_counts(nodes):
@@ -359,7 +359,7 @@ def test_controller_and_sim_bridge_still_work_after_the_fuzzing(nodes):
     h, ctrl, sim, _, loop = nodes
     # the controller: valid states make it trust the stream again and the QP drive
     taus = loop.run(0.1)
-    assert ctrl.safety.watch.trusted and ctrl.last_cmd.ok and not ctrl.last_cmd.safe
+    assert ctrl.safety.watch.trusted and ctrl.safety.last_cmd.ok and not ctrl.safety.last_cmd.safe
     assert all(np.all(np.isfinite(t)) for t in taus) and loop.sim.state().q[2] > loop.desc.min_base_height
     assert ctrl.callback_errors == 0
     # the simulator bridge takes a valid command
@@ -429,9 +429,9 @@ def test_task_manager_state_callbacks_skip_and_count_hostile_states(tm_nodes):
     @FUZZ
     @given(joint=hostile_joint_states(names))
     def run(joint):
-        before, goals = tm.state_rejects.total, _goal_counts(tm)
+        before, goals = tm.states.rejects.total, _goal_counts(tm)
         cb[st.JOINT_STATES](_joint_state(h.ros, *joint))
-        assert tm.state_rejects.total == before + 1 and _goal_counts(tm) == goals
+        assert tm.states.rejects.total == before + 1 and _goal_counts(tm) == goals
 
     run()
 

@@ -10,7 +10,7 @@ from hrp_qp_control.cli.launch import node_commands
 from hrp_qp_control.robot.description import RobotDescription
 from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
 from hrp_qp_control.runtime.resources import config_path
-from hrp_qp_control.ros.state_topics import JointOrder
+from hrp_qp_control.ros.state_topics import JointMap
 
 from launch_fixtures import Bringup
 
@@ -60,7 +60,7 @@ def test_lifting_feet_passivity_through_the_nodes():
     assert z.min() > robot.min_base_height and z.min() > z[0] - 0.1, "the robot fell"
 
     # left foot height from the recorded joint states and odometry (the exact model's kinematics)
-    measure, order = ConfigurationMeasure(robot), JointOrder(robot.joint_names)
+    measure, order = ConfigurationMeasure(robot), JointMap(robot.joint_names)
     stamps = sorted(set(b.seen.joints) & set(b.seen.odom))[::4]
     left_z, right_fz = [], []
     for s in stamps:

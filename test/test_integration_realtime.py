@@ -6,7 +6,7 @@ tolerates, and says so in /diagnostics."""
 import pytest
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.nodes.controller_node import tolerated_lambda
+from hrp_qp_control.controller.integral import tolerated_lambda
 
 from launch_fixtures import Bringup
 

@@ -5,6 +5,7 @@ recursion, and every node answers --help."""
 
 import subprocess
 import sys
+from types import SimpleNamespace as NS
 
 import numpy as np
 import pinocchio as pin
@@ -12,10 +13,11 @@ import pytest
 
 from hrp_qp_control.controller.reference import Constant
 from hrp_qp_control.tasking.trajectory import LSPB, PoseLSPB
-from hrp_qp_control.nodes.controller_node import tolerated_lambda
+from hrp_qp_control.controller.integral import tolerated_lambda
 from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
 from hrp_qp_control.ros import state_topics as st
+from hrp_qp_control.ros.state_input import StateInput
 
 T_NS = 5_000_000
 get = dds_messages.get
@@ -81,7 +83,7 @@ def test_posture_reference_round_trip_in_description_order():
     ref = LSPB([0.0, 0.1, -0.2], [0.5, 0.1, 0.3], 0.5, t0=0.0)
     msg = rt.posture_reference_msg(JT, names, ref, 0, T_NS)
     # the receiver's description lists the joints in another order
-    got = rt.decode_posture_reference(wire(msg), st.JointOrder(["c", "a", "b"]), T_NS)
+    got = rt.decode_posture_reference(wire(msg), st.JointMap(["c", "a", "b"]), T_NS)
     s = got.sample(0.25)
     want = ref.sample(0.25)
     np.testing.assert_allclose(s.pos, want.pos[[2, 0, 1]], atol=1e-12)
@@ -120,6 +122,12 @@ def test_settings_round_trip_and_bad_settings():
         rt.decode_settings(bad)
 
 
+def _state_input(names, robot="robot test"):
+    nj = len(names)
+    desc = NS(joint_names=tuple(names), position_limits=np.full((nj, 2), [-np.inf, np.inf]), summary=lambda: robot)
+    return StateInput(desc, joint_range_tolerance=0.2, max_joint_speed=50.0)
+
+
 def test_state_messages_round_trip_and_pairing():
     names = ["j0", "j1", "j2"]
     js = st.fill_joint_state(
@@ -128,20 +136,55 @@ def test_state_messages_round_trip_and_pairing():
     quat = np.array([0.1, -0.2, 0.3, 0.9])
     quat /= np.linalg.norm(quat)
     od = st.fill_odometry(get("nav_msgs/msg/Odometry")(), 42 * T_NS, [1.0, 2.0, 0.8], quat, [0.1, 0, 0], [0, 0, 0.2])
-    pairing = st.StatePairing()
+    states = _state_input(["j2", "j0", "j1"])  # the receiver's robot lists the joints in another order
     older = st.fill_odometry(get("nav_msgs/msg/Odometry")(), 41 * T_NS, [0, 0, 0], [0, 0, 0, 1], [0] * 3, [0] * 3)
-    assert pairing.add_odom(wire(older)) is None
-    assert pairing.add_joints(wire(js)) is None
-    pair = pairing.add_odom(wire(od))
-    assert pair is not None and pairing.dropped == 1  # the unmatched older half
-    state = st.robot_state(*pair, st.JointOrder(["j2", "j0", "j1"]))
-    assert state.stamp == 42 * T_NS
-    np.testing.assert_allclose(state.q, [1.0, 2.0, 0.8, *quat, 0.3, 0.1, 0.2])
-    np.testing.assert_allclose(state.v, [0.1, 0, 0, 0, 0, 0.2, 3.0, 1.0, 2.0])
-    np.testing.assert_allclose(state.tau_measured, [7.0, 5.0, 6.0])
+    assert states.odometry(wire(older)).state is None
+    assert states.joint_state(wire(js)).state is None
+    arrival = states.odometry(wire(od))
+    assert arrival.state is not None and not arrival.new_simulation
+    assert states.pairing.dropped == 1  # the unmatched older half
+    state = arrival.state
+    assert state.stamp == 42 * T_NS and state.t == pytest.approx(0.21)
+    np.testing.assert_array_equal(state.q, [1.0, 2.0, 0.8, *quat, 0.3, 0.1, 0.2])
+    np.testing.assert_array_equal(state.v, [0.1, 0, 0, 0, 0, 0.2, 3.0, 1.0, 2.0])
+    np.testing.assert_array_equal(state.tau_measured, [7.0, 5.0, 6.0])
     assert od.header.frame_id == "world" and od.child_frame_id == "base_link"
-    with pytest.raises(KeyError, match="j3"):
-        st.JointOrder(["j0", "j3"]).permutation(names)
+    with pytest.raises(st.JointSetMismatch, match="missing: 'j3'"):
+        st.JointMap(["j0", "j1", "j2", "j3"]).permutation(names)
+
+
+def test_state_input_rejects_once_counts_and_sees_a_new_simulation():
+    JS, Od = get("sensor_msgs/msg/JointState"), get("nav_msgs/msg/Odometry")
+    joints = lambda k, names=("j0",): wire(
+        st.fill_joint_state(JS(), k * T_NS, names, [0.0] * len(names), [0.0] * len(names), [])
+    )
+    odom = lambda k: wire(st.fill_odometry(Od(), k * T_NS, [0, 0, 0.8], [0, 0, 0, 1], [0] * 3, [0] * 3))
+    states = _state_input(["j0"], robot="robot one")
+    for k in (1, 2):
+        states.joint_state(joints(k))
+        assert states.odometry(odom(k)).state.stamp == k * T_NS
+    bad = odom(3)
+    bad.twist.twist.angular.x = float("nan")
+    arrival = states.odometry(bad)
+    assert arrival.state is None and arrival.stamp == 3 * T_NS and "non-finite" in arrival.rejected
+    assert states.rejects.total == 1 and states.rejects.by_topic[st.ODOM] == 1
+    states.joint_state(joints(0))  # a restarted simulator: its first state is before the last one
+    arrival = states.odometry(odom(0))
+    assert arrival.state.stamp == 0 and arrival.new_simulation
+    states.joint_state(joints(1))
+    assert not states.odometry(odom(1)).new_simulation
+    # another robot's joint states are only rejections while the robot's have arrived
+    assert not any(states.joint_state(joints(2, ("x0",))).robot_mismatch for _ in range(5))
+    assert states.robot_mismatch is None and states.rejects.by_topic[st.JOINT_STATES] == 5
+
+
+def test_another_robots_joint_states_are_said_once():
+    JS = get("sensor_msgs/msg/JointState")
+    states = _state_input(["j0", "j1"], robot="robot one")
+    other = wire(st.fill_joint_state(JS(), 0, ["x0", "x1"], [0.0] * 2, [0.0] * 2, []))
+    said = [states.joint_state(other).robot_mismatch for _ in range(5)]
+    assert said == [False, False, True, False, False]
+    assert states.robot_mismatch.startswith("the simulator's joints are not those of robot one: unknown joint(s)")
 
 
 @pytest.mark.parametrize("joints_first", [True, False])
@@ -150,23 +193,23 @@ def test_pairing_drops_a_dead_streams_halves_when_a_new_stream_starts(joints_fir
     JS, Od = get("sensor_msgs/msg/JointState"), get("nav_msgs/msg/Odometry")
     joints = lambda k, v: wire(st.fill_joint_state(JS(), k * T_NS, ["j0"], [v], [0.0], [0.0]))
     odom = lambda k: wire(st.fill_odometry(Od(), k * T_NS, [0, 0, 0.8], [0, 0, 0, 1], [0] * 3, [0] * 3))
-    pairing = st.StatePairing()
+    states = _state_input(["j0"])
     for k in range(1, 5):  # the old simulation, ticks 1..4 paired
-        pairing.add_joints(joints(k, 0.0))
-        assert pairing.add_odom(odom(k)) is not None
-    assert pairing.add_joints(joints(5, 0.0)) is None  # then it died: tick 5's odometry never came
-    dropped = pairing.dropped
+        states.joint_state(joints(k, 0.0))
+        assert states.odometry(odom(k)).state is not None
+    assert states.joint_state(joints(5, 0.0)).state is None  # then it died: tick 5's odometry never came
+    dropped = states.pairing.dropped
     for k in range(0, 5):  # the new simulation, from t = 0
-        pairing.add_joints(joints(k, 1.0))
-        assert pairing.add_odom(odom(k)) is not None
-    assert pairing.dropped == dropped + 1  # the dead stream's half went with the new stream's first pair
+        states.joint_state(joints(k, 1.0))
+        assert states.odometry(odom(k)).state is not None
+    assert states.pairing.dropped == dropped + 1  # the dead stream's half went with the new stream's first pair
     if joints_first:
-        pairing.add_joints(joints(5, 1.0))
-        pair = pairing.add_odom(odom(5))
+        states.joint_state(joints(5, 1.0))
+        state = states.odometry(odom(5)).state
     else:  # the dead stream's joints half would complete this odometry
-        pairing.add_odom(odom(5))
-        pair = pairing.add_joints(joints(5, 1.0))
-    assert pair is not None and list(pair[0].position) == [1.0]  # tick 5 is the new simulation's
+        states.odometry(odom(5))
+        state = states.joint_state(joints(5, 1.0)).state
+    assert state is not None and list(state.q[7:]) == [1.0]  # tick 5 is the new simulation's
 
 
 def _decays(lam: float, delay: int, period: float, ticks: int = 400) -> bool:

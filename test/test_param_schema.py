@@ -12,7 +12,7 @@ from hrp_qp_control.params.files import schemas
 from hrp_qp_control.robot.description import ConfigError
 from hrp_qp_control.params.task_manager import TASK_MANAGER_PARAMS, TaskManagerParams
 from hrp_qp_control.ros.middleware.arguments import flatten
-from hrp_qp_control.ros.node_params import help_text
+from hrp_qp_control.ros.startup import help_text
 
 REPO = Path(__file__).resolve().parents[1]
 

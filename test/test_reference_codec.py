@@ -162,7 +162,7 @@ def test_posture_round_trip_in_description_order(seed, n, joints):
     perm = [names.index(j) for j in sent]
     shuffled = Table(ref.t0_ns, *(a[:, perm] for a in ref.arrays[:3]))
     msg = wire(rt.posture_reference_msg(JT, sent, shuffled, ref.t0_ns, T_NS))
-    got = rt.decode_posture_reference(msg, sttopics.JointOrder(names), T_NS)
+    got = rt.decode_posture_reference(msg, sttopics.JointMap(names), T_NS)
     assert len(got) == n and got.t0_ns == ref.t0_ns
     for have, want in zip((got.pos, got.vel, got.acc), ref.arrays[:3]):
         np.testing.assert_array_equal(have, want)
@@ -170,7 +170,7 @@ def test_posture_round_trip_in_description_order(seed, n, joints):
     assert time_to_ns(p.time_from_start) == (n - 1) * T_NS and as_array(p.positions).shape == (joints,)
     msg.points[n // 2].velocities = msg.points[n // 2].velocities[:-1]
     with pytest.raises(ValueError, match="for every joint"):
-        rt.decode_posture_reference(msg, sttopics.JointOrder(names), T_NS)
+        rt.decode_posture_reference(msg, sttopics.JointMap(names), T_NS)
 
 
 def test_a_truncated_message_is_an_error_not_fewer_points():

@@ -13,7 +13,7 @@ def test_fall_switches_to_the_safe_command_and_says_it_once(harness, capfd):
     node = harness.controller()
     loop = Loop(harness, node)
     loop.run(0.2)
-    assert not node.safety.fall.fallen and node.last_cmd.ok
+    assert not node.safety.fall.fallen and node.safety.last_cmd.ok
     # tip the robot 60 degrees forward about its waist (a shove would leave the QP failing, slowly,
     # for the 40 ticks of the fall: that part is the QP-failure test's)
     m, d = loop.sim.mj_model, loop.sim.mj_data
@@ -31,11 +31,11 @@ def test_fall_switches_to_the_safe_command_and_says_it_once(harness, capfd):
     hold = node.safety.hold
     s = loop.sim.state()
     # the safe command: the hold's law at the state it answered, within the torque limits
-    assert node.last_cmd.safe and hold.engaged
+    assert node.safety.last_cmd.safe and hold.engaged
     assert all(np.all(np.abs(t) <= hold.limits) for t in taus)
     assert node.safety.safe_commands >= 100 and node.callback_errors == 0
-    values = {kv.key: kv.value for kv in node._diagnostics(node.last_cmd, loop.stamp).status[0].values}
-    diag = node._diagnostics(node.last_cmd, loop.stamp).status[0]
+    values = {kv.key: kv.value for kv in node._diagnostics(node.safety.last_cmd, loop.stamp).status[0].values}
+    diag = node._diagnostics(node.safety.last_cmd, loop.stamp).status[0]
     assert values["fall_detected"] == "true" and values["safety"].startswith("fallen: base")
     assert diag.level == diag.ERROR and diag.message.startswith("fallen")
     err = capfd.readouterr().err

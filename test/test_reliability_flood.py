@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.cli.launch import node_commands
-from hrp_qp_control.nodes.task_manager_node import GOAL_DEPTH
+from hrp_qp_control.ros.goal_input import GOAL_DEPTH
 
 from launch_fixtures import Bringup
 

@@ -1,4 +1,4 @@
-"""The safety policies (controller/safety.py) and the message validation (ros/validation.py) alone."""
+"""The safety policies (controller/safety.py) and the messages' checks (ros/state_topics.py) alone."""
 
 import math
 from types import SimpleNamespace as NS
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.controller.safety import FallLatch, SafeHold, StateWatch
-from hrp_qp_control.ros import validation as v
+from hrp_qp_control.ros import state_topics as v
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 
@@ -58,6 +58,10 @@ def test_fall_latch_says_it_once():
     assert f.check([0, 0, 0.3], upright) and "height 0.300 m" in f.why
 
 
+def _limits(desc):
+    return v.StateLimits(desc.position_limits, joint_range_tolerance=0.2, max_joint_speed=50.0)
+
+
 def _joint_state(desc, **over):
     nj = desc.nj
     m = NS(
@@ -87,11 +91,11 @@ def _joint_state(desc, **over):
     ],
 )
 def test_joint_state_rejections_name_the_problem(desc, field, value, reason):
-    names = v.JointNames(desc.joint_names)
-    limits = v.StateLimits(desc.position_limits)
+    names = v.JointMap(desc.joint_names)
+    limits = _limits(desc)
     m = _joint_state(desc)
-    stamp, q, qd, effort = v.joint_state(m, names, limits)
-    assert stamp == 1_000_000_005 and effort is None and q.shape == (desc.nj,)
+    r = v.joint_state(m, names, limits)
+    assert r.stamp == 1_000_000_005 and r.effort is None and r.position.shape == (desc.nj,)
     nj = desc.nj
     if field == "name":
         m.name = {
@@ -114,13 +118,12 @@ def test_joint_state_rejections_name_the_problem(desc, field, value, reason):
 
 
 def test_joint_order_is_taken_from_the_names(desc):
-    names = v.JointNames(desc.joint_names)
+    names = v.JointMap(desc.joint_names)
     m = _joint_state(desc)
     order = np.arange(desc.nj)[::-1]
     m.name = [desc.joint_names[i] for i in order]
     m.velocity = [float(i) for i in order]
-    _, _, qd, _ = v.joint_state(m, names, v.StateLimits(desc.position_limits))
-    np.testing.assert_array_equal(qd, np.arange(desc.nj))
+    np.testing.assert_array_equal(v.joint_state(m, names, _limits(desc)).velocity, np.arange(desc.nj))
 
 
 def _odom(**over):
@@ -153,14 +156,14 @@ def _odom(**over):
     ],
 )
 def test_odometry_rejections(desc, path, value, reason):
-    limits = v.StateLimits(desc.position_limits)
-    assert v.odometry(_odom(), limits)[1][2] == 0.8
+    limits = _limits(desc)
+    assert v.odometry(_odom(), limits).position[2] == 0.8
     with pytest.raises(v.Invalid, match=reason):
         v.odometry(_odom(**{path: value}), limits)
 
 
 def test_command_effort_beyond_the_factor_is_rejected(desc):
-    names = v.JointNames(desc.joint_names)
+    names = v.JointMap(desc.joint_names)
     lim = np.asarray(desc.torque_limits)
     m = NS(header=NS(stamp=NS(sec=0, nanosec=0)), name=list(desc.joint_names), effort=list(1.9 * lim))
     np.testing.assert_array_equal(v.joint_command(m, names, lim, 2.0)[1], 1.9 * lim)

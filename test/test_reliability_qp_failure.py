@@ -33,7 +33,7 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
     for k in range(FAILING):
         s = loop.sim.state()
         tau = loop.tick()
-        held.append((tau, node.last_cmd, s))
+        held.append((tau, node.safety.last_cmd, s))
     failing["on"] = False
     loop.run(1.0)
 
@@ -53,9 +53,9 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
         expect = np.clip(tau_ff + kp * (q_hold - s.q[7:]) - kd * s.v[6:], -ctrl.torque_limits, ctrl.torque_limits)
         np.testing.assert_allclose(tau, expect, atol=1e-9)
     # the QP drives again and the robot is up
-    assert node.last_cmd.ok and not node.last_cmd.safe
+    assert node.safety.last_cmd.ok and not node.safety.last_cmd.safe
     assert min(loop.heights) > loop.desc.min_base_height and loop.heights[-1] > loop.heights[0] - 0.03
-    values = {kv.key: kv.value for kv in node._diagnostics(node.last_cmd, loop.stamp).status[0].values}
+    values = {kv.key: kv.value for kv in node._diagnostics(node.safety.last_cmd, loop.stamp).status[0].values}
     assert values["qp_safe_episodes"] == "1" and values["qp_held_ticks"] == str(HOLD)
     assert int(values["qp_failures"]) == FAILING and values["safety"] == "ok"
     assert node.callback_errors == 0

@@ -41,15 +41,15 @@ def test_stale_state_in_realtime_gets_the_safe_command_then_a_bumpless_resume(ha
 
     for _ in range(60):
         tick()
-    assert node.last_cmd.ok and node.safety.watch.trusted
+    assert node.safety.last_cmd.ok and node.safety.watch.trusted
     for _ in range(OUTAGE):
         tick(with_state=False)
     assert not node.safety.watch.trusted and "ms old" in node.safety.watch.reason
-    diag = node._diagnostics(node.last_cmd, loop.stamp).status[0]
+    diag = node._diagnostics(node.safety.last_cmd, loop.stamp).status[0]
     assert diag.level == diag.ERROR and diag.message.startswith("state untrusted: latest state")
     for _ in range(60):
         tick()
-    assert node.safety.watch.trusted and node.last_cmd.ok and not node.last_cmd.safe
+    assert node.safety.watch.trusted and node.safety.last_cmd.ok and not node.safety.last_cmd.safe
 
     # the safe command went out once the latest state was older than 4 periods, answering that state
     last_state = 59 * PERIOD_NS

@@ -85,25 +85,18 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
     from hrp_qp_control.robot.description import RobotDescription
     from hrp_qp_control.robot.state import rotation_to_quaternion
     from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
-    from hrp_qp_control.ros import state_topics as st
+    from hrp_qp_control.params.common import STATE_CHECKS
+    from hrp_qp_control.ros.state_input import StateInput
 
     robot = RobotDescription.load(robot_file)
     if task not in robot.frames:
         raise ValueError(f"unknown pose task '{task}' (pose tasks: {', '.join(robot.frames)})")
-    pairing, got = st.StatePairing(), []
-    keep = lambda pair: got.append(pair) if pair is not None else None
-    node.create_subscription(
-        ros.msgs.get("sensor_msgs/msg/JointState"),
-        st.JOINT_STATES,
-        lambda m: keep(pairing.add_joints(m)),
-        ros.QOS_STATE,
-    )
-    node.create_subscription(
-        ros.msgs.get("nav_msgs/msg/Odometry"), st.ODOM, lambda m: keep(pairing.add_odom(m)), ros.QOS_STATE
-    )
+    states, got = StateInput(robot, **{p.name: p.default for p in STATE_CHECKS}), []
+    keep = lambda arrival: got.append(arrival.state) if arrival.state is not None else None
+    states.subscribe(ros, node, ros.QOS_STATE, keep, guard=lambda fn, what: fn)
     if not ros.spin_until(node, lambda: bool(got), timeout):
         raise TimeoutError(f"no robot state within {timeout:g} s to read the {task} orientation from; pass --rpy")
-    state = st.robot_state(*got[0], st.JointOrder(robot.joint_names))
+    state = got[0]
     return rotation_to_quaternion(ConfigurationMeasure(robot)(state.q)[task].rot)
 
 
@@ -178,7 +171,7 @@ def _verdict(before: dict, now: dict) -> str | None:
 
 def run(args) -> int:
     from hrp_qp_control import ros
-    from hrp_qp_control.ros.oneshot import publish_once
+    from hrp_qp_control.ros.middleware.oneshot import publish_once
 
     ros.init(["hrpqp", "--ros-args", "-r", "__node:=hrpqp_goal"])
     try:

@@ -12,10 +12,15 @@ joint's torque limit, s is scaled down (direction kept, as mc_rtc's IntegralTerm
 with the torque) until the largest ratio is exactly that fraction, and alpha_r is moved back to
 alpha + s so the stored integral never grows beyond what is applied. alpha_r is reset to alpha on
 start-up, on mode switches and (optionally) on contact changes.
+
+Delay: with d ticks between a state and the torque that answers it, s_{k+1} = s_k - lambda T s_{k-d};
+`DelayDerating` lowers lambda to what the measured delay tolerates (`tolerated_lambda`).
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +29,7 @@ from . import tick_kernels
 from hrp_qp_control.params.controller import GAINS, MODES, default
 from hrp_qp_control.robot.dynamics import RobotDynamics
 
-__all__ = ["GAINS", "MODES", "IntegralSettings", "IntegralTerm"]
+__all__ = ["GAINS", "MODES", "DelayDerating", "IntegralSettings", "IntegralTerm", "tolerated_lambda"]
 
 
 @dataclass
@@ -39,6 +44,10 @@ class IntegralSettings:
     aware_decoupled: bool = default("integral.decoupled.aware")
     windup_fraction: float = default("integral.windup_fraction")
     reset_on_contact_change: bool = default("integral.reset_on_contact_change")
+
+    def lambda_for(self, mode: str) -> float | None:
+        """The mode's lambda (none: None)."""
+        return {"passivity": self.lambda_passivity, "decoupled": self.lambda_decoupled}.get(mode)
 
 
 class IntegralTerm:
@@ -140,3 +149,54 @@ class IntegralTerm:
     def advance(self, alpha_dot_r: np.ndarray) -> None:
         """alpha_r(t + T) = alpha_r(t) + T alpha_dot_r (zero-order hold over the period)."""
         self.alpha_r += self.period * alpha_dot_r
+
+
+def tolerated_lambda(delay_ticks: int, period: float) -> float:
+    """Half the stability bound of the delayed error recursion s_{k+1} = s_k - lambda T s_{k-d}
+    (d ticks of delay): lambda T < 2 sin(pi / (2 (2d + 1))), so sin(pi / (2 (2d + 1))) / T; the
+    paper's lambda T = 1 at d = 0, lambda = 100 at d = 1 (T = 5 ms)."""
+    return math.sin(math.pi / (2 * (2 * delay_ticks + 1))) / period
+
+
+class DelayDerating:
+    """Realtime: the state -> command delays measured (the latest `window`), and the lambda they tolerate.
+
+    A command is applied by the simulator at the physics step after it arrives, so a state's command
+    first acts `delay_ticks` = 1 + (p99 of the delays // T) ticks later."""
+
+    def __init__(self, period_ns: int, window: int = 200):
+        self.period_ns = int(period_ns)
+        self.delays_ns: deque[int] = deque(maxlen=window)
+        self.derated_for: int | None = None  # the delay (ticks) lambda was last lowered for
+
+    def add(self, delay_ns: int) -> None:
+        self.delays_ns.append(int(delay_ns))
+
+    def delay_ticks(self) -> int | None:
+        if not self.delays_ns:
+            return None
+        return int(np.percentile(self.delays_ns, 99) // self.period_ns) + 1
+
+    def derate(self, controller) -> str | None:
+        """Lower `controller`'s lambda to tolerated_lambda for the measured delay, if it is above; what
+        was done (None: nothing)."""
+        d, lam = self.delay_ticks(), controller.integral.settings.lambda_for(controller.mode)
+        if d is None or lam is None:
+            return None
+        bound = tolerated_lambda(d, self.period_ns * 1e-9)
+        if not lam > bound + 1e-9:
+            return None
+        controller.set_integral_lambda(bound)
+        self.derated_for = d
+        return f"measured state -> command delay of {d} tick(s): lambda derated from {lam:g} to {bound:g}"
+
+    def values(self, lambda_config: float | None) -> dict:
+        """Its diagnostics values (ros/controller_output.py DIAGNOSTIC_KEYS)."""
+        d = self.delay_ticks()
+        return {
+            "delay_ms_p99": f"{np.percentile(self.delays_ns, 99) / 1e6:.3f}" if self.delays_ns else "",
+            "delay_ticks": "" if d is None else d,
+            "lambda_derated": f"from {lambda_config:g} for a {self.derated_for}-tick delay"
+            if self.derated_for is not None
+            else "no",
+        }

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .common import STATE_CHECKS
 from .schema import Param, Schema
 
 _LIMITS = {  # per task kind: default move duration, max rate, max acceleration, and their units
@@ -102,6 +103,7 @@ TASK_MANAGER_PARAMS = Schema(
             low=0.0,
             in_file=False,
         ),
+        *STATE_CHECKS,
     ),
 )
 

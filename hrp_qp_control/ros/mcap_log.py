@@ -20,15 +20,17 @@ from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.base import Nodetype
 
+from hrp_qp_control.params.controller import CONTROLLER_NODE_PARAMS
+
 from .middleware import cdr
 from . import reference_topics as rt
 from . import state_topics as st
+from .controller_output import COMMAND_TYPES, DIAGNOSTIC_TYPES, command_messages, diagnostics_msg
 from .conversions import set_time_ns, set_xyz
 from .middleware.profiles import CLOCK as CLOCK_QOS
 from .middleware.profiles import QosSpec
 
-DIAGNOSTICS_PERIOD_S = 0.1  # the controller node's default `diagnostics_period`
-REFERENCE_QOS = QosSpec(reliable=True, depth=100)  # the task manager's reference writers
+DIAGNOSTICS_PERIOD_S = CONTROLLER_NODE_PARAMS["diagnostics_period"].default
 LATCHED_1 = QosSpec(reliable=True, depth=1, transient_local=True)
 
 
@@ -123,8 +125,14 @@ class McapLog:
 
 
 def _factory(ros_type: str):
-    """A message 'class' for the nodes' fill helpers: called with keyword fields, or none."""
-    return lambda **fields: new(ros_type, **fields)
+    """A message 'class' for the nodes' fill helpers: called with keyword fields, or none; with the
+    type's constants."""
+    cls = typestore().types[ros_type]
+    make = lambda **fields: new(ros_type, **fields)
+    for name in dir(cls):
+        if name.isupper():
+            setattr(make, name, getattr(cls, name))
+    return make
 
 
 def _stamped_point(t_ns: int, p):
@@ -150,34 +158,27 @@ def _key_values(values: dict) -> list:
     return [new("diagnostic_msgs/msg/KeyValue", key=k, value=str(v)) for k, v in values.items()]
 
 
-def _controller_diagnostics(t_ns, mode, k, log, clipped, cumulative, contacts):
-    """The controller node's /diagnostics status, from what the tick log holds."""
-    ok, n_clipped = bool(log.ok[k]), int(clipped[k])
-    level = 0 if ok and not n_clipped else (1 if ok else 2)
+def _controller_diagnostics(types, t_ns, mode, k, log, clipped, cumulative, contacts):
+    """The controller node's /diagnostics (its keys, ros/controller_output.py), from what the tick log
+    holds: the QP's outcome, the counters, the controller step's time; what a node alone measures
+    (its inputs, the safety supervisor's counters) is left empty."""
+    ok = bool(log.ok[k])
     values = {
         "integral_mode": mode,
         "qp_status": "solved" if ok else "failed",
-        "step_time_ms": f"{log.cycle_s[k] * 1e3:.3f}",
+        "qp_iterations": int(log.qp_iterations[k]),
         "qp_failures": cumulative["qp_failures"],
-        "clipped_joints": n_clipped,
+        "clipped_joints": int(clipped[k]),
         "clip_ticks": cumulative["clip_ticks"],
         "ticks": k + 1,
         "contacts": contacts,
+        "cycle_time_ms_max": f"{cumulative['cycle_window_s'] * 1e3:.3f}",
+        "cycle_time_ms_max_run": f"{cumulative['cycle_max_s'] * 1e3:.3f}",
     }
-    for i, name in enumerate(log.task_names):
-        if np.isfinite(log.task_errors[k, i]):
-            values[f"task_error.{name}"] = f"{log.task_errors[k, i]:.6f}"
-    status = new(
-        "diagnostic_msgs/msg/DiagnosticStatus",
-        level=level,
-        name="controller",
-        message="ok" if level == 0 else ("torque clipped" if ok else "QP failed"),
-        hardware_id="hrp_qp_control",
-        values=_key_values(values),
-    )
-    msg = new("diagnostic_msgs/msg/DiagnosticArray", status=[status])
-    set_time_ns(msg.header.stamp, t_ns)
-    return msg
+    errors = {
+        name: log.task_errors[k, i] for i, name in enumerate(log.task_names) if np.isfinite(log.task_errors[k, i])
+    }
+    return diagnostics_msg(types, t_ns, values, errors, ok=ok)
 
 
 def write_closed_loop(
@@ -231,6 +232,8 @@ def write_closed_loop(
     for k, task, ref in reference_changes:
         changes.setdefault(k, []).append((task, ref))
     status_at = dict(statuses)
+    commands = tuple(_factory(t) for t in COMMAND_TYPES)
+    diag_types = tuple(_factory(t) for t in DIAGNOSTIC_TYPES)
 
     with McapLog(path) as out:
         out.add_topic(st.CLOCK, "rosgraph_msgs/msg/Clock", CLOCK_QOS)
@@ -242,8 +245,8 @@ def write_closed_loop(
         out.add_topic(st.EFFORT_COMMANDS, "std_msgs/msg/Float64MultiArray")
         out.add_topic(st.COM, "geometry_msgs/msg/PointStamped")
         out.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
-        out.add_topic(rt.CARTESIAN_REFERENCE, "trajectory_msgs/msg/MultiDOFJointTrajectory", REFERENCE_QOS)
-        out.add_topic(rt.POSTURE_REFERENCE, "trajectory_msgs/msg/JointTrajectory", REFERENCE_QOS)
+        out.add_topic(rt.CARTESIAN_REFERENCE, "trajectory_msgs/msg/MultiDOFJointTrajectory", rt.REFERENCE_QOS)
+        out.add_topic(rt.POSTURE_REFERENCE, "trajectory_msgs/msg/JointTrajectory", rt.REFERENCE_QOS)
         out.add_topic("/task_manager/status", "diagnostic_msgs/msg/DiagnosticStatus", LATCHED_1)
         for s in soles:
             out.add_topic(f"/controller/expected_wrenches/{s}", "geometry_msgs/msg/WrenchStamped")
@@ -253,7 +256,7 @@ def write_closed_loop(
                 "geometry_msgs/msg/PointStamped" if task == "com" else "geometry_msgs/msg/PoseStamped",
             )
 
-        cumulative = {"qp_failures": 0, "clip_ticks": 0}
+        cumulative = {"qp_failures": 0, "clip_ticks": 0, "cycle_max_s": 0.0, "cycle_window_s": 0.0}
         contacts, next_diag = "", None
         for k in range(n):
             ns = int(t_ns[k])
@@ -298,18 +301,24 @@ def write_closed_loop(
                     ),
                     ns,
                 )
-            out.write(
-                st.JOINT_COMMANDS,
-                st.fill_joint_state(new("sensor_msgs/msg/JointState"), ns, names, (), (), log.tau[k]),
-                ns,
-            )
-            out.write(st.EFFORT_COMMANDS, new("std_msgs/msg/Float64MultiArray", data=log.tau[k].tolist()), ns)
-            out.write(st.COM, _stamped_point(ns, log.com[k]), ns)
+            for topic, msg in zip(
+                (st.JOINT_COMMANDS, st.EFFORT_COMMANDS, st.COM),
+                command_messages(commands, names, log.tau[k], log.com[k], ns),
+            ):
+                out.write(topic, msg, ns)
             cumulative["qp_failures"] += int(not log.ok[k])
             cumulative["clip_ticks"] += int(clipped[k] > 0)
+            cycle = float(log.cycle_s[k])
+            cumulative["cycle_max_s"] = max(cumulative["cycle_max_s"], cycle)
+            cumulative["cycle_window_s"] = max(cumulative["cycle_window_s"], cycle)
             if next_diag is None or ns >= next_diag:
                 next_diag = ns + diag_ns
-                out.write("/diagnostics", _controller_diagnostics(ns, mode, k, log, clipped, cumulative, contacts), ns)
+                out.write(
+                    "/diagnostics",
+                    _controller_diagnostics(diag_types, ns, mode, k, log, clipped, cumulative, contacts),
+                    ns,
+                )
+                cumulative["cycle_window_s"] = 0.0
             for i, s in enumerate(soles):
                 out.write(
                     f"/controller/expected_wrenches/{s}",

@@ -33,10 +33,13 @@ import numpy as np
 from hrp_qp_control.controller.reference import Sample
 from hrp_qp_control.robot.state import rotation_to_quaternion
 from .conversions import set_time_ns, time_to_ns
+from .middleware.profiles import QosSpec
 
 CARTESIAN_REFERENCE = "/controller/reference/cartesian"
 POSTURE_REFERENCE = "/controller/reference/posture"
 TASK_SETTINGS = "/controller/task_settings"
+REFERENCE_QOS = QosSpec(reliable=True, depth=100)  # both reference topics
+SETTINGS_QOS = QosSpec(reliable=True, depth=20, transient_local=True)
 
 _I3 = np.eye(3)
 _Z3 = np.zeros(3)
@@ -230,7 +233,7 @@ def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: in
 
 
 def decode_posture_reference(msg, joint_order, period_ns: int) -> SampledReference:
-    """The posture reference in description joint order (`joint_order`: state_topics.JointOrder)."""
+    """The posture reference in description joint order (`joint_order`: state_topics.JointMap)."""
     pts = msg.points
     if not pts:
         raise ValueError("no points")

@@ -10,14 +10,30 @@ controller -> sim_bridge:
 
 Every state message of one tick carries the same header.stamp (sim time), which pairs them.
 Joint order on the wire is the robot description's; a receiver maps names once per name list.
+
+To: `fill_*`. From: the messages a node acts on are used whole or rejected with a reason; each
+check parses what it checks and returns it (a `JointReading`, an `OdometryReading`, a command's
+efforts), so a message is read once and what was checked is what is used (ros/state_input.py).
+`Invalid(reason)` names the first problem found. Checks (same on both backends):
+- header stamps: nanosec below 1e9, sec >= 0;
+- joint name lists: exactly the robot's joints, each once (unknown, missing or repeated names reject);
+- arrays: the length of the name list, finite;
+- states: joint positions within their range +- `joint_range_tolerance`, joint speeds below
+  `max_joint_speed`, odometry in the contract frames (`world` -> `base_link`), a unit quaternion
+  (+- `quaternion_tolerance`), base speeds below `max_base_speed`;
+- commands (sim_bridge): |effort| at most `effort_limit_factor` times the joint's torque limit
+  (a larger finite value is not a torque any actuator was asked for: it is a bug upstream).
+`Rejects` counts what was rejected per topic and keeps the latest reason.
 """
 
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass
+
 import numpy as np
 
-from hrp_qp_control.robot.state import RobotState
-from .conversions import as_array, quat_xyzw, set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, to_sequence, xyz
+from .conversions import set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, to_sequence, xyz
 from .middleware.profiles import QosSpec
 
 JOINT_STATES = "/joint_states"
@@ -87,8 +103,43 @@ def wrench_of(msg) -> np.ndarray:
     return np.concatenate([xyz(msg.wrench.force), xyz(msg.wrench.torque)])
 
 
-class JointOrder:
-    """Maps a message's joint name list to the description order (cached per name list)."""
+# -- from the wire, checked ------------------------------------------------------------------------
+_NS = 1_000_000_000
+
+
+class Invalid(ValueError):
+    """A message that must not be used; str() is the reason."""
+
+
+class JointSetMismatch(Invalid):
+    """The message names other joints than the robot's (unknown or missing ones)."""
+
+
+class Rejects:
+    def __init__(self):
+        self.by_topic: Counter = Counter()
+        self.last = ""
+
+    @property
+    def total(self) -> int:
+        return sum(self.by_topic.values())
+
+    def add(self, topic: str, reason) -> str:
+        self.by_topic[topic] += 1
+        self.last = f"{topic}: {reason}"
+        return self.last
+
+
+def stamp_ns(header) -> int:
+    sec, nanosec = int(header.stamp.sec), int(header.stamp.nanosec)
+    if sec < 0 or not 0 <= nanosec < _NS:
+        raise Invalid(f"bad stamp ({sec} s, {nanosec} ns)")
+    return time_to_ns(header.stamp)
+
+
+class JointMap:
+    """A message's joint name list mapped to the robot's joint order: exactly the robot's joints, each
+    once, in any order (cached per name list)."""
 
     CACHE = 64  # name lists remembered: a stream of ever-new lists (hostile input) must not grow it
 
@@ -98,7 +149,7 @@ class JointOrder:
         self._cache: dict[tuple, np.ndarray] = {}
 
     def permutation(self, names) -> np.ndarray:
-        """idx such that values_in_description_order = values[idx]."""
+        """idx such that values_in_robot_order = values[idx]; Invalid (JointSetMismatch: other joints)."""
         key = tuple(names)
         perm = self._cache.get(key)
         if perm is None:
@@ -108,64 +159,127 @@ class JointOrder:
         return perm
 
     def _map(self, key: tuple) -> np.ndarray:
-        """KeyError naming the joints the list lacks (extra names are ignored)."""
+        unknown = [n for n in key if n not in self._known]
+        if unknown:
+            raise JointSetMismatch(f"unknown joint(s) {_short(unknown)}")
+        if len(set(key)) != len(key):
+            raise Invalid(f"repeated joint name(s) {_short(sorted({n for n in key if key.count(n) > 1}))}")
         where = {n: i for i, n in enumerate(key)}
         missing = [n for n in self.joint_names if n not in where]
         if missing:
-            raise KeyError(f"joints missing from the message: {missing}")
+            raise JointSetMismatch(f"joint(s) missing: {_short(missing)}")
         return np.array([where[n] for n in self.joint_names], dtype=int)
 
-    def efforts(self, msg) -> np.ndarray:
-        return as_array(msg.effort)[self.permutation(msg.name)]
+
+def _short(items, n: int = 4) -> str:
+    items = [repr(str(i)[:40]) for i in items]
+    return ", ".join(items[:n]) + (f" (+{len(items) - n} more)" if len(items) > n else "")
 
 
-def robot_state(joints_msg, odom_msg, order: JointOrder) -> RobotState:
-    """RobotState (pinocchio convention, description joint order) from one tick's messages."""
-    perm = order.permutation(joints_msg.name)
-    pose, twist = odom_msg.pose.pose, odom_msg.twist.twist
-    q = np.concatenate([xyz(pose.position), quat_xyzw(pose.orientation), as_array(joints_msg.position)[perm]])
-    v = np.concatenate([xyz(twist.linear), xyz(twist.angular), as_array(joints_msg.velocity)[perm]])
-    stamp = time_to_ns(joints_msg.header.stamp)
-    effort = as_array(joints_msg.effort)
-    return RobotState(t=stamp * 1e-9, q=q, v=v, tau_measured=effort[perm] if effort.size else None, stamp=stamp)
+def finite(values, n: int, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise Invalid(f"{what}: not numbers") from None
+    if a.ndim != 1 or a.size != n:
+        raise Invalid(f"{what}: {a.size} values for {n} joints")
+    if not np.all(np.isfinite(a)):
+        raise Invalid(f"{what}: non-finite value at index {int(np.flatnonzero(~np.isfinite(a))[0])}")
+    return a
 
 
-class StatePairing:
-    """Pairs /joint_states and /floating_base/odom messages by header stamp.
+def _vec(v, what: str) -> np.ndarray:
+    a = np.array([v.x, v.y, v.z], dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise Invalid(f"{what}: non-finite value")
+    return a
 
-    `add_joints` / `add_odom` return (joints, odom) once both halves of a stamp are in, else None.
-    Halves older than a completed pair are dropped (counted): the state stream is in order. A pair
-    older than the last one starts a new stream: the old stream's leftover halves are dropped too.
-    """
 
-    def __init__(self, keep: int = 50):
-        self._joints: dict[int, object] = {}
-        self._odom: dict[int, object] = {}
-        self.keep = keep
-        self.dropped = 0
-        self.last_stamp: int | None = None
+@dataclass(frozen=True)
+class StateLimits:
+    """What a state may be (params/common.py defines the two that are parameters)."""
 
-    def add_joints(self, msg):
-        return self._add(time_to_ns(msg.header.stamp), msg, self._joints, self._odom, first=True)
+    position_limits: np.ndarray  # (nj, 2), robot order
+    joint_range_tolerance: float  # rad
+    max_joint_speed: float  # rad/s
+    max_base_speed: float = 50.0  # m/s and rad/s
+    quaternion_tolerance: float = 0.01
 
-    def add_odom(self, msg):
-        return self._add(time_to_ns(msg.header.stamp), msg, self._odom, self._joints, first=False)
 
-    def _add(self, stamp, msg, mine, other, first):
-        partner = other.pop(stamp, None)
-        if partner is None:
-            mine[stamp] = msg
-            if len(mine) > self.keep:
-                mine.pop(min(mine))
-                self.dropped += 1
-            return None
-        # a pair older than the last one is a new stream (a restarted simulator): the old stream's
-        # unpaired halves, stamped after its last pair, would pair with the new one's later
-        last = self.last_stamp
-        dead_after = last if last is not None and stamp < last else None
-        self.last_stamp = stamp
-        for pending in (self._joints, self._odom):
-            for s in [s for s in pending if s < stamp or (dead_after is not None and s > dead_after)]:
-                del pending[s]
-                self.dropped += 1
-        return (msg, partner) if first else (partner, msg)
+@dataclass(frozen=True)
+class JointReading:
+    """A valid /joint_states message, in robot joint order."""
+
+    stamp: int
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray | None  # None: the message has no efforts
+
+
+@dataclass(frozen=True)
+class OdometryReading:
+    """A valid /floating_base/odom message (twist in the base frame)."""
+
+    stamp: int
+    position: np.ndarray
+    quaternion_xyzw: np.ndarray  # as sent: a unit quaternion within quaternion_tolerance
+    linear: np.ndarray
+    angular: np.ndarray
+
+
+def joint_state(msg, joints: JointMap, limits: StateLimits) -> JointReading:
+    """The message's reading, or Invalid."""
+    stamp = stamp_ns(msg.header)
+    perm = joints.permutation(msg.name)
+    n = len(perm)
+    q = finite(msg.position, n, "position")[perm]
+    qd = finite(msg.velocity, n, "velocity")[perm]
+    effort = finite(msg.effort, n, "effort")[perm] if len(msg.effort) else None
+    tol = limits.joint_range_tolerance
+    lo, hi = limits.position_limits[:, 0] - tol, limits.position_limits[:, 1] + tol
+    out = np.flatnonzero((q < lo) | (q > hi))
+    if out.size:
+        j = int(out[0])
+        raise Invalid(f"position of {joints.joint_names[j]} {q[j]:.4g} rad outside its range")
+    fast = np.flatnonzero(np.abs(qd) > limits.max_joint_speed)
+    if fast.size:
+        raise Invalid(f"velocity of {joints.joint_names[int(fast[0])]} above {limits.max_joint_speed:g} rad/s")
+    return JointReading(stamp, q, qd, effort)
+
+
+def odometry(msg, limits: StateLimits) -> OdometryReading:
+    """The message's reading, or Invalid."""
+    stamp = stamp_ns(msg.header)
+    if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BASE_FRAME:
+        raise Invalid(
+            f"frames {str(msg.header.frame_id)[:40]!r} -> {str(msg.child_frame_id)[:40]!r}, "
+            f"expected {WORLD_FRAME!r} -> {BASE_FRAME!r}"
+        )
+    pose, twist = msg.pose.pose, msg.twist.twist
+    p = _vec(pose.position, "base position")
+    o = pose.orientation
+    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    with np.errstate(over="ignore"):
+        norm = np.linalg.norm(quat)  # inf for huge components: rejected below
+    if not np.all(np.isfinite(quat)) or abs(norm - 1.0) > limits.quaternion_tolerance:
+        raise Invalid("base orientation is not a unit quaternion")
+    lin, ang = _vec(twist.linear, "base linear velocity"), _vec(twist.angular, "base angular velocity")
+    if max(np.abs(lin).max(), np.abs(ang).max()) > limits.max_base_speed:
+        raise Invalid(f"base velocity above {limits.max_base_speed:g}")
+    if np.abs(p).max() > 1e6:
+        raise Invalid("base position beyond 1000 km")
+    return OdometryReading(stamp, p, quat, lin, ang)
+
+
+def joint_command(msg, joints: JointMap, torque_limits: np.ndarray, effort_limit_factor: float):
+    """(stamp, efforts in robot order), or Invalid."""
+    stamp = stamp_ns(msg.header)
+    perm = joints.permutation(msg.name)
+    tau = finite(msg.effort, len(perm), "effort")[perm]
+    over = np.flatnonzero(np.abs(tau) > effort_limit_factor * torque_limits)
+    if over.size:
+        j = int(over[0])
+        raise Invalid(
+            f"effort of {joints.joint_names[j]} {tau[j]:.4g} N m beyond {effort_limit_factor:g} times its limit"
+        )
+    return stamp, tau

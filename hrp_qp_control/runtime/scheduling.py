@@ -24,11 +24,7 @@ import gc
 import os
 from contextlib import contextmanager
 
-PRIORITY_RANGE = (1, 99)
-PRIORITY_HELP = (
-    "realtime: SCHED_FIFO priority of the node's threads (1-99; 0: normal scheduling); "
-    "without the privilege, a warning and normal scheduling"
-)
+PRIORITY_RANGE = (1, 99)  # the `thread_priority` parameter's (params/common.py), 0 being off
 
 
 def freeze_startup_objects() -> None:

@@ -37,7 +37,7 @@ def goal_flood(goals: int) -> dict:
     import os
 
     from hrp_qp_control import ros
-    from hrp_qp_control.nodes.task_manager_node import GOAL_DEPTH
+    from hrp_qp_control.ros.goal_input import GOAL_DEPTH
     from hrp_qp_control.ros import state_topics as st
 
     env = child_env()

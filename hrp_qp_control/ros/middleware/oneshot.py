@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import time
 
-from . import BACKEND
+from .. import BACKEND
 
 
 def wait_acked(publisher, timeout: float) -> bool:
