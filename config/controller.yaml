@@ -7,7 +7,8 @@
 controller:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
-    period: 0.005                        # controller tick T [s, > 0]
+    control_period: 0.005                # the control tick T: a state, a command, a reference sample [s, > 0]
+    failure_hold_ticks: 5                # QP failures in a row answered with the previous feasible solution shifted to the tick, then the safe command [>= 0]
     qp:
       regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]
       eps_abs: 1.0e-6                    # the solver's absolute tolerance [> 0]

@@ -5,8 +5,8 @@
 task_manager:
   ros__parameters:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
-    reference_period: 0.005              # the controller's tick: references are sampled on this grid [s, > 0]
-    update_period: 0.02                  # sim time between task-manager updates (a multiple of reference_period) [s, > 0]
+    control_period: 0.005                # the control tick T: a state, a command, a reference sample [s, > 0]
+    update_period: 0.02                  # sim time between task-manager updates (a multiple of control_period; references are sampled on the control_period grid) [s, > 0]
     reference_lead: 0.2                  # references and contact switches computed from the state at t take effect at t + lead [s, > 0]
     wait_for_controller: true            # read the state only once the controller subscribes to our references
     scenario: ''                         # a scenario of config/scenarios to start with (empty: hold half-sitting)

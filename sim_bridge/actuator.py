@@ -23,29 +23,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .param_defs import default
+from hrp_qp_control.params.schema import FROM_SCHEMA
+
+from .param_defs import SIM_BRIDGE_PARAMS
 
 SQRT_2E = math.sqrt(2.0 * math.e)
 
 
 @dataclass(frozen=True)
+@SIM_BRIDGE_PARAMS.fill("actuator.friction.")
 class FrictionParams:
     """Motor-side friction (Table I), applied equally to every joint."""
 
-    breakaway_torque: float = default("actuator.friction.breakaway_torque")  # N m
-    breakaway_velocity: float = default("actuator.friction.breakaway_velocity")  # rad/s
-    coulomb_torque: float = default("actuator.friction.coulomb_torque")  # N m
-    viscous_coefficient: float = default("actuator.friction.viscous_coefficient")  # N m / (rad/s)
-    enable_stribeck: bool = default("actuator.friction.enable_stribeck")
-    enable_coulomb: bool = default("actuator.friction.enable_coulomb")
-    enable_viscous: bool = default("actuator.friction.enable_viscous")
+    breakaway_torque: float = FROM_SCHEMA  # N m
+    breakaway_velocity: float = FROM_SCHEMA  # rad/s
+    coulomb_torque: float = FROM_SCHEMA  # N m
+    viscous_coefficient: float = FROM_SCHEMA  # N m / (rad/s)
+    enable_stribeck: bool = FROM_SCHEMA
+    enable_coulomb: bool = FROM_SCHEMA
+    enable_viscous: bool = FROM_SCHEMA
 
 
 @dataclass(frozen=True)
+@SIM_BRIDGE_PARAMS.fill("actuator.", exclude=("actuator.friction.",))
 class ActuatorParams:
-    torque_scale: float = default("actuator.torque_scale")
-    enable_torque_scale: bool = default("actuator.enable_torque_scale")
-    enable_saturation: bool = default("actuator.enable_saturation")
+    torque_scale: float = FROM_SCHEMA
+    enable_torque_scale: bool = FROM_SCHEMA
+    enable_saturation: bool = FROM_SCHEMA
     friction: FrictionParams = FrictionParams()
 
     @classmethod

@@ -19,8 +19,8 @@ after it arrives. A simulator more than a period behind the wall clock drops the
 an overrun) rather than running a burst of steps the controller cannot follow. Stale-command watchdog: when the applied command answers a
 state older than `stale_periods` control periods (or none has arrived), the joints get the safe hold
 of controller/safety.py instead, at every physics step on the simulator's own state: joint impedance
-around the posture where the command went stale (full torque at `stale_full_torque_error` rad,
-damping time `stale_damping_time`) on top of the last fresh command, torque-limited (a pure damping
+around the posture where the command went stale (full torque at `safe_full_torque_error` rad,
+damping time `safe_damping_time`) on top of the last fresh command, torque-limited (a pure damping
 lets the robot sag onto its knees within a second; never a silent hold of a stale torque); logged
 once per stale episode, counted.
 
@@ -66,16 +66,11 @@ class SimBridge:
         self.cfg = params.extra
         self.mode = self.cfg["mode"]
         self.thread_priority = checked_priority(self.cfg["thread_priority"])
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         self.desc = RobotDescription.load(params.robot)
         self.sim = Simulator(self.desc, params)
-        period = float(self.cfg["control_period"])
-        self.steps = int(round(period / params.physics_dt))
-        if self.steps < 1 or abs(self.steps * params.physics_dt - period) > 1e-12:
-            raise ValueError(f"control_period {period} is not a multiple of physics_dt {params.physics_dt}")
-        self.period_ns = int(round(period * 1e9))
+        self.period_ns = int(round(self.cfg["control_period"] * 1e9))
         self.physics_ns = int(round(params.physics_dt * 1e9))
+        self.steps = self.period_ns // self.physics_ns  # a whole number (the schema checks it)
         self.nj = self.desc.nj
         from hrp_qp_control.controller.safety import SafeHold
 
@@ -83,7 +78,7 @@ class SimBridge:
         self.command_joints = st.JointMap(self.desc.joint_names)
         self.torque_limits = np.asarray(self.desc.torque_limits, dtype=float)
         self.safe_hold = SafeHold(
-            self.torque_limits, float(self.cfg["stale_full_torque_error"]), float(self.cfg["stale_damping_time"])
+            self.torque_limits, float(self.cfg["safe_full_torque_error"]), float(self.cfg["safe_damping_time"])
         )
 
         msg = ros.msgs.get

@@ -1,11 +1,12 @@
-"""The simulator's parameters, each defined once (SIM_BRIDGE_PARAMS): the node's `--help`, the
-checks of sim_params_from_dict, the defaults of SimParams, ActuatorParams, FrictionParams and
-ContactParams, and config/sim_bridge.yaml come from here. No heavy imports."""
+"""The simulator's parameters, each defined once (SIM_BRIDGE_PARAMS; those it shares with the other
+nodes in params/common.py): the node's `--help`, the checks of sim_params_from_dict, the defaults of
+SimParams, ActuatorParams, FrictionParams and ContactParams, and config/sim_bridge.yaml come from
+here. No heavy imports."""
 
 from __future__ import annotations
 
-from hrp_qp_control.params.common import PRIORITY_HELP
-from hrp_qp_control.params.schema import Param, Schema
+from hrp_qp_control.params.common import PRIORITY_HELP, multiple_of, shared
+from hrp_qp_control.params.schema import Check, Param, Schema
 
 CONTACT_MODELS = ("mujoco_soft", "table2")  # MuJoCo's soft contact; Table II's per-vertex penalty contact
 
@@ -19,8 +20,20 @@ SIM_BRIDGE_PARAMS = Schema(
         "actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
         "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref",
     },
+    renamed={"stale_full_torque_error": "safe_full_torque_error", "stale_damping_time": "safe_damping_time"},  # 0.2.0
+    checks=(
+        Check(
+            "contact.kinetic_friction",
+            lambda v: 0 < v["contact.kinetic_friction"] <= v["contact.friction"],
+            lambda v: (
+                f"must be in (0, contact.friction] = (0, {v['contact.friction']:g}], "
+                f"got {v['contact.kinetic_friction']:g}"
+            ),
+        ),
+        multiple_of("control_period", "physics_dt"),
+    ),
     params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
+        *shared("robot"),
         Param("physics_dt", 0.001, "physics time step", "s", positive=True),
         Param(
             "integrator",
@@ -87,15 +100,8 @@ SIM_BRIDGE_PARAMS = Schema(
         Param("contact.min_damping_ratio", 1.0, "damping at least this ratio of critical (1 = critical)", low=0.0),
         Param("contact.condim", 3, "MuJoCo contact dimensionality", choices=(1, 3, 4, 6)),
         # the node's own (command line only)
-        Param("mode", "lockstep", "lockstep | realtime", choices=("lockstep", "realtime"), in_file=False),
-        Param(
-            "control_period",
-            0.005,
-            "between published states (the controller period)",
-            "s",
-            positive=True,
-            in_file=False,
-        ),
+        *shared("mode"),
+        *shared("control_period", in_file=False),
         Param(
             "command_timeout",
             1.0,
@@ -109,22 +115,7 @@ SIM_BRIDGE_PARAMS = Schema(
             "wait_for_subscribers", 1, "/joint_states readers to wait for before the first tick", low=0, in_file=False
         ),
         Param("rate_factor", 1.0, "realtime: sim seconds per wall second", positive=True, in_file=False),
-        Param(
-            "stale_periods",
-            4,
-            "realtime: a command answering a state older than this many periods is stale",
-            low=1,
-            in_file=False,
-        ),
-        Param(
-            "stale_full_torque_error",
-            0.1,
-            "realtime safe hold: posture error that gives a joint its full torque",
-            "rad",
-            positive=True,
-            in_file=False,
-        ),
-        Param("stale_damping_time", 0.01, "realtime safe hold: damping gain / stiffness", "s", low=0.0, in_file=False),
+        *shared("stale_periods", "safe_full_torque_error", "safe_damping_time"),  # its stale-command hold
         Param(
             "effort_limit_factor",
             2.0,
@@ -137,8 +128,3 @@ SIM_BRIDGE_PARAMS = Schema(
         Param("viewer", False, "open the MuJoCo viewer (needs a display)", in_file=False),
     ),
 )
-
-
-def default(name: str):
-    """The defined default of a parameter (for the dataclasses' fields)."""
-    return SIM_BRIDGE_PARAMS[name].default

@@ -3,31 +3,33 @@ ros__parameters (checked against their definitions, sim_bridge/param_defs.py).""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 from hrp_qp_control.params.errors import ConfigError, load_yaml
+from hrp_qp_control.params.schema import FROM_SCHEMA, build
 from hrp_qp_control.runtime.resources import config_path
 
 from .actuator import ActuatorParams, FrictionParams
-from .param_defs import SIM_BRIDGE_PARAMS, default
+from .param_defs import SIM_BRIDGE_PARAMS
 
 
 @dataclass(frozen=True)
+@SIM_BRIDGE_PARAMS.fill("contact.")
 class ContactParams:
     """Foot-floor contact: `model` mujoco_soft (MuJoCo's soft contact, see `contact_solref`) or
     table2 (Table II's per-vertex penalty contact, sim_bridge/penalty_contact.py)."""
 
-    model: str = default("contact.model")  # mujoco_soft | table2
-    stiffness: float = default("contact.stiffness")  # N/m per sole vertex (Table II)
-    damping: float = default("contact.damping")  # N s/m per sole vertex (Table II)
-    friction: float = default("contact.friction")  # static coefficient (Table II); mujoco_soft has this one only
-    kinetic_friction: float = default("contact.kinetic_friction")  # Table II; table2 only
-    stick_slip_velocity: float = default("contact.stick_slip_velocity")  # m/s, Table II's threshold; table2 only
-    vertex_mass: float = default("contact.vertex_mass")  # kg carried per vertex; 0 -> robot mass / vertices
-    impedance: float = default("contact.impedance")  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
-    min_timeconst_steps: float = default("contact.min_timeconst_steps")  # spring time constant >= this many dt
-    min_damping_ratio: float = default("contact.min_damping_ratio")
-    condim: int = default("contact.condim")
+    model: str = FROM_SCHEMA  # mujoco_soft | table2
+    stiffness: float = FROM_SCHEMA  # N/m per sole vertex (Table II)
+    damping: float = FROM_SCHEMA  # N s/m per sole vertex (Table II)
+    friction: float = FROM_SCHEMA  # static coefficient (Table II); mujoco_soft has this one only
+    kinetic_friction: float = FROM_SCHEMA  # Table II; table2 only
+    stick_slip_velocity: float = FROM_SCHEMA  # m/s, Table II's threshold; table2 only
+    vertex_mass: float = FROM_SCHEMA  # kg carried per vertex; 0 -> robot mass / vertices
+    impedance: float = FROM_SCHEMA  # solimp dmin = dmax; small: a penalty spring, see `contact_solref`
+    min_timeconst_steps: float = FROM_SCHEMA  # spring time constant >= this many dt
+    min_damping_ratio: float = FROM_SCHEMA
+    condim: int = FROM_SCHEMA
 
 
 def contact_solref(c: ContactParams, vertex_mass: float, dt: float) -> tuple[float, float, float]:
@@ -64,33 +66,27 @@ def contact_solref(c: ContactParams, vertex_mass: float, dt: float) -> tuple[flo
 
 
 @dataclass(frozen=True)
+@SIM_BRIDGE_PARAMS.fill(complete=False)
 class SimParams:
-    robot: str = default("robot")
-    physics_dt: float = default("physics_dt")
-    integrator: str = default("integrator")  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
+    """What the simulator reads: the params file's parameters; the node's own in `extra`."""
+
+    robot: str = FROM_SCHEMA
+    physics_dt: float = FROM_SCHEMA
+    integrator: str = FROM_SCHEMA  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
     actuator: ActuatorParams = ActuatorParams()
     contact: ContactParams = ContactParams()
     extra: dict = field(default_factory=dict, compare=False)  # the node's own parameters
-
-
-def _fields(cls, values: dict, prefix: str, skip: tuple = ()) -> dict:
-    return {f.name: values[prefix + f.name] for f in fields(cls) if f.name not in skip}
 
 
 def sim_params_from_dict(raw: dict) -> SimParams:
     """Checked `ros__parameters` (nested, or flat with dotted names) over the defined defaults;
     the node's own parameters (not in the params file) in `extra`."""
     v = SIM_BRIDGE_PARAMS.read(raw or {}, "sim_bridge: ")
-    friction = FrictionParams(**_fields(FrictionParams, v, "actuator.friction."))
-    actuator = ActuatorParams(friction=friction, **_fields(ActuatorParams, v, "actuator.", skip=("friction",)))
-    if not 0 < v["contact.kinetic_friction"] <= v["contact.friction"]:
-        raise ConfigError("sim_bridge: contact.kinetic_friction must be in (0, contact.friction]")
-    return SimParams(
-        robot=v["robot"],
-        physics_dt=v["physics_dt"],
-        integrator=v["integrator"],
-        actuator=actuator,
-        contact=ContactParams(**_fields(ContactParams, v, "contact.")),
+    return build(
+        SimParams,
+        v,
+        actuator=build(ActuatorParams, v, friction=build(FrictionParams, v)),
+        contact=build(ContactParams, v),
         extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file},
     )
 

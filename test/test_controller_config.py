@@ -64,7 +64,8 @@ def test_only_ros_parameter_types(raw):
         (("integral", "decoupled", "aware"), "yes", "integral.decoupled.aware"),
         (("contacts", "kp"), [1.0, 2.0, 3.0], "contacts.kp"),
         (("qp", "regularization"), 0.0, "qp.regularization"),
-        (("period",), "fast", "period"),
+        (("control_period",), "fast", "control_period"),
+        (("period",), 0.005, "period: renamed control_period"),
         (("unknown_section",), 1, "unknown_section"),
     ],
 )

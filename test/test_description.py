@@ -53,6 +53,53 @@ def test_sole_site_the_model_lacks(raw):
         RobotDescription.from_dict(raw, source=SOURCE)
 
 
+def _set(raw, path, value):
+    node = raw
+    for k in path[:-1]:
+        node = node[k]
+    if value is KeyError:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return raw
+
+
+@pytest.mark.parametrize(
+    "path,value,problem",
+    [
+        (("model",), KeyError, "model: missing"),
+        (("gear_ratio",), {}, "gear_ratio: unknown key (known: ["),
+        (("fall",), {"max_tilt_deg": "steep"}, "fall.max_tilt_deg: must be a number, got 'steep'"),
+        (("fall",), {"max_tilt": 30}, "fall.max_tilt: unknown key (known: ['max_tilt_deg', 'min_base_height'])"),
+        (("soles", "left", "geom"), KeyError, "soles.left.geom: missing"),
+        (("soles", "left"), "L_sole", "soles.left: must be a mapping, got 'L_sole'"),
+        (
+            ("soles", "left", "vertex_sites", 0),
+            "L_sole_nowhere",
+            "soles.left.vertex_sites: 'L_sole_nowhere' is not a site",
+        ),
+        (("gear_ratios", "RKP"), -1, "gear_ratios.RKP: must be > 0, got -1.0"),
+        (("floating_base_body",), "nobody", "floating_base_body: 'nobody' is not a body of hrp5p_like.xml"),
+        (("frames",), {"chest": 3}, "frames.chest: must be a string, got 3"),
+        (("initial_posture",), {"RKP": "bent"}, "initial_posture.RKP: must be a number, got 'bent'"),
+    ],
+)
+def test_robot_file_errors_are_one_line_naming_the_key(raw, path, value, problem):
+    with pytest.raises(ConfigError) as e:
+        RobotDescription.from_dict(_set(raw, path, value), source=SOURCE)
+    assert str(e.value).startswith(f"robot file {SOURCE}: {problem}") and "\n" not in str(e.value), str(e.value)
+
+
+def test_a_robot_files_fall_limits_default_from_their_definitions(raw):
+    from hrp_qp_control.robot.description import FALL
+
+    raw.pop("fall", None)
+    desc = RobotDescription.from_dict(raw, source=SOURCE)
+    assert (desc.min_base_height, desc.max_tilt_deg) == (FALL["min_base_height"].default, FALL["max_tilt_deg"].default)
+    raw["fall"] = {"min_base_height": 0.3}
+    assert RobotDescription.from_dict(raw, source=SOURCE).min_base_height == 0.3
+
+
 def test_shipped_sim_params_load():
     p = load_sim_params()
     assert p.physics_dt == 0.001

@@ -262,3 +262,96 @@ def test_node_refuses_a_bad_parameter_with_exit_code_2():
     )
     assert out.returncode == 2
     assert "integral.mode" in out.stderr and "bogus" in out.stderr
+
+
+def test_stamp_queue_orders_by_stamp_then_settings_then_arrival():
+    from hrp_qp_control.ros.reference_input import StampQueue
+
+    q, done = StampQueue(), []
+    for stamp, what, setting in (
+        (20, "ref a", False),
+        (10, "ref b", False),
+        (20, "set c", True),
+        (20, "ref d", False),
+        (5, "set e", True),
+    ):
+        q.push(stamp, what, lambda w=what: done.append(w), setting=setting)
+    assert len(q) == 5 and q.arrivals == 5
+    assert [(due, what) for due, what, _ in q.pop_due(10)] == [(5, "set e"), (10, "ref b")]
+    for _, _, apply in q.pop_due(20):
+        apply()
+    assert done == ["set c", "ref a", "ref d"] and len(q) == 0  # settings first at one stamp, then arrival order
+
+
+def test_diagnostics_carry_every_key_in_one_order():
+    from hrp_qp_control.ros.controller_output import DIAGNOSTIC_KEYS, diagnostics_msg
+
+    Array, Status, KeyValue = (
+        get(t)
+        for t in (
+            "diagnostic_msgs/msg/DiagnosticArray",
+            "diagnostic_msgs/msg/DiagnosticStatus",
+            "diagnostic_msgs/msg/KeyValue",
+        )
+    )
+    types = (Array, Status, KeyValue)
+    msg = wire(diagnostics_msg(types, 7, {"qp_status": "solved", "clipped_joints": 2}, {"com": 0.5}, ok=True))
+    s = msg.status[0]
+    assert [kv.key for kv in s.values] == [*DIAGNOSTIC_KEYS, "task_error.com"] and s.values[-1].value == "0.500000"
+    assert (s.level, s.message) == (Status.WARN, "solved")  # clipped torques
+    s = diagnostics_msg(types, 7, {"qp_status": "solved"}, {}, ok=True, condition="fallen: low").status[0]
+    assert (s.level, s.message) == (Status.ERROR, "fallen: low")
+    assert diagnostics_msg(types, 7, {"qp_status": "max_iter"}, {}, ok=False).status[0].level == Status.ERROR
+    with pytest.raises(KeyError, match="step_time_ms"):
+        diagnostics_msg(types, 7, {"step_time_ms": 1.0}, {}, ok=True)
+
+
+def test_the_mcap_logs_diagnostics_have_the_nodes_keys(tmp_path):
+    from mcap.reader import make_reader
+
+    from hrp_qp_control.experiments.closed_loop import TickLog
+    from hrp_qp_control.ros.controller_output import DIAGNOSTIC_KEYS
+    from hrp_qp_control.ros.mcap_log import typestore, write_closed_loop
+
+    log = TickLog.allocate(3, 8, 7, 1, ("left",), ("com", "posture"))
+    log.n, log.t[:] = 3, [0.0, 0.005, 0.01]
+    log.q[:, 6] = 1.0
+    log.ok[:] = [True, False, True]
+    log.task_errors[:, 0] = 0.25
+    log.cycle_s[:] = [1e-3, 3e-3, 2e-3]
+    path = tmp_path / "run.mcap"
+    write_closed_loop(
+        path,
+        log,
+        joint_names=["j"],
+        sole_frames={"left": "left_sole"},
+        tau_measured=np.zeros((3, 1)),
+        mode="passivity",
+        period=0.005,
+    )
+    with open(path, "rb") as f:
+        diags = [
+            typestore().deserialize_cdr(m.data, s.name)
+            for s, _, m in make_reader(f).iter_messages(topics=["/diagnostics"])
+        ]
+    assert len(diags) == 1
+    values = {kv.key: kv.value for kv in diags[0].status[0].values}
+    assert list(values) == [*DIAGNOSTIC_KEYS, "task_error.com"]
+    assert values["integral_mode"] == "passivity" and values["cycle_time_ms_max"] == "1.000" and values["safety"] == ""
+
+
+def test_delay_derating_lowers_lambda_to_the_measured_delays_bound_once():
+    from hrp_qp_control.controller.integral import DelayDerating, IntegralSettings
+
+    settings = IntegralSettings()  # passivity, lambda 200
+    ctrl = NS(mode="passivity", integral=NS(settings=settings))
+    ctrl.set_integral_lambda = lambda lam: setattr(settings, "lambda_passivity", lam)
+    d = DelayDerating(T_NS)
+    assert d.derate(ctrl) is None and d.values(200.0) == {"delay_ms_p99": "", "delay_ticks": "", "lambda_derated": "no"}
+    for _ in range(100):
+        d.add(int(1.5 * T_NS))  # 7.5 ms: the command first acts two ticks after its state
+    assert d.delay_ticks() == 2
+    said = d.derate(ctrl)
+    assert settings.lambda_passivity == pytest.approx(tolerated_lambda(2, 0.005)) and "from 200 to" in said
+    assert d.derate(ctrl) is None  # already within the bound
+    assert d.values(200.0)["lambda_derated"] == "from 200 for a 2-tick delay"

@@ -100,7 +100,7 @@ def test_the_controller_config_takes_its_defaults_from_the_definitions():
         ContactConfig(),
         LimitConfig(),
     )
-    assert not cfg.tasks and cfg.failure_hold_ticks == 0 and cfg.regularization == 1e-6
+    assert not cfg.tasks and cfg.failure_hold_ticks == 5 and cfg.regularization == 1e-6
     assert cfg.contacts.soles == ["left", "right"] and ControllerConfig.defaults().contacts.soles == []
     packaged = ControllerConfig.load()
     assert list(packaged.tasks) == list(PACKAGED_TASKS)
@@ -135,7 +135,7 @@ def test_the_controller_takes_failure_hold_ticks_from_its_config(desc):
 
     cfg = ControllerConfig.from_dict({"failure_hold_ticks": 3})
     assert WholeBodyController(desc, cfg).failure_hold_ticks == 3
-    assert WholeBodyController(desc, ControllerConfig.load()).failure_hold_ticks == 0
+    assert WholeBodyController(desc, ControllerConfig.load()).failure_hold_ticks == 5
 
 
 def test_controller_help_shows_every_description():
@@ -153,7 +153,6 @@ def test_controller_help_shows_every_description():
     "values,named",
     [
         ({"mode": "fast"}, "mode: must be one of ['lockstep', 'realtime'], got 'fast'"),
-        ({"qp_hold_ticks": -1}, "qp_hold_ticks: must be >= 0, got -1"),
         ({"stale_periods": 0}, "stale_periods: must be >= 1, got 0"),
         ({"mass_error": 1.0}, "mass_error: must be < 1, got 1.0"),
     ],
@@ -164,3 +163,88 @@ def test_the_controller_nodes_own_parameters_are_checked_by_their_definitions(va
     assert {k: p.default for k, p in NODE_PARAMS.items()} == CONTROLLER_NODE_PARAMS.defaults()
     with pytest.raises(ConfigError, match="^" + named.replace(".", r"\.").replace("[", r"\[")):
         CONTROLLER_NODE_PARAMS.read(values)
+
+
+def test_what_the_nodes_share_is_defined_once():
+    from hrp_qp_control.params.common import COMMON
+    from hrp_qp_control.params.controller import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
+    from sim_bridge.param_defs import SIM_BRIDGE_PARAMS
+
+    schemas = (CONTROLLER_PARAMS, CONTROLLER_NODE_PARAMS, TASK_MANAGER_PARAMS, SIM_BRIDGE_PARAMS)
+    by_name: dict = {}
+    for schema in schemas:
+        for p in schema.params:
+            by_name.setdefault(p.name, []).append(p)
+    for name, params in by_name.items():
+        if name in COMMON:  # the same definition; only whether it is in a node's file is the node's
+            assert all(p.default == COMMON[name].default and p.help() == COMMON[name].help() for p in params), name
+    assert {n for n, ps in by_name.items() if len(ps) > 1} - set(COMMON) == {"thread_priority"}  # 50 and 40
+    for name in ("robot", "control_period"):
+        assert [name in s._by_name for s in (CONTROLLER_PARAMS, TASK_MANAGER_PARAMS, SIM_BRIDGE_PARAMS)] == [True] * 3
+    assert all(
+        n in s._by_name
+        for n in ("mode", "stale_periods", "safe_damping_time")
+        for s in (CONTROLLER_NODE_PARAMS, SIM_BRIDGE_PARAMS)
+    )
+
+
+@pytest.mark.parametrize(
+    "values,named",
+    [
+        ({"update_period": 0.007}, "update_period: must be a positive multiple of control_period (0.005 s), got 0.007"),
+        ({"control_period": 0.003}, "update_period: must be a positive multiple of control_period (0.003 s), got 0.02"),
+        ({"reference_lead": 0.2025}, "reference_lead: must be a positive multiple of control_period"),
+        (
+            {"min_reference_interval": 0.19},
+            "min_reference_interval: must be in [0, reference_lead - update_period] = [0, 0.18] s, got 0.19",
+        ),
+        ({"reference_period": 0.005}, "reference_period: renamed control_period"),
+    ],
+)
+def test_rules_between_parameters_and_renamed_keys_name_the_key(values, named):
+    with pytest.raises(
+        ConfigError, match="^" + named.replace(".", r"\.").replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")
+    ):
+        TaskManagerParams.from_values(values)
+    assert TaskManagerParams.from_values({"min_reference_interval": 0.18}).com_margin == 0.02  # the bound itself
+
+
+def test_the_simulators_rules_and_renamed_keys():
+    from sim_bridge.params import sim_params_from_dict
+
+    assert sim_params_from_dict({"physics_dt": 0.0025}).extra["control_period"] == 0.005
+    with pytest.raises(
+        ConfigError,
+        match=r"^sim_bridge: control_period: must be a positive multiple of physics_dt \(0\.002 s\), got 0\.005$",
+    ):
+        sim_params_from_dict({"physics_dt": 0.002})
+    with pytest.raises(ConfigError, match="^sim_bridge: stale_damping_time: renamed safe_damping_time$"):
+        sim_params_from_dict({"stale_damping_time": 0.01})
+
+
+def test_a_dataclass_filled_from_the_schema_gets_its_defaults_and_must_cover_its_group():
+    from dataclasses import dataclass
+
+    from hrp_qp_control.params.schema import FROM_SCHEMA, build
+
+    s = Schema(
+        "n", "", (Param("g.a", 1.0, "a"), Param("g.b", (1.0, 2.0), "b"), Param("g.c", "x", "c"), Param("top", 3, "t"))
+    )
+
+    @dataclass
+    @s.fill("g.")
+    class G:
+        a: float = FROM_SCHEMA
+        b: list[float] = FROM_SCHEMA
+        c: str = FROM_SCHEMA
+
+    assert G() == G(1.0, [1.0, 2.0], "x") and G().b is not G().b
+    assert build(G, s.read({"g.a": 2, "g.c": "y"})) == G(2.0, [1.0, 2.0], "y")
+    with pytest.raises(TypeError, match=r"no field for the parameter\(s\) \['g.c'\]"):
+        s.fill("g.")(
+            type("H", (), {"__annotations__": {"a": "float", "b": "list[float]"}, "a": FROM_SCHEMA, "b": FROM_SCHEMA})
+        )
+    with pytest.raises(TypeError, match="g.a is a float, not int"):
+        s.fill("g.", complete=False)(type("H", (), {"__annotations__": {"a": "int"}, "a": FROM_SCHEMA}))
+    with pytest.raises(TypeError, match="no parameter 'g.d'"):
+        s.fill("g.", complete=False)(type("H", (), {"__annotations__": {"d": "int"}, "d": FROM_SCHEMA}))

@@ -154,5 +154,8 @@ def test_contact_model_is_selected_by_name_and_today_s_stays():
     assert sum(w[2] for w in wrenches.values()) == pytest.approx(sim.penalty.force[:, 2].sum())
     with pytest.raises(ConfigError, match=r"contact.model: must be one of \['mujoco_soft', 'table2'\], got 'hard'"):
         sim_params_from_dict({"contact": {"model": "hard"}})
-    with pytest.raises(ConfigError, match=r"contact.kinetic_friction must be in \(0, contact.friction\]"):
+    with pytest.raises(
+        ConfigError,
+        match=r"^sim_bridge: contact.kinetic_friction: must be in \(0, contact.friction\] = \(0, 0.4\], got 0.5$",
+    ):
         sim_params_from_dict({"contact": {"model": "table2", "kinetic_friction": 0.5}})

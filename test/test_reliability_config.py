@@ -19,7 +19,7 @@ MODULES = {
     "task_manager": "hrp_qp_control.nodes.task_manager_node",
 }
 ROBOT_PARAM = {"sim_bridge": "robot", "controller": "robot", "task_manager": "robot"}
-ILL_TYPED = {"sim_bridge": "control_period", "controller": "period", "task_manager": "update_period"}
+ILL_TYPED = {"sim_bridge": "control_period", "controller": "control_period", "task_manager": "update_period"}
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def _cases(robots):
             ["-p", f"{ILL_TYPED[node]}:=fast"],
             f"parameter '{ILL_TYPED[node]}': override 'fast' is not of the declared type float",
         )
-        yield node, ["-p", f"{ROBOT_PARAM[node]}:={robots['no_model']}"], "model file not found"
+        yield node, ["-p", f"{ROBOT_PARAM[node]}:={robots['no_model']}"], "model: file not found"
         yield (
             node,
             ["-p", f"{ROBOT_PARAM[node]}:={robots['joints']}"],

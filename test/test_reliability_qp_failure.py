@@ -1,5 +1,5 @@
 """QP failure through the controller node (in process, DDS backend, lockstep with the simulator
-core): the previous feasible solution shifted in time for qp_hold_ticks ticks, then the safe command
+core): the previous feasible solution shifted in time for failure_hold_ticks ticks, then the safe command
 until the QP solves again; counted in the diagnostics, said once, never an exception; the robot
 stays up."""
 
@@ -12,7 +12,7 @@ FAILING = 12  # ticks of solver failure: HOLD held, then the safe command
 
 
 def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, capfd):
-    node = harness.controller(qp_hold_ticks=HOLD)
+    node = harness.controller(failure_hold_ticks=HOLD)
     loop = Loop(harness, node)
     loop.run(0.3)
     ctrl = node.ctrl

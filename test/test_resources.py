@@ -19,7 +19,7 @@ def test_packaged_files_exist():
 
 def test_working_directory_config_folder_does_not_shadow_the_package(tmp_path):
     (tmp_path / "config").mkdir()
-    (tmp_path / "config" / "controller.yaml").write_text("controller: {ros__parameters: {period: 1.0}}\n")
+    (tmp_path / "config" / "controller.yaml").write_text("controller: {ros__parameters: {control_period: 1.0}}\n")
     (tmp_path / "models").mkdir()
     (tmp_path / "models" / "hrp5p_like.xml").write_text("<mujoco/>\n")
     out = subprocess.run(

@@ -176,7 +176,7 @@ def test_a_scenario_needing_a_frame_the_robot_lacks_is_one_line_and_metrics_skip
     )
     code, _, err = _hrpqp("simulate", "bowing", "--robot", str(no_chest), "--no-progress", cwd=tmp_path)
     assert code == 2 and len(err) == 1, err
-    assert "bowing.yaml: 'gain_sets.a.chest' needs a 'chest' frame, and robot bad" in err[0] and "bad.yaml" in err[0]
+    assert "bowing.yaml: gain_sets.a.chest: needs a 'chest' frame, and robot bad" in err[0] and "bad.yaml" in err[0]
     code, out, err = _hrpqp(
         "simulate",
         "lifting_feet",

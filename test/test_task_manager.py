@@ -317,6 +317,32 @@ def test_bad_scenario_keys_fail_naming_the_key(robot, change, words):
     assert words in str(e.value)
 
 
+@pytest.mark.parametrize(
+    "change, problem",
+    [
+        (mutate(["phases", 0, "duration"], -1), "phases[0].duration: must be > 0, got -1.0"),
+        (mutate(["phases", 0, "duration"], KeyError), "phases[0].duration: missing"),
+        (
+            mutate(["phases", 1, "targets", "chest", "rpy"], [0, 60, 0]),
+            "phases[1].targets.chest.rpy: unknown key (known: [",
+        ),
+        (
+            mutate(["phases", 1, "targets", "chest", "rpy_deg"], [0, 60]),
+            "phases[1].targets.chest.rpy_deg: needs a list of 3 numbers",
+        ),
+        (mutate(["gain_sets", "b", "chest"], {"kp": 100}), "gain_sets.b.chest.kv: missing"),
+        (mutate(["speed"], 2), "speed: unknown key (known: ["),
+        (mutate(["phases"], []), "phases: must be a non-empty list"),
+        (mutate(["weights"], {"com": 0}), "weights.com: must be > 0, got 0.0"),
+    ],
+)
+def test_scenario_errors_are_one_line_naming_the_key(robot, change, problem):
+    raw = change(copy.deepcopy(bowing_raw()))
+    with pytest.raises(ConfigError) as e:
+        Scenario.from_dict(raw, robot, source=config_path("scenarios/bowing.yaml"))
+    assert str(e.value).startswith(f"scenario file {config_path('scenarios/bowing.yaml')}: {problem}"), str(e.value)
+
+
 def test_unknown_scenario_and_gain_set(setup):
     tm, _, _ = setup
     with pytest.raises(ConfigError, match="scenario file not found"):

@@ -18,9 +18,9 @@ from hrp_qp_control.params.controller import (
     REQUIRED_TASK_FIELDS,
     TASK_DIMS,
     TASK_FIELDS,
-    default,
 )
 from hrp_qp_control.params.errors import ConfigError, load_yaml
+from hrp_qp_control.params.schema import FROM_SCHEMA, build
 from .constraints import Constraint
 from .integral import IntegralSettings
 from .qp.solver import QPSettings
@@ -59,50 +59,41 @@ class TaskConfig:
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill("contacts.")
 class ContactConfig:
     """The `contacts.*` parameters: the soles in contact at start and their model (eqs. 21, 29, 34)."""
 
-    soles: list[str] = field(default_factory=lambda: default("contacts.soles"))
-    model: str = default("contacts.model")  # controller_params.CONTACT_MODELS
-    friction_coefficient: float = default("contacts.friction_coefficient")
-    release_duration: float = default("contacts.release_duration")
-    kp: list[float] = field(default_factory=lambda: default("contacts.kp"))
-    kv: list[float] = field(default_factory=lambda: default("contacts.kv"))
+    soles: list[str] = FROM_SCHEMA
+    model: str = FROM_SCHEMA  # params/controller.py CONTACT_MODELS
+    friction_coefficient: float = FROM_SCHEMA
+    release_duration: float = FROM_SCHEMA
+    kp: list[float] = FROM_SCHEMA
+    kv: list[float] = FROM_SCHEMA
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill("constraints.")
 class LimitConfig:
     """The `constraints.*` parameters."""
 
-    torque_limit_fraction: float = default("constraints.torque_limit_fraction")
-    position_horizon: float = default("constraints.position_horizon")
-    velocity_horizon: float = default("constraints.velocity_horizon")
-    velocity_limit: float = default("constraints.velocity_limit")
-    position_margin: float = default("constraints.position_margin")
-
-
-# ControllerConfig's parts and the parameter group each reads (each field: `<group>.<field>`; QPSettings
-# likewise from qp.*, qp.regularization being ControllerConfig's own).
-_GROUPS = {"contacts": ContactConfig, "constraints": LimitConfig}
-_INTEGRAL = {  # IntegralSettings field -> parameter
-    "mode": "integral.mode",
-    "lambda_passivity": "integral.passivity.lambda",
-    "lambda_decoupled": "integral.decoupled.lambda",
-    "gain": "integral.gain",
-    "aware_passivity": "integral.passivity.aware",
-    "aware_decoupled": "integral.decoupled.aware",
-    "windup_fraction": "integral.windup_fraction",
-    "reset_on_contact_change": "integral.reset_on_contact_change",
-}
+    torque_limit_fraction: float = FROM_SCHEMA
+    position_horizon: float = FROM_SCHEMA
+    velocity_horizon: float = FROM_SCHEMA
+    velocity_limit: float = FROM_SCHEMA
+    position_margin: float = FROM_SCHEMA
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill(
+    names={"period": "control_period", "regularization": "qp.regularization"},
+    exclude=("qp.", "integral.", "contacts.", "constraints."),
+)
 class ControllerConfig:
     """The parameters of CONTROLLER_PARAMS (params/controller.py), checked, and the tasks.
 
     Attributes:
         robot: the robot parameter (a packaged robot or a robot file).
-        period: the controller tick T (s).
+        period: the controller tick T (s; the control_period parameter).
         regularization: gamma of eq. (22) (qp.regularization).
         qp: the solver's settings (qp.*).
         integral: the integral term's settings (integral.*, eq. 30 and Remark 2).
@@ -115,16 +106,16 @@ class ControllerConfig:
         failure_hold_ticks: QP failures in a row answered with the previous feasible solution.
     """
 
-    robot: str
-    period: float
-    regularization: float
-    qp: QPSettings
-    integral: IntegralSettings
-    contacts: ContactConfig
-    limits: LimitConfig
-    tasks: dict[str, TaskConfig | Task]
+    robot: str = FROM_SCHEMA
+    period: float = FROM_SCHEMA  # control_period
+    regularization: float = FROM_SCHEMA  # qp.regularization
+    failure_hold_ticks: int = FROM_SCHEMA
+    qp: QPSettings = field(default_factory=QPSettings)
+    integral: IntegralSettings = field(default_factory=IntegralSettings)
+    contacts: ContactConfig = field(default_factory=ContactConfig)
+    limits: LimitConfig = field(default_factory=LimitConfig)  # constraints.*
+    tasks: dict[str, TaskConfig | Task] = field(default_factory=dict)
     source: str = ""
-    failure_hold_ticks: int = default("failure_hold_ticks")
     extra_constraints: dict[str, Constraint] = field(default_factory=dict)
 
     @classmethod
@@ -152,22 +143,15 @@ class ControllerConfig:
         if not isinstance(tasks_raw, dict):
             raise ConfigError(f"{_where(source)}tasks: must be a mapping")
         v = CONTROLLER_PARAMS.read(raw, _where(source))
-        parts = {
-            group: kind(**{name.split(".", 1)[1]: value for name, value in v.items() if name.startswith(group + ".")})
-            for group, kind in _GROUPS.items()
-        }
-        qp = QPSettings(**{f: v[f"qp.{f}"] for f in QPSettings.__dataclass_fields__})
-        return cls(
-            robot=v["robot"],
-            period=v["period"],
-            regularization=v["qp.regularization"],
-            qp=qp,
-            integral=IntegralSettings(**{f: v[name] for f, name in _INTEGRAL.items()}),
-            contacts=parts["contacts"],
-            limits=parts["constraints"],
+        return build(
+            cls,
+            v,
+            qp=build(QPSettings, v),
+            integral=build(IntegralSettings, v),
+            contacts=build(ContactConfig, v),
+            limits=build(LimitConfig, v),
             tasks={name: _task_config(name, traw, source) for name, traw in tasks_raw.items()},
             source=source,
-            failure_hold_ticks=v["failure_hold_ticks"],
         )
 
     # -- building in code: the same checks as the params file's entries -----------------------------

@@ -26,24 +26,34 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import tick_kernels
-from hrp_qp_control.params.controller import GAINS, MODES, default
+from hrp_qp_control.params.controller import CONTROLLER_PARAMS, GAINS, MODES
+from hrp_qp_control.params.schema import FROM_SCHEMA
 from hrp_qp_control.robot.dynamics import RobotDynamics
 
 __all__ = ["GAINS", "MODES", "DelayDerating", "IntegralSettings", "IntegralTerm", "tolerated_lambda"]
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill(
+    "integral.",
+    names={
+        "lambda_passivity": "integral.passivity.lambda",
+        "lambda_decoupled": "integral.decoupled.lambda",
+        "aware_passivity": "integral.passivity.aware",
+        "aware_decoupled": "integral.decoupled.aware",
+    },
+)
 class IntegralSettings:
     """The `integral.*` parameters (params/controller.py: their definitions)."""
 
-    mode: str = default("integral.mode")
-    lambda_passivity: float = default("integral.passivity.lambda")
-    lambda_decoupled: float = default("integral.decoupled.lambda")
-    gain: str = default("integral.gain")  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
-    aware_passivity: bool = default("integral.passivity.aware")
-    aware_decoupled: bool = default("integral.decoupled.aware")
-    windup_fraction: float = default("integral.windup_fraction")
-    reset_on_contact_change: bool = default("integral.reset_on_contact_change")
+    mode: str = FROM_SCHEMA
+    lambda_passivity: float = FROM_SCHEMA
+    lambda_decoupled: float = FROM_SCHEMA
+    gain: str = FROM_SCHEMA  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
+    aware_passivity: bool = FROM_SCHEMA
+    aware_decoupled: bool = FROM_SCHEMA
+    windup_fraction: float = FROM_SCHEMA
+    reset_on_contact_change: bool = FROM_SCHEMA
 
     def lambda_for(self, mode: str) -> float | None:
         """The mode's lambda (none: None)."""

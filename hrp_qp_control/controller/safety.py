@@ -27,6 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrp_qp_control.params.controller import CONTROLLER_NODE_PARAMS
+from hrp_qp_control.params.schema import FROM_SCHEMA
+
 
 class SafeHold:
     def __init__(self, torque_limits, full_torque_error: float = 0.1, damping_time: float = 0.01):
@@ -131,15 +134,16 @@ CLOCK_MISMATCH_NS = 60 * 1_000_000_000  # a first state this far from ROS time: 
 
 
 @dataclass
+@CONTROLLER_NODE_PARAMS.fill(complete=False)
 class SafetySettings:
-    """The supervisor's parameters (params/controller.py CONTROLLER_NODE_PARAMS defines them)."""
+    """The supervisor's parameters (the controller node's, params/controller.py)."""
 
-    stale_periods: int
-    resume_states: int
-    stream_timeout: float
-    resume_blend_ticks: int
-    safe_full_torque_error: float
-    safe_damping_time: float
+    stale_periods: int = FROM_SCHEMA
+    resume_states: int = FROM_SCHEMA
+    stream_timeout: float = FROM_SCHEMA
+    resume_blend_ticks: int = FROM_SCHEMA
+    safe_full_torque_error: float = FROM_SCHEMA
+    safe_damping_time: float = FROM_SCHEMA
 
 
 class SafetySupervisor:

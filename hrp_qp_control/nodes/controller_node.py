@@ -45,6 +45,7 @@ class ControllerNode:
         from hrp_qp_control.controller.controller import WholeBodyController
         from hrp_qp_control.controller.integral import DelayDerating
         from hrp_qp_control.controller.safety import SafetySettings, SafetySupervisor
+        from hrp_qp_control.params.schema import build
         from hrp_qp_control.robot.description import RobotDescription
         from hrp_qp_control.robot.model import build_controller_model
         from hrp_qp_control.robot.velocity import velocity_source
@@ -57,7 +58,6 @@ class ControllerNode:
         own = CONTROLLER_NODE_PARAMS.read({k: values[k] for k in NODE_PARAMS})  # checked (ConfigError)
         self.mode = own["mode"]
         cfg = ControllerConfig.from_dict({k: v for k, v in values.items() if k not in NODE_PARAMS}, "controller")
-        cfg.failure_hold_ticks = own["qp_hold_ticks"]
         self.desc = desc = RobotDescription.load(cfg.robot)
         model = build_controller_model(desc, own["mass_error"], own["seed"])
         self.ctrl = WholeBodyController(desc, cfg, model)
@@ -72,7 +72,7 @@ class ControllerNode:
         realtime = self.mode == "realtime"
         self.states = StateInput(desc, own["joint_range_tolerance"], own["max_joint_speed"])
         self.refs = ReferenceInput(self.ctrl, self.states.joints, self.period_ns, own["task_manager_timeout"], self.log)
-        settings = SafetySettings(**{f: own[f] for f in SafetySettings.__dataclass_fields__})
+        settings = build(SafetySettings, own)
         self.safety = SafetySupervisor(self.ctrl, desc, settings, self.period_ns, realtime, self.log)
         self.delays = DelayDerating(self.period_ns)
         self.lambda_config = cfg.integral.lambda_for(cfg.integral.mode)

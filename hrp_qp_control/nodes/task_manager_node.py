@@ -51,16 +51,11 @@ class TaskManagerNode:
         self.ros, self.node, self.log = ros, node, node.get_logger()
         params = TaskManagerParams.from_values(values)  # checked (ConfigError naming the key)
         self.values = values
-        ns = lambda name: int(round(float(values[name]) * 1e9))
+        ns = lambda name: int(round(float(values[name]) * 1e9))  # checked by the schema, with the rules between them
         self.update_ns, self.lead_ns = ns("update_period"), ns("reference_lead")
-        for name, value in (("update_period", self.update_ns), ("reference_lead", self.lead_ns)):
-            if value <= 0 or value % ns("reference_period"):
-                raise ValueError(f"{name} must be a positive multiple of reference_period")
-        if not 0 <= ns("min_reference_interval") <= self.lead_ns - self.update_ns:
-            raise ValueError("min_reference_interval must be in [0, reference_lead - update_period]")
         self.robot = RobotDescription.load(values["robot"])
         self.out = ReferenceOutput(
-            ros, node, self.robot.joint_names, ns("reference_period"), self.update_ns, ns("min_reference_interval")
+            ros, node, self.robot.joint_names, ns("control_period"), self.update_ns, ns("min_reference_interval")
         )
         self.rejections = 0  # malformed messages, on top of the core's rejections
         self.last_rejection: str | None = None  # the latest of either

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .common import PRIORITY_HELP, STATE_CHECKS
+from .common import PRIORITY_HELP, STATE_CHECKS, shared
 from .schema import Param, Schema
 
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (controller/integral.py)
@@ -67,15 +67,15 @@ CONTROLLER_PARAMS = Schema(
         "tasks.right_foot.sole": "active only while the right sole is released",
     },
     sections={"tasks": PACKAGED_TASKS},
+    renamed={"period": "control_period", "qp_hold_ticks": "failure_hold_ticks"},  # in 0.2.0
     params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
-        Param("period", 0.005, "controller tick T", "s", positive=True),
+        *shared("robot", "control_period"),
         Param(
             "failure_hold_ticks",
-            0,
-            "QP failures in a row answered with the previous feasible solution, then the safe command",
+            5,
+            "QP failures in a row answered with the previous feasible solution shifted to the tick, "
+            "then the safe command",
             low=0,
-            in_file=False,
         ),
         Param(
             "qp.regularization",
@@ -158,77 +158,61 @@ CONTROLLER_PARAMS = Schema(
 CONTROLLER_NODE_PARAMS = Schema(  # the controller node's own (command line only: not in the params file)
     node="controller",
     header="",
-    params=tuple(
-        replace(p, in_file=False)
-        for p in (
-            Param(
-                "mode",
-                "lockstep",
-                "lockstep (one step per state) | realtime (timer on ROS time)",
-                choices=("lockstep", "realtime"),
-            ),
-            Param(
-                "mass_error",
-                0.10,
-                "link-mass error of the controller's model (fraction, seeded)",
-                low=0.0,
-                below=1.0,
-            ),
-            Param("seed", 0, "seed of the link-mass error", low=0),
-            Param("diagnostics_period", 0.1, "sim time between /diagnostics messages", "s", positive=True),
-            Param(
-                "velocity",
-                "measured",
-                "the controller's alpha: measured (the state's velocity) | finite_difference "
-                "(backward difference of the measured configuration over the time since the "
-                "previous state, as the paper)",
-            ),
-            Param("derate_lambda", True, "realtime: lower lambda to what the measured delay tolerates"),
-            Param("thread_priority", 50, PRIORITY_HELP),
-            Param(
-                "stale_periods", 4, "realtime: a latest state older than this many periods of ROS time is stale", low=1
-            ),
-            Param("resume_states", 3, "valid fresh states in a row before the QP drives again", low=1),
-            Param(
-                "stream_timeout",
-                0.5,
-                "wall s without a valid state message before the state stream is reported lost "
-                "(realtime: also untrusted)",
-                "s",
-                positive=True,
-            ),
-            Param("resume_blend_ticks", 10, "ticks over which the safe command's torque fades into the QP's", low=0),
-            Param(
-                "qp_hold_ticks",
-                5,
-                "the node's failure_hold_ticks: " + CONTROLLER_PARAMS["failure_hold_ticks"].description,
-                low=0,
-            ),
-            Param(
-                "safe_full_torque_error",
-                0.1,
-                "safe command: posture error that gives a joint its full torque",
-                "rad",
-                positive=True,
-            ),
-            Param("safe_damping_time", 0.01, "safe command: damping gain / stiffness", "s", low=0.0),
-            *STATE_CHECKS,
-            Param(
-                "task_manager_timeout",
-                0.5,
-                "lockstep: wall s to wait for a matched task manager's sync before stepping without it "
-                "(logged, counted)",
-                "s",
-                positive=True,
-            ),
-        )
+    params=(
+        *shared("mode"),
+        *(
+            replace(p, in_file=False)
+            for p in (
+                Param(
+                    "mass_error",
+                    0.10,
+                    "link-mass error of the controller's model (fraction, seeded)",
+                    low=0.0,
+                    below=1.0,
+                ),
+                Param("seed", 0, "seed of the link-mass error", low=0),
+                Param("diagnostics_period", 0.1, "sim time between /diagnostics messages", "s", positive=True),
+                Param(
+                    "velocity",
+                    "measured",
+                    "the controller's alpha: measured (the state's velocity) | finite_difference "
+                    "(backward difference of the measured configuration over the time since the "
+                    "previous state, as the paper)",
+                ),
+                Param("derate_lambda", True, "realtime: lower lambda to what the measured delay tolerates"),
+                Param("thread_priority", 50, PRIORITY_HELP),
+            )
+        ),
+        # the safety supervisor's (controller/safety.py SafetySettings)
+        *shared("stale_periods"),
+        *(
+            replace(p, in_file=False)
+            for p in (
+                Param("resume_states", 3, "valid fresh states in a row before the QP drives again", low=1),
+                Param(
+                    "stream_timeout",
+                    0.5,
+                    "wall s without a valid state message before the state stream is reported lost "
+                    "(realtime: also untrusted)",
+                    "s",
+                    positive=True,
+                ),
+                Param(
+                    "resume_blend_ticks", 10, "ticks over which the safe command's torque fades into the QP's", low=0
+                ),
+            )
+        ),
+        *shared("safe_full_torque_error", "safe_damping_time", *STATE_CHECKS),
+        Param(
+            "task_manager_timeout",
+            0.5,
+            "lockstep: wall s to wait for a matched task manager's sync before stepping without it (logged, counted)",
+            "s",
+            positive=True,
+            in_file=False,
+        ),
     ),
 )
-
-
-def default(name: str):
-    """A parameter's default (a tuple as a list)."""
-    return CONTROLLER_PARAMS[name].value
 
 
 def descriptions() -> dict[str, str]:

@@ -9,18 +9,29 @@ Types are a default's: bool, int, float, str, or a tuple of numbers or of string
 parameter: a list in the file, of `length` entries when given, each within the bounds). What a
 flat schema cannot express (the controller's named tasks) goes in `sections`: nested mappings
 written into the params file after the parameters, checked by their owner.
+
+Rules between parameters are the schema's too (`checks`, after each value's own check), and a key
+renamed in a release is named with its new name (`renamed`). The files that are not parameters (a
+robot file, a scenario) are read by the same checks: each of their mappings is a `Record` of Params,
+and a problem is the same one line, `<where><dotted key>: <problem>`. The dataclasses that carry a group
+of parameters into the code take their defaults from here (`fill`, `build`): a field is declared
+(name and type, for the reader and the type checker) with `= FROM_SCHEMA`, and the schema gives it
+its default, checks its type and that no parameter of the group lacks its field.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 import yaml
 
 Value = bool | int | float | str | tuple
+FROM_SCHEMA: Any = object()  # a dataclass field's default, filled in by Schema.fill
+T = TypeVar("T")
+_FIELDS: dict[type, dict[str, str]] = {}  # a filled class -> its field -> parameter names
 
 
 @dataclass(frozen=True)
@@ -114,12 +125,24 @@ class Param:
 
 
 @dataclass(frozen=True)
+class Check:
+    """A rule between parameters: `holds(values)` over the checked values, else a ConfigError naming
+    `name` with `explain(values)`."""
+
+    name: str
+    holds: Callable[[dict], bool]
+    explain: Callable[[dict], str]
+
+
+@dataclass(frozen=True)
 class Schema:
     node: str  # the params file's top-level key
     header: str  # comment lines at the top of the params file (without "# ")
     params: tuple[Param, ...]
     notes: dict = field(default_factory=dict)  # dotted group name -> comment on its line in the file
     sections: dict = field(default_factory=dict)  # name -> nested mapping written after the parameters
+    checks: tuple[Check, ...] = ()
+    renamed: dict = field(default_factory=dict)  # an old name -> the parameter's name since it changed
     _by_name: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -141,8 +164,48 @@ class Schema:
         values = flatten(values)
         unknown = sorted(set(values) - set(self._by_name))
         if unknown:
+            old = next((k for k in unknown if k in self.renamed), None)
+            if old is not None:
+                raise _error(f"{where}{old}: renamed {self.renamed[old]}")
             raise _error(f"{where}{unknown[0]}: unknown parameter (known: {sorted(self._by_name)})")
-        return {p.name: p.check(values[p.name], where) if p.name in values else p.value for p in self.params}
+        out = {p.name: p.check(values[p.name], where) if p.name in values else p.value for p in self.params}
+        for c in self.checks:
+            if not c.holds(out):
+                raise _error(f"{where}{c.name}: {c.explain(out)}")
+        return out
+
+    def fill(self, prefix: str = "", names: dict | None = None, exclude=(), complete: bool = True):
+        """A class decorator, under @dataclass: each field `= FROM_SCHEMA` gets the default of the
+        parameter `prefix + field` (`names`: field -> parameter otherwise), its annotation must be the
+        parameter's type, and with `complete` every parameter under `prefix` (but those of `exclude`,
+        names or groups ending in ".") must be a field. TypeError at import if not."""
+
+        def decorate(cls: type[T]) -> type[T]:
+            fields_ = {
+                f: (names or {}).get(f, prefix + f)
+                for f in cls.__dict__.get("__annotations__", {})
+                if cls.__dict__.get(f) is FROM_SCHEMA
+            }
+            for f, name in fields_.items():
+                if name not in self._by_name:
+                    raise TypeError(f"{cls.__name__}.{f}: no parameter {name!r} in the {self.node} schema")
+                p = self._by_name[name]
+                kind = "list" if isinstance(p.default, tuple) else type(p.default).__name__
+                ann = cls.__annotations__[f]
+                ann = ann.__name__ if isinstance(ann, type) else str(ann)  # a string under postponed annotations
+                if not ann.startswith(kind):
+                    raise TypeError(f"{cls.__name__}.{f}: {name} is a {kind}, not {ann}")
+                setattr(cls, f, _default(p))
+            if complete:
+                skipped = lambda n: any(n == e or (e.endswith(".") and n.startswith(e)) for e in exclude)
+                wanted = {p.name for p in self.params if p.name.startswith(prefix) and not skipped(p.name)}
+                missing = sorted(wanted - set(fields_.values()))
+                if missing:
+                    raise TypeError(f"{cls.__name__}: no field for the parameter(s) {missing}")
+            _FIELDS[cls] = fields_
+            return cls
+
+        return decorate
 
     def params_file(self) -> str:
         """The commented ROS 2 params file of the parameters in it (nested, in definition order)."""
@@ -165,6 +228,75 @@ class Schema:
             entry = "    " + "  " * len(opened) + f"{leaf}: {_scalar(default)}"
             lines.append(f"{entry:<40} # {comment}" if comment else entry)
         return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class Record:
+    """The keys of one mapping of a config file (a robot file, one of its soles, a scenario, a phase):
+    scalar and list keys are Params (type, default, bounds, description, as a node's parameters);
+    `mappings` and `lists` name the keys holding a nested mapping or list (read by their owner, an
+    empty value being an empty one), `anything` keys whose value their owner checks; `required` keys
+    must be given."""
+
+    params: tuple[Param, ...] = ()
+    mappings: tuple[str, ...] = ()
+    lists: tuple[str, ...] = ()
+    anything: tuple[str, ...] = ()
+    required: tuple[str, ...] = ()
+
+    def keys(self) -> list[str]:
+        return [p.name for p in self.params] + [*self.mappings, *self.lists, *self.anything]
+
+    def __getitem__(self, name: str) -> Param:
+        return next(p for p in self.params if p.name == name)
+
+    def read(self, raw, where: str, known=None, defaults: bool = False) -> dict:
+        """The keys `raw` gives, checked (and with `defaults`, the Params' defaults for the others);
+        `known` narrows the keys allowed. `where` prefixes every message and ends with the mapping's own
+        dotted key ("robot file F: soles.left."); ConfigError "<where><key>: <problem>"."""
+        if not isinstance(raw, dict):
+            raise _error(f"{where.rstrip('. ')}: must be a mapping, got {_brief(raw)}")
+        allowed = self.keys() if known is None else list(known)
+        missing = [k for k in self.required if k not in raw]
+        if missing:
+            raise _error(f"{where}{missing[0]}: missing")
+        unknown = sorted(str(k) for k in raw if k not in allowed)
+        if unknown:
+            raise _error(f"{where}{unknown[0]}: unknown key (known: {sorted(allowed)})")
+        params = {p.name: p for p in self.params}
+        out = {p.name: p.value for p in self.params if p.name in allowed} if defaults else {}
+        for key, value in raw.items():
+            if key in params:
+                out[key] = params[key].check(value, where)
+            elif key in self.mappings or key in self.lists:
+                kind = dict if key in self.mappings else list
+                value = kind() if value is None else value
+                if not isinstance(value, kind):
+                    raise _error(
+                        f"{where}{key}: must be a {'mapping' if kind is dict else 'list'}, got {_brief(value)}"
+                    )
+                out[key] = value
+            else:
+                out[key] = value
+        return out
+
+
+def _default(p: Param):
+    """A field's default: the parameter's, a fresh list for each instance when a list."""
+    default = p.default
+    if isinstance(default, tuple):
+        return field(default_factory=lambda: list(default))
+    return default
+
+
+def _brief(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def build(cls: type[T], values: dict, **others) -> T:
+    """An instance of a class of `Schema.fill` from checked values (`Schema.read`), `others` besides."""
+    return cls(**{f: values[name] for f, name in _FIELDS[cls].items()}, **others)
 
 
 def flatten(values: dict, prefix: str = "") -> dict:

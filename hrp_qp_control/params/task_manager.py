@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .common import STATE_CHECKS
-from .schema import Param, Schema
+from .common import STATE_CHECKS, multiple_of, shared
+from .schema import FROM_SCHEMA, Check, Param, Schema, build
 
 _LIMITS = {  # per task kind: default move duration, max rate, max acceleration, and their units
     "com": ((2.0, 0.2, 0.5), ("m/s", "m/s^2"), "the CoM"),
@@ -58,15 +58,26 @@ TASK_MANAGER_PARAMS = Schema(
     "Nested keys become dotted parameter names (limits.com.duration, support.com_margin, ...).\n"
     "Generated from TASK_MANAGER_PARAMS (hrp_qp_control/params/task_manager.py): edit there, then run\n"
     "python -m hrp_qp_control.params.files",
-    params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
-        Param(
-            "reference_period", 0.005, "the controller's tick: references are sampled on this grid", "s", positive=True
+    renamed={"reference_period": "control_period"},  # in 0.2.0
+    checks=(
+        multiple_of("update_period", "control_period"),
+        multiple_of("reference_lead", "control_period"),
+        Check(
+            "min_reference_interval",
+            lambda v: 0 <= v["min_reference_interval"] <= v["reference_lead"] - v["update_period"] + 1e-12,
+            lambda v: (
+                f"must be in [0, reference_lead - update_period] = [0, {v['reference_lead'] - v['update_period']:g}] s, "
+                f"got {v['min_reference_interval']:g}"
+            ),
         ),
+    ),
+    params=(
+        *shared("robot", "control_period"),
         Param(
             "update_period",
             0.02,
-            "sim time between task-manager updates (a multiple of reference_period)",
+            "sim time between task-manager updates (a multiple of control_period; references are sampled "
+            "on the control_period grid)",
             "s",
             positive=True,
         ),
@@ -103,13 +114,9 @@ TASK_MANAGER_PARAMS = Schema(
             low=0.0,
             in_file=False,
         ),
-        *STATE_CHECKS,
+        *shared(*STATE_CHECKS),
     ),
 )
-
-
-def _default(name: str) -> float:
-    return float(TASK_MANAGER_PARAMS[name].value)
 
 
 @dataclass(frozen=True)
@@ -133,24 +140,21 @@ def default_limits() -> dict[str, MotionLimits]:
 
 
 @dataclass
+@TASK_MANAGER_PARAMS.fill("support.", names={"quaternion_tolerance": "quaternion_tolerance"})
 class TaskManagerParams:
-    """The core's part of TASK_MANAGER_PARAMS (defaults from there)."""
+    """The core's part of TASK_MANAGER_PARAMS: support.* and the goals' quaternion tolerance."""
 
     limits: dict[str, MotionLimits] = field(default_factory=default_limits)  # per task kind
-    com_margin: float = _default("support.com_margin")
-    quaternion_tolerance: float = _default("quaternion_tolerance")
-    ground_height: float = _default("support.ground_height")
-    lift_threshold: float = _default("support.lift_threshold")
-    touchdown_tolerance: float = _default("support.touchdown_tolerance")
-    release_timeout: float = _default("support.release_timeout")
-    release_delay: float = _default("support.release_delay")
+    com_margin: float = FROM_SCHEMA
+    quaternion_tolerance: float = FROM_SCHEMA
+    ground_height: float = FROM_SCHEMA
+    lift_threshold: float = FROM_SCHEMA
+    touchdown_tolerance: float = FROM_SCHEMA
+    release_timeout: float = FROM_SCHEMA
+    release_delay: float = FROM_SCHEMA
 
     @classmethod
     def from_values(cls, values: dict, where: str = "") -> "TaskManagerParams":
         """From flat dotted parameters (any of TASK_MANAGER_PARAMS), checked (ConfigError naming the key)."""
         v = TASK_MANAGER_PARAMS.read(values, where)
-        return cls(
-            limits=_limits(v),
-            quaternion_tolerance=float(v["quaternion_tolerance"]),
-            **{p.name.split(".", 1)[1]: float(v[p.name]) for p in _SUPPORT},
-        )
+        return build(cls, v, limits=_limits(v))

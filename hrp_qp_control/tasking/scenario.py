@@ -11,7 +11,7 @@ into goals submitted to a TaskManager; a rejected goal aborts the run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -20,13 +20,51 @@ import pinocchio as pin
 
 from .goals import ComGoal, GoalRejected, PoseGoal, PostureGoal, ReleaseContact
 from hrp_qp_control.params.errors import load_yaml
+from hrp_qp_control.params.schema import Param, Record
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
 from hrp_qp_control.robot.state import rotation_to_quaternion
 from hrp_qp_control.runtime.resources import config_path
 
-TARGET_KEYS = {"position", "offset", "over_sole", "rpy_deg", "keyframe", "interpolation", "duration"}
-PHASE_KEYS = {"name", "duration", "move_duration", "targets", "contacts"}
-SCENARIO_KEYS = {"name", "description", "gains", "gain_sets", "default_gain_set", "weights", "phases"}
+# A scenario file's keys (params/schema.py Record: the checks and one-line errors of the nodes' parameters).
+SCENARIO_FILE = Record(
+    params=(
+        Param("name", "", "the scenario's name"),
+        Param("description", "", "what it does"),
+        Param("default_gain_set", "", "the gain set run when none is asked for (one of gain_sets)"),
+    ),
+    mappings=("gains", "gain_sets", "weights"),  # task or `default` -> {kp, kv}; name -> such a table; task -> weight
+    lists=("phases",),
+    required=("name", "gains", "phases"),
+)
+PHASE = Record(
+    params=(
+        Param("name", "", "the phase's name"),
+        Param("duration", 1.0, "how long it lasts (once its contact switches are done)", "s", positive=True),
+        Param("move_duration", 1.0, "its moves' duration (default: the phase's)", "s", positive=True),
+    ),
+    mappings=("targets", "contacts"),  # task -> TARGET; sole -> `release`
+    required=("name", "duration"),
+)
+_XYZ = (0.0, 0.0, 0.0)
+TARGET = Record(
+    params=(
+        Param("position", _XYZ, "absolute, world", "m", length=3),
+        Param("offset", _XYZ, "from the value measured when the scenario starts", "m", length=3),
+        Param("over_sole", "", "CoM: xy over this sole's centre, z kept"),
+        Param(
+            "rpy_deg", _XYZ, "rotation (world axes, roll-pitch-yaw) applied to the initial orientation", "deg", length=3
+        ),
+        Param("keyframe", "", "posture: a keyframe of the model (`initial`: the robot's initial posture)"),
+        Param("interpolation", "lspb", "lspb | step", choices=("lspb", "step")),
+        Param(
+            "duration", 1.0, "of the move (default: the phase's move_duration, else its duration)", "s", positive=True
+        ),
+    )
+)
+GAINS = Record(
+    params=(Param("kp", 1.0, "stiffness", positive=True), Param("kv", 1.0, "damping")), required=("kp", "kv")
+)
+WEIGHT = Param("weight", 1.0, "the task's weight", positive=True)
 
 
 @dataclass(frozen=True)
@@ -81,140 +119,125 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, raw: dict, robot: RobotDescription, source: Path | None = None) -> "Scenario":
-        where = f"scenario file {source}" if source else f"scenario {raw.get('name', '?')}"
-
-        def fail(msg):
-            raise ConfigError(f"{where}: {msg}")
-
-        def keys(d, allowed, prefix, required=()):
-            if not isinstance(d, dict):
-                fail(f"'{prefix}' must be a mapping")
-            unknown = sorted(set(d) - allowed)
-            if unknown:
-                fail(f"unknown key '{prefix}.{unknown[0]}'" if prefix else f"unknown key '{unknown[0]}'")
-            for k in required:
-                if k not in d:
-                    fail(f"missing key '{prefix}.{k}'" if prefix else f"missing key '{k}'")
-
-        def number(x, key, positive=True):
-            try:
-                v = float(x)
-            except (TypeError, ValueError):
-                fail(f"'{key}' must be a number (got {x!r})")
-            if not np.isfinite(v) or (positive and v <= 0):
-                fail(f"'{key}' must be {'> 0' if positive else 'finite'} (got {x!r})")
-            return v
-
-        def vector(x, key, n=3):
-            if not isinstance(x, (list, tuple)) or len(x) != n:
-                fail(f"'{key}' must be a list of {n} numbers")
-            return tuple(number(v, f"{key}[{i}]", positive=False) for i, v in enumerate(x))
-
-        tasks = ("posture", "com", *robot.frames)
-
-        def known_task(task, key):
-            if task in FRAME_ROLES and task not in robot.frames:
-                fail(
-                    f"'{key}' needs a '{task}' frame, and robot {robot.name} ({robot.source}) maps none (its frames: "
-                    f"{', '.join(robot.frames)})"
-                )
-
-        def gain_table(d, key):
-            for task in d:
-                known_task(task, f"{key}.{task}")
-            keys(d, set(tasks) | {"default"}, key)
-            out = {}
-            for task, g in d.items():
-                if not isinstance(g, dict) or set(g) != {"kp", "kv"}:
-                    fail(f"'{key}.{task}' must be {{kp: ..., kv: ...}}")
-                out[task] = (number(g["kp"], f"{key}.{task}.kp"), number(g["kv"], f"{key}.{task}.kv", positive=False))
-            return out
-
-        keys(raw, SCENARIO_KEYS, "", required=("name", "gains", "phases"))
-        gains = gain_table(raw["gains"], "gains")
+        """The scenario a file's mapping gives; ConfigError "<scenario file>: <key>: <problem>"."""
+        where = (
+            f"scenario file {source}: "
+            if source
+            else f"scenario {raw.get('name', '?') if isinstance(raw, dict) else '?'}: "
+        )
+        r = _Reading(robot, where)
+        raw = SCENARIO_FILE.read(raw, where)
+        gains = r.gain_table(raw["gains"], "gains")
         if "default" not in gains:
-            fail("missing key 'gains.default'")
+            r.fail("gains.default: missing")
         gain_sets = {}
-        for set_name, table in (raw.get("gain_sets") or {}).items():
-            gain_sets[str(set_name)] = gain_table(table, f"gain_sets.{set_name}")
+        for set_name, table in raw.get("gain_sets", {}).items():
+            gain_sets[str(set_name)] = r.gain_table(table, f"gain_sets.{set_name}")
         default_set = raw.get("default_gain_set")
         if default_set is not None and default_set not in gain_sets:
-            fail(f"'default_gain_set' {default_set!r} is not one of gain_sets {sorted(gain_sets)}")
-        weights = raw.get("weights") or {}
-        for task in weights if isinstance(weights, dict) else ():
-            known_task(task, f"weights.{task}")
-        keys(weights, set(tasks), "weights")
-        weights = {t: number(w, f"weights.{t}") for t, w in weights.items()}
-
-        if not isinstance(raw["phases"], list) or not raw["phases"]:
-            fail("'phases' must be a non-empty list")
-        phases = []
-        for i, ph in enumerate(raw["phases"]):
-            pre = f"phases[{i}]"
-            keys(ph, PHASE_KEYS, pre, required=("name", "duration"))
-            duration = number(ph["duration"], f"{pre}.duration")
-            move = number(ph["move_duration"], f"{pre}.move_duration") if "move_duration" in ph else None
-            if move is not None and move > duration:
-                fail(f"'{pre}.move_duration' {move:g} s is longer than the phase ({duration:g} s)")
-            targets = []
-            for task, spec in (ph.get("targets") or {}).items():
-                tpre = f"{pre}.targets.{task}"
-                known_task(task, tpre)
-                if task not in tasks:
-                    fail(f"unknown task '{tpre}' (tasks: {', '.join(tasks)})")
-                keys(spec, TARGET_KEYS, tpre)
-                targets.append(cls._target(task, spec, tpre, robot, fail, number, vector))
-            releases = []
-            for sole, action in (ph.get("contacts") or {}).items():
-                if sole not in robot.soles:
-                    fail(f"unknown sole '{pre}.contacts.{sole}' (soles: {', '.join(robot.soles)})")
-                if action != "release":
-                    fail(f"'{pre}.contacts.{sole}': the only action is 'release' (touch-down is automatic)")
-                releases.append(sole)
-            phases.append(Phase(str(ph["name"]), duration, tuple(targets), tuple(releases), move))
+            r.fail(f"default_gain_set: {default_set!r} is not one of gain_sets {sorted(gain_sets)}")
+        weights = raw.get("weights", {})
+        for task in weights:
+            r.known_task(task, f"weights.{task}")
+        weights = Record(anything=r.tasks).read(weights, f"{where}weights.")
+        weights = {t: replace(WEIGHT, name=str(t)).check(w, f"{where}weights.") for t, w in weights.items()}
+        if not raw["phases"]:
+            r.fail("phases: must be a non-empty list")
         return cls(
-            name=str(raw["name"]),
-            description=str(raw.get("description", "")),
+            name=raw["name"],
+            description=raw.get("description", ""),
             gains=gains,
             gain_sets=gain_sets,
             default_gain_set=default_set,
             weights=weights,
-            phases=tuple(phases),
+            phases=tuple(r.phase(ph, f"phases[{i}]") for i, ph in enumerate(raw["phases"])),
             source=source,
         )
 
-    @staticmethod
-    def _target(task, spec, pre, robot, fail, number, vector) -> Target:
-        interp = spec.get("interpolation", "lspb")
-        if interp not in ("lspb", "step"):
-            fail(f"'{pre}.interpolation' must be lspb or step (got {interp!r})")
-        duration = number(spec["duration"], f"{pre}.duration") if "duration" in spec else None
+
+class _Reading:
+    """A scenario file's keys against `robot`'s tasks and soles; `where` prefixes every message."""
+
+    def __init__(self, robot: RobotDescription, where: str):
+        self.robot, self.where = robot, where
+        self.tasks = ("posture", "com", *robot.frames)
+
+    def fail(self, msg: str):
+        raise ConfigError(f"{self.where}{msg}")
+
+    def known_task(self, task, key: str) -> None:
+        robot = self.robot
+        if task in FRAME_ROLES and task not in robot.frames:
+            self.fail(
+                f"{key}: needs a '{task}' frame, and robot {robot.name} ({robot.source}) maps none (its frames: "
+                f"{', '.join(robot.frames)})"
+            )
+
+    def gain_table(self, table, key: str) -> dict:
+        """`key`: task or `default` -> {kp, kv}."""
+        for task in table if isinstance(table, dict) else ():
+            self.known_task(task, f"{key}.{task}")
+        table = Record(anything=(*self.tasks, "default")).read(table, f"{self.where}{key}.")
+        out = {}
+        for task, g in table.items():
+            g = GAINS.read(g, f"{self.where}{key}.{task}.")
+            out[task] = (float(g["kp"]), float(g["kv"]))
+        return out
+
+    def phase(self, ph, pre: str) -> Phase:
+        robot = self.robot
+        p = PHASE.read(ph, f"{self.where}{pre}.")
+        duration, move = p["duration"], p.get("move_duration")
+        if move is not None and move > duration:
+            self.fail(f"{pre}.move_duration: {move:g} s is longer than the phase ({duration:g} s)")
+        targets = []
+        for task, spec in p.get("targets", {}).items():
+            tpre = f"{pre}.targets.{task}"
+            self.known_task(task, tpre)
+            if task not in self.tasks:
+                self.fail(f"{tpre}: unknown task (tasks: {', '.join(self.tasks)})")
+            targets.append(self.target(task, spec, tpre))
+        releases = []
+        for sole, action in p.get("contacts", {}).items():
+            if sole not in robot.soles:
+                self.fail(f"{pre}.contacts.{sole}: unknown sole (soles: {', '.join(robot.soles)})")
+            if action != "release":
+                self.fail(f"{pre}.contacts.{sole}: the only action is 'release' (touch-down is automatic)")
+            releases.append(sole)
+        return Phase(p["name"], duration, tuple(targets), tuple(releases), move)
+
+    def target(self, task: str, spec, pre: str) -> Target:
+        robot = self.robot
         allowed = {"posture": {"keyframe"}, "com": {"position", "offset", "over_sole"}}.get(
             task, {"position", "offset", "rpy_deg"}
         )
-        given = set(spec) - {"interpolation", "duration"}
-        wrong = sorted(given - allowed)
-        if wrong:
-            fail(f"'{pre}.{wrong[0]}' does not apply to task {task} (use {', '.join(sorted(allowed))})")
+        if isinstance(spec, dict):
+            wrong = sorted(set(spec) - allowed - {"interpolation", "duration"})
+            if wrong and wrong[0] in TARGET.keys():
+                self.fail(f"{pre}.{wrong[0]}: does not apply to task {task} (use {', '.join(sorted(allowed))})")
+        t = TARGET.read(spec, f"{self.where}{pre}.")
+        given = set(t) - {"interpolation", "duration"}
         if not given:
-            fail(f"'{pre}' gives no target (use {', '.join(sorted(allowed))})")
+            self.fail(f"{pre}: gives no target (use {', '.join(sorted(allowed))})")
         if len(given & {"position", "offset", "over_sole"}) > 1:
-            fail(f"'{pre}': give only one of position, offset, over_sole")
+            self.fail(f"{pre}: give only one of position, offset, over_sole")
+        interp = t.get("interpolation", "lspb")
         if task == "posture":
             if interp != "lspb":
-                fail(f"'{pre}.interpolation': posture targets are lspb only")
-            keyframe_posture(robot, spec["keyframe"], where=f"{pre}.keyframe")
-        if "over_sole" in spec and spec["over_sole"] not in robot.soles:
-            fail(f"'{pre}.over_sole' {spec['over_sole']!r} is not a sole ({', '.join(robot.soles)})")
+                self.fail(f"{pre}.interpolation: posture targets are lspb only")
+            keyframe_posture(robot, t["keyframe"], where=f"{self.where}{pre}.keyframe")
+        if "over_sole" in t and t["over_sole"] not in robot.soles:
+            self.fail(f"{pre}.over_sole: {t['over_sole']!r} is not a sole ({', '.join(robot.soles)})")
+        vec = lambda k: tuple(t[k]) if k in t else None
         return Target(
             task=task,
-            position=vector(spec["position"], f"{pre}.position") if "position" in spec else None,
-            offset=vector(spec["offset"], f"{pre}.offset") if "offset" in spec else None,
-            over_sole=spec.get("over_sole"),
-            rpy_deg=vector(spec["rpy_deg"], f"{pre}.rpy_deg") if "rpy_deg" in spec else None,
-            keyframe=spec.get("keyframe"),
+            position=vec("position"),
+            offset=vec("offset"),
+            over_sole=t.get("over_sole"),
+            rpy_deg=vec("rpy_deg"),
+            keyframe=t.get("keyframe"),
             interpolation=interp,
-            duration=duration,
+            duration=t.get("duration"),
         )
 
 

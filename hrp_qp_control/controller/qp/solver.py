@@ -26,24 +26,26 @@ from dataclasses import dataclass
 import numpy as np
 from proxsuite import proxqp
 
-from hrp_qp_control.params.controller import default
+from hrp_qp_control.params.controller import CONTROLLER_PARAMS
+from hrp_qp_control.params.schema import FROM_SCHEMA
 
 _SOLVED = proxqp.QPSolverOutput.PROXQP_SOLVED
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill("qp.", exclude=("qp.regularization",))
 class QPSettings:
     """The `qp.*` parameters (params/controller.py: their definitions) but qp.regularization."""
 
-    eps_abs: float = default("qp.eps_abs")
-    eps_rel: float = default("qp.eps_rel")
-    max_iter: int = default("qp.max_iter")  # outer iterations
-    max_iter_in: int = default("qp.max_iter_in")  # inner (Newton) iterations per outer one
+    eps_abs: float = FROM_SCHEMA
+    eps_rel: float = FROM_SCHEMA
+    max_iter: int = FROM_SCHEMA  # outer iterations
+    max_iter_in: int = FROM_SCHEMA  # inner (Newton) iterations per outer one
     # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS),
     # and so did 1e-6 in 7 ticks of the wrench model's extreme-task test once gamma was defined
     # on the normalised cost (the first one checked: solved cold, feasible for HiGHS); 1e-7: none
-    eps_primal_inf: float = default("qp.eps_primal_inf")
-    max_task_acceleration: float = default("qp.max_task_acceleration")  # |task objective| beyond it fails the tick
+    eps_primal_inf: float = FROM_SCHEMA
+    max_task_acceleration: float = FROM_SCHEMA  # |task objective| beyond it fails the tick
 
 
 class DenseQP:
