@@ -355,3 +355,14 @@ def test_delay_derating_lowers_lambda_to_the_measured_delays_bound_once():
     assert settings.lambda_passivity == pytest.approx(tolerated_lambda(2, 0.005)) and "from 200 to" in said
     assert d.derate(ctrl) is None  # already within the bound
     assert d.values(200.0)["lambda_derated"] == "from 200 for a 2-tick delay"
+
+
+def test_diagnostics_every_period_of_sim_time_and_at_once_on_a_new_simulation():
+    from hrp_qp_control.ros.controller_output import DiagnosticsOutput
+
+    ros = NS(msgs=NS(get=get), QOS_STATE=None)
+    node = NS(create_publisher=lambda *args: NS(publish=lambda msg: None))
+    out = DiagnosticsOutput(ros, node, 100 * T_NS)
+    stamps = [k * T_NS for k in range(0, 250, 10)]  # one state in ten
+    assert [s for s in stamps if out.due(s)] == [0, 100 * T_NS, 200 * T_NS]
+    assert out.due(5 * T_NS) and not out.due(50 * T_NS) and out.due(105 * T_NS)  # a new simulation, from 5 ticks
