@@ -24,7 +24,7 @@ damping time `safe_damping_time`) on top of the last fresh command, torque-limit
 lets the robot sag onto its knees within a second; never a silent hold of a stale torque); logged
 once per stale episode, counted.
 
-Commands are used whole or not at all (ros/state_topics.py): a stamp out of range, names that are not
+Commands are used whole or not at all (ros/controller_output.py joint_command): a stamp out of range, names that are not
 exactly the robot's joints, an effort array of another length, a non-finite effort or one beyond
 `effort_limit_factor` times the joint's torque limit reject the message (counted, logged at most
 once a second with the count); the previous command stays in force, for at most the stale-command
@@ -73,9 +73,10 @@ class SimBridge:
         self.steps = self.period_ns // self.physics_ns  # a whole number (the schema checks it)
         self.nj = self.desc.nj
         from hrp_qp_control.controller.safety import SafeHold
+        from hrp_qp_control.ros.state_input import JointMap, Rejects
 
-        self.rejects = st.Rejects()
-        self.command_joints = st.JointMap(self.desc.joint_names)
+        self.rejects = Rejects()
+        self.command_joints = JointMap(self.desc.joint_names)
         self.torque_limits = np.asarray(self.desc.torque_limits, dtype=float)
         self.safe_hold = SafeHold(
             self.torque_limits, float(self.cfg["safe_full_torque_error"]), float(self.cfg["safe_damping_time"])
@@ -116,12 +117,14 @@ class SimBridge:
 
     # -- topics -------------------------------------------------------------------------------
     def _on_command(self, msg):
-        st = self.st
+        from hrp_qp_control.ros.controller_output import joint_command
+        from hrp_qp_control.ros.state_input import Invalid
+
         try:
-            stamp, tau = st.joint_command(
+            stamp, tau = joint_command(
                 msg, self.command_joints, self.torque_limits, float(self.cfg["effort_limit_factor"])
             )
-        except st.Invalid as e:
+        except Invalid as e:
             self.bad_commands += 1
             self.rejects.add("/joint_commands", e)
             self.log.error(

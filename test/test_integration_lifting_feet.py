@@ -10,7 +10,7 @@ from hrp_qp_control.cli.launch import node_commands
 from hrp_qp_control.robot.description import RobotDescription
 from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
 from hrp_qp_control.runtime.resources import config_path
-from hrp_qp_control.ros.state_topics import JointMap
+from hrp_qp_control.ros.state_input import JointMap
 
 from launch_fixtures import Bringup
 

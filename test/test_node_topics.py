@@ -17,7 +17,7 @@ from hrp_qp_control.controller.integral import tolerated_lambda
 from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
 from hrp_qp_control.ros import state_topics as st
-from hrp_qp_control.ros.state_input import StateInput
+from hrp_qp_control.ros.state_input import JointMap, JointSetMismatch, StateInput
 
 T_NS = 5_000_000
 get = dds_messages.get
@@ -83,7 +83,7 @@ def test_posture_reference_round_trip_in_description_order():
     ref = LSPB([0.0, 0.1, -0.2], [0.5, 0.1, 0.3], 0.5, t0=0.0)
     msg = rt.posture_reference_msg(JT, names, ref, 0, T_NS)
     # the receiver's description lists the joints in another order
-    got = rt.decode_posture_reference(wire(msg), st.JointMap(["c", "a", "b"]), T_NS)
+    got = rt.decode_posture_reference(wire(msg), JointMap(["c", "a", "b"]), T_NS)
     s = got.sample(0.25)
     want = ref.sample(0.25)
     np.testing.assert_allclose(s.pos, want.pos[[2, 0, 1]], atol=1e-12)
@@ -149,8 +149,8 @@ def test_state_messages_round_trip_and_pairing():
     np.testing.assert_array_equal(state.v, [0.1, 0, 0, 0, 0, 0.2, 3.0, 1.0, 2.0])
     np.testing.assert_array_equal(state.tau_measured, [7.0, 5.0, 6.0])
     assert od.header.frame_id == "world" and od.child_frame_id == "base_link"
-    with pytest.raises(st.JointSetMismatch, match="missing: 'j3'"):
-        st.JointMap(["j0", "j1", "j2", "j3"]).permutation(names)
+    with pytest.raises(JointSetMismatch, match="missing: 'j3'"):
+        JointMap(["j0", "j1", "j2", "j3"]).permutation(names)
 
 
 def test_state_input_rejects_once_counts_and_sees_a_new_simulation():

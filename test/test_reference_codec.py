@@ -16,7 +16,7 @@ from hrp_qp_control.robot.state import rotation_to_quaternion
 from hrp_qp_control.robot.state import quat_wxyz_to_rot
 from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
-from hrp_qp_control.ros import state_topics as sttopics
+from hrp_qp_control.ros.state_input import JointMap
 from hrp_qp_control.ros.conversions import as_array, quat_xyzw, set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, xyz
 
 T_NS = 5_000_000
@@ -162,7 +162,7 @@ def test_posture_round_trip_in_description_order(seed, n, joints):
     perm = [names.index(j) for j in sent]
     shuffled = Table(ref.t0_ns, *(a[:, perm] for a in ref.arrays[:3]))
     msg = wire(rt.posture_reference_msg(JT, sent, shuffled, ref.t0_ns, T_NS))
-    got = rt.decode_posture_reference(msg, sttopics.JointMap(names), T_NS)
+    got = rt.decode_posture_reference(msg, JointMap(names), T_NS)
     assert len(got) == n and got.t0_ns == ref.t0_ns
     for have, want in zip((got.pos, got.vel, got.acc), ref.arrays[:3]):
         np.testing.assert_array_equal(have, want)
@@ -170,7 +170,7 @@ def test_posture_round_trip_in_description_order(seed, n, joints):
     assert time_to_ns(p.time_from_start) == (n - 1) * T_NS and as_array(p.positions).shape == (joints,)
     msg.points[n // 2].velocities = msg.points[n // 2].velocities[:-1]
     with pytest.raises(ValueError, match="for every joint"):
-        rt.decode_posture_reference(msg, sttopics.JointMap(names), T_NS)
+        rt.decode_posture_reference(msg, JointMap(names), T_NS)
 
 
 def test_a_truncated_message_is_an_error_not_fewer_points():

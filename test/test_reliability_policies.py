@@ -1,4 +1,5 @@
-"""The safety policies (controller/safety.py) and the messages' checks (ros/state_topics.py) alone."""
+"""The safety policies (controller/safety.py) and the messages' checks (ros/state_input.py,
+ros/controller_output.py) alone."""
 
 import math
 from types import SimpleNamespace as NS
@@ -7,7 +8,8 @@ import numpy as np
 import pytest
 
 from hrp_qp_control.controller.safety import FallLatch, SafeHold, StateWatch
-from hrp_qp_control.ros import state_topics as v
+from hrp_qp_control.ros import state_input as v
+from hrp_qp_control.ros.controller_output import joint_command
 from sim_bridge.params import load_sim_params
 from sim_bridge.simulator import Simulator
 
@@ -166,10 +168,10 @@ def test_command_effort_beyond_the_factor_is_rejected(desc):
     names = v.JointMap(desc.joint_names)
     lim = np.asarray(desc.torque_limits)
     m = NS(header=NS(stamp=NS(sec=0, nanosec=0)), name=list(desc.joint_names), effort=list(1.9 * lim))
-    np.testing.assert_array_equal(v.joint_command(m, names, lim, 2.0)[1], 1.9 * lim)
+    np.testing.assert_array_equal(joint_command(m, names, lim, 2.0)[1], 1.9 * lim)
     m.effort = list(2.1 * lim)
     with pytest.raises(v.Invalid, match="beyond 2 times its limit"):
-        v.joint_command(m, names, lim, 2.0)
+        joint_command(m, names, lim, 2.0)
     r = v.Rejects()
     r.add("/joint_commands", "x")
     r.add("/joint_states", "y")

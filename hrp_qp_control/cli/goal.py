@@ -85,13 +85,13 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
     from hrp_qp_control.robot.description import RobotDescription
     from hrp_qp_control.robot.state import rotation_to_quaternion
     from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
-    from hrp_qp_control.params.common import STATE_CHECKS
+    from hrp_qp_control.params.common import state_check_defaults
     from hrp_qp_control.ros.state_input import StateInput
 
     robot = RobotDescription.load(robot_file)
     if task not in robot.frames:
         raise ValueError(f"unknown pose task '{task}' (pose tasks: {', '.join(robot.frames)})")
-    states, got = StateInput(robot, **{p.name: p.default for p in STATE_CHECKS}), []
+    states, got = StateInput(robot, **state_check_defaults()), []
     keep = lambda arrival: got.append(arrival.state) if arrival.state is not None else None
     states.subscribe(ros, node, ros.QOS_STATE, keep, guard=lambda fn, what: fn)
     if not ros.spin_until(node, lambda: bool(got), timeout):

@@ -5,6 +5,9 @@
   /controller/com               geometry_msgs/PointStamped      frame `world`, the CoM of the controller's model
   /diagnostics                  diagnostic_msgs/DiagnosticArray one status `controller`, DIAGNOSTIC_KEYS + task errors
 
+`joint_command` is the simulator's check of a command: used whole or not at all (ros/state_input.py's
+stamp, name and array checks, and |effort| at most `effort_limit_factor` times the joint's torque
+limit: a larger finite value is not a torque any actuator was asked for, it is a bug upstream).
 `CommandOutput` and `DiagnosticsOutput` are the node's publishers. `diagnostics_msg` writes every key of
 DIAGNOSTIC_KEYS, in that order, then `task_error.<task>` per active task: a value nobody measured
 (the MCAP writer has no middleware, no safety supervisor) is "".
@@ -12,7 +15,10 @@ DIAGNOSTIC_KEYS, in that order, then `task_error.<task>` per active task: a valu
 
 from __future__ import annotations
 
+import numpy as np
+
 from .conversions import set_time_ns, set_xyz, to_sequence
+from .state_input import Invalid, JointMap, finite, stamp_ns
 from .state_topics import COM, EFFORT_COMMANDS, JOINT_COMMANDS, STATE_STREAM_QOS, WORLD_FRAME
 
 COMMAND_TYPES = ("sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray", "geometry_msgs/msg/PointStamped")
@@ -75,6 +81,20 @@ def command_messages(types, joint_names, tau, com, stamp_ns: int) -> tuple:
     point.header.frame_id = WORLD_FRAME
     set_xyz(point.point, com)
     return joints, Efforts(data=efforts), point
+
+
+def joint_command(msg, joints: JointMap, torque_limits: np.ndarray, effort_limit_factor: float):
+    """(stamp, efforts in robot order), or Invalid."""
+    stamp = stamp_ns(msg.header)
+    perm = joints.permutation(msg.name)
+    tau = finite(msg.effort, len(perm), "effort")[perm]
+    over = np.flatnonzero(np.abs(tau) > effort_limit_factor * torque_limits)
+    if over.size:
+        j = int(over[0])
+        raise Invalid(
+            f"effort of {joints.joint_names[j]} {tau[j]:.4g} N m beyond {effort_limit_factor:g} times its limit"
+        )
+    return stamp, tau
 
 
 class CommandOutput:

@@ -51,7 +51,7 @@ class ReferenceInput:
     of `period_ns`; problems are counted (`rejected`, `late`) and said through `log`."""
 
     def __init__(self, controller, joints, period_ns: int, sync_timeout: float, log):
-        """`joints`: the robot's JointMap (ros/state_topics.py), for the posture references;
+        """`joints`: the robot's JointMap (ros/state_input.py), for the posture references;
         `sync_timeout`: wall s a lockstep state waits for the task manager's sync (`ready`)."""
         self.ctrl, self.joints, self.period_ns, self.log = controller, joints, int(period_ns), log
         self.sync_timeout = float(sync_timeout)

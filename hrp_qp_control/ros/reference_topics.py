@@ -233,7 +233,7 @@ def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: in
 
 
 def decode_posture_reference(msg, joint_order, period_ns: int) -> SampledReference:
-    """The posture reference in description joint order (`joint_order`: state_topics.JointMap)."""
+    """The posture reference in description joint order (`joint_order`: state_input.JointMap)."""
     pts = msg.points
     if not pts:
         raise ValueError("no points")
