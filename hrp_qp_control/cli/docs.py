@@ -25,8 +25,7 @@ def node_schemas() -> dict:
     """executable -> the definitions of its parameters (its params file's first)."""
     from sim_bridge.param_defs import SIM_BRIDGE_PARAMS
 
-    from hrp_qp_control.nodes.controller_node import CONTROLLER_NODE_PARAMS
-    from hrp_qp_control.params.controller import CONTROLLER_PARAMS
+    from hrp_qp_control.params.controller import CONTROLLER_NODE_PARAMS, CONTROLLER_PARAMS
     from hrp_qp_control.params.task_manager import TASK_MANAGER_PARAMS
 
     return {
