@@ -90,7 +90,9 @@ def test_qp_forces_stay_in_the_cone_when_tasks_ask_for_more(desc, config):
 def test_infeasible_qp_reports_failure_and_sends_the_safe_command(tmp_path):
     arm = FixedBaseRobot(tmp_path)
     arm.set_state(arm.halfsit, np.zeros(arm.desc.nj))
-    ctrl = WholeBodyController(arm.desc, arm_config())
+    cfg = arm_config()
+    cfg.failure_hold_ticks = 0  # the safe command at the first failure (the held solution: test_bounded_tick.py)
+    ctrl = WholeBodyController(arm.desc, cfg)
     ctrl.reset(arm.state())
     good = None
     for _ in range(5):

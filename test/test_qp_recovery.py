@@ -16,6 +16,7 @@ def test_infeasible_ticks_are_bounded_and_the_qp_recovers():
     desc = RobotDescription.load()
     sim = Simulator(desc, load_sim_params("sim_bridge.yaml"))
     cfg = ControllerConfig.load()
+    cfg.failure_hold_ticks = 0  # the safe command from the first failure (the held solution: test_bounded_tick.py)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.1, 0))
 
     def tick(k):
