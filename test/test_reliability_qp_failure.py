@@ -1,5 +1,5 @@
 """QP failure through the controller node (in process, DDS backend, lockstep with the simulator
-core): the previous feasible solution shifted in time for qp_hold_ticks ticks, then the safe command
+core): the previous feasible solution shifted in time for failure_hold_ticks ticks, then the safe command
 until the QP solves again; counted in the diagnostics, said once, never an exception; the robot
 stays up."""
 
@@ -12,7 +12,7 @@ FAILING = 12  # ticks of solver failure: HOLD held, then the safe command
 
 
 def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, capfd):
-    node = harness.controller(qp_hold_ticks=HOLD)
+    node = harness.controller(failure_hold_ticks=HOLD)
     loop = Loop(harness, node)
     loop.run(0.3)
     ctrl = node.ctrl
@@ -33,7 +33,7 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
     for k in range(FAILING):
         s = loop.sim.state()
         tau = loop.tick()
-        held.append((tau, node.last_cmd, s))
+        held.append((tau, node.safety.last_cmd, s))
     failing["on"] = False
     loop.run(1.0)
 
@@ -53,9 +53,9 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
         expect = np.clip(tau_ff + kp * (q_hold - s.q[7:]) - kd * s.v[6:], -ctrl.torque_limits, ctrl.torque_limits)
         np.testing.assert_allclose(tau, expect, atol=1e-9)
     # the QP drives again and the robot is up
-    assert node.last_cmd.ok and not node.last_cmd.safe
+    assert node.safety.last_cmd.ok and not node.safety.last_cmd.safe
     assert min(loop.heights) > loop.desc.min_base_height and loop.heights[-1] > loop.heights[0] - 0.03
-    values = {kv.key: kv.value for kv in node._diagnostics(node.last_cmd, loop.stamp).status[0].values}
+    values = {kv.key: kv.value for kv in node._diagnostics(node.safety.last_cmd, loop.stamp).status[0].values}
     assert values["qp_safe_episodes"] == "1" and values["qp_held_ticks"] == str(HOLD)
     assert int(values["qp_failures"]) == FAILING and values["safety"] == "ok"
     assert node.callback_errors == 0
