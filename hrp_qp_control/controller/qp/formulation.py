@@ -35,6 +35,49 @@ from hrp_qp_control.robot.dynamics import RobotDynamics
 from ..task_stack import TaskStack
 
 
+# A sole row (34) within this distance of the span of the others is dependent on them (units of the
+# Jacobian's rows: m for the linear ones, 1 for the angular ones). Measured (docs/architecture.md,
+# "Dependent contact rows"): the six-joint legs' rows stay >= 0.129 from the others' span (the
+# smallest singular value of the two soles' 12 rows, HRP-5P-like and TALOS through bowing and lifting
+# feet); a five-joint-leg humanoid's (Unitree H1) are 1e-17 at its start and up to 2.5e-3 while its
+# CoM task pushes sideways, where rows kept at 1e-3 made the QP infeasible.
+DEPENDENT_ROW_TOLERANCE = 1e-2
+
+
+def independent_rows_numpy(A, b, r0: int, r1: int, nv: int, tol: float, removed: np.ndarray) -> int:
+    """kernels.independent_rows in numpy (the formulation without numba): the same pivoted Cholesky
+    factorisation of J J^T, the same projection of b on range(J); the rows then in use from r0."""
+    k = r1 - r0
+    removed[:] = -1
+    if k == 0:
+        return 0
+    J = A[r0:r1, :nv]
+    G = J @ J.T
+    d = G.diagonal().copy()  # each row's squared distance from the span of the rows taken
+    L = np.zeros((k, k))
+    perm = np.arange(k)
+    rank = k
+    for m in range(k):
+        best = m + int(np.argmax(d[perm[m:]]))
+        if d[perm[best]] <= tol * tol:
+            rank = m
+            break
+        perm[[m, best]] = perm[[best, m]]
+        p, rest = perm[m], perm[m + 1 :]
+        L[p, m] = np.sqrt(d[p])
+        L[rest, m] = (G[rest, p] - L[rest, :m] @ L[p, :m]) / L[p, m]
+        d[rest] -= L[rest, m] ** 2
+    if rank == k:
+        return k
+    keep = np.sort(perm[:rank])
+    removed[: k - rank] = np.sort(perm[rank:])
+    Lr = L[:, :rank]
+    b_keep = Lr[keep] @ np.linalg.solve(Lr.T @ Lr, Lr.T @ b[r0:r1])
+    A[r0 : r0 + rank] = A[r0 + keep]
+    b[r0 : r0 + rank] = b_keep
+    return rank
+
+
 def _indices(idx, n: int) -> np.ndarray:
     """A slice or index array over range(n) as an int64 index array (the kernels' form)."""
     return np.ascontiguousarray(np.arange(n)[idx], dtype=np.int64)
@@ -114,6 +157,11 @@ class Formulation:
             self.C_in[row : row + k, self.rho_cols[name]] = c.inequalities
             self._in_rows[name] = slice(row, row + k)
             row += k
+        # The soles' rows (34) left out this tick as dependent on the others (kernels.independent_rows):
+        # how many, and which (from the first sole row, -1 after them).
+        self.rank_tolerance = DEPENDENT_ROW_TOLERANCE
+        self.removed_rows = np.full(6 * len(soles), -1, dtype=np.int64)
+        self.released_rows = 0
         # Constraints through their protocol, with their columns of x and rows of C_in, each one's
         # rows its own arrays (bound once): the soles (the numpy version's), then the extra ones.
         self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
@@ -184,6 +232,7 @@ class Formulation:
         # before any tick: the soles' terms and the outputs are rewritten by every tick's fill
         q = z(int(jl.q_index.max(initial=0)) + 1)
         self._fill_constraints(z((nv, nv)), z(nv), z(nv), z(nv), z(nv), True, np.zeros((6, nv), order="F"), q, z(nv))
+        kernels.independent_rows(z((1, nx)), z(1), 0, 1, nv, 1.0, np.zeros(1, dtype=np.int64))
 
     def _bind(self, dyn: RobotDynamics) -> None:
         """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
@@ -223,6 +272,10 @@ class Formulation:
             R[:] = R_s
             p[:] = p_s
         row = self._fill_constraints(dyn.M, dyn.nle, dyn.v, Ls, MinvLs, aware, self._J_world, q, v)
+        nb = self.n_b
+        kept = kernels.independent_rows(self.A_eq, self.b_eq, nb, row, self.nv, self.rank_tolerance, self.removed_rows)
+        self.released_rows = row - nb - kept
+        row = nb + kept
         self.n_eq = self._protocol_rows(dyn, extra, t, row, MinvLs, aware) if extra else row
 
     def _protocol_columns(self, dyn: RobotDynamics, protocol: list) -> None:
@@ -356,7 +409,11 @@ class Formulation:
         A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
         # Contact force map D, the soles' constraints (29)/(34) and the extra constraints' rows.
         self._protocol_columns(dyn, self._protocol_all)
-        self.n_eq = self._protocol_rows(dyn, self._protocol_all, t, nb, MinvLs, aware)
+        ns = len(self.soles)
+        row = self._protocol_rows(dyn, self._protocol_all[:ns], t, nb, MinvLs, aware)
+        kept = independent_rows_numpy(self.A_eq, self.b_eq, nb, row, nv, self.rank_tolerance, self.removed_rows)
+        self.released_rows = row - nb - kept
+        self.n_eq = self._protocol_rows(dyn, self._protocol_all[ns:], t, nb + kept, MinvLs, aware)
         act, unact = self.act_v, self.unact_v
         # Underactuation (32).
         if nb:

@@ -408,3 +408,109 @@ def fill_frame_tasks(
             A[ar : ar + 3, :] = J[3:]
             drift[ar : ar + 3] = d[3:]
             orientation_error(R_d[k], R[k], error[ar : ar + 3])
+
+
+@kernel
+def independent_rows(A, b, r0, r1, nv, tol, removed):
+    """The equality rows r0:r1 of A (J on their first nv columns, zero on the others), b: where some
+    are dependent, cut to an independent subset that states the same constraint, written from r0
+    on; returns the rows then in use. Nothing is written when every row is independent.
+
+    Rank revealing: a pivoted Cholesky factorisation G = L L^T of the Gram matrix G = J J^T, each
+    step taking the row farthest from the span of those taken (its distance, the square root of
+    the pivot); it stops at the first row within `tol` of that span. The rows left out (their
+    indices from r0, increasing, in `removed`; -1 after them) are then combinations of those kept
+    (to within tol), and J alpha_dot = b holds only for b in range(J) = range(L): b is replaced by
+    its least-squares projection on that range, b' = L (L^T L)^-1 L^T b (the constraint in the range
+    of the contact Jacobian: consistent, whichever rows the pivoting keeps), and the kept rows keep
+    theirs of b'. Element loops over each row's nonzero columns: at most 12 rows, a few dozen
+    columns."""
+    k = r1 - r0
+    removed[:] = -1
+    if k == 0:
+        return 0
+    # G over each row's nonzero columns (a sole's row is zero off the joints that support it)
+    nz = np.empty((k, nv), dtype=np.int64)
+    count = np.zeros(k, dtype=np.int64)
+    for i in range(k):
+        for c in range(nv):
+            if A[r0 + i, c] != 0.0:
+                nz[i, count[i]] = c
+                count[i] += 1
+    G = np.empty((k, k))
+    for i in range(k):
+        for j in range(i + 1):
+            s = 0.0
+            for n in range(count[i]):
+                c = nz[i, n]
+                s += A[r0 + i, c] * A[r0 + j, c]
+            G[i, j] = G[j, i] = s
+    perm = np.arange(k)
+    d = np.empty(k)  # each row's squared distance from the span of the rows taken
+    for i in range(k):
+        d[i] = G[i, i]
+    L = np.zeros((k, k))  # L[i, m]: row i's component along the m-th row taken
+    rank = k
+    for m in range(k):
+        best = m
+        for i in range(m + 1, k):
+            if d[perm[i]] > d[perm[best]]:
+                best = i
+        if d[perm[best]] <= tol * tol:
+            rank = m
+            break
+        perm[m], perm[best] = perm[best], perm[m]
+        p = perm[m]
+        L[p, m] = np.sqrt(d[p])
+        for i in range(m + 1, k):
+            q = perm[i]
+            s = G[q, p]
+            for n in range(m):
+                s -= L[q, n] * L[p, n]
+            L[q, m] = s / L[p, m]
+            d[q] -= L[q, m] * L[q, m]
+    if rank == k:
+        return k
+    keep = np.sort(perm[:rank])
+    out = np.sort(perm[rank:])
+    removed[: k - rank] = out
+    # z = (L^T L)^-1 L^T b: N = L^T L = C C^T (Cholesky), C w = L^T b, C^T z = w
+    N = np.zeros((rank, rank))
+    z = np.zeros(rank)
+    for a in range(rank):
+        for c in range(k):
+            z[a] += L[c, a] * b[r0 + c]
+        for e in range(a + 1):
+            s = 0.0
+            for c in range(k):
+                s += L[c, a] * L[c, e]
+            N[a, e] = s
+    C = np.zeros((rank, rank))
+    for a in range(rank):
+        for e in range(a + 1):
+            s = N[a, e]
+            for n in range(e):
+                s -= C[a, n] * C[e, n]
+            C[a, e] = np.sqrt(s) if a == e else s / C[e, e]
+    for a in range(rank):
+        s = z[a]
+        for n in range(a):
+            s -= C[a, n] * z[n]
+        z[a] = s / C[a, a]
+    for a in range(rank - 1, -1, -1):
+        s = z[a]
+        for n in range(a + 1, rank):
+            s -= C[n, a] * z[n]
+        z[a] = s / C[a, a]
+    bk = np.empty(rank)  # b' on the kept rows
+    for n in range(rank):
+        s = 0.0
+        for a in range(rank):
+            s += L[keep[n], a] * z[a]
+        bk[n] = s
+    for n in range(rank):  # keep is increasing: each row moves up or stays
+        i = keep[n]
+        if i != n:
+            A[r0 + n, :] = A[r0 + i, :]
+        b[r0 + n] = bk[n]
+    return rank
