@@ -19,8 +19,8 @@ LEG = [
 SMALL = '<inertial pos="0 0 0" mass="0.3" diaginertia="0.0003 0.0003 0.0003"/>'
 
 
-def _leg(side: str, y: float) -> str:
-    j = [f'<joint name="{side}_{n}" axis="{a}" range="{r}"/>' for n, a, r in LEG]
+def _leg(side: str, y: float, without: tuple[str, ...]) -> str:
+    j = [f'<joint name="{side}_{n}" axis="{a}" range="{r}"/>' if n not in without else "" for n, a, r in LEG]
     return f"""
     <body name="{side}_hip_yaw_link" pos="0 {y} -0.1">{SMALL}{j[0]}
      <body name="{side}_hip_roll_link">{SMALL}{j[1]}
@@ -63,11 +63,12 @@ def _arm(side: str, y: float) -> str:
       </body>"""
 
 
-def write_small_humanoid(folder: Path) -> Path:
+def write_small_humanoid(folder: Path, without: tuple[str, ...] = ()) -> Path:
     """models/little.xml and robots/little.yaml under `folder` (the robot file names the model by a path
-    relative to its own folder); the robot file's path."""
+    relative to its own folder); the robot file's path. `without`: leg joints (of LEG) welded, e.g.
+    ("hip_yaw",) for legs of five joints."""
     joints = (
-        [f"{s}_{n}" for s in ("left", "right") for n, _, _ in LEG]
+        [f"{s}_{n}" for s in ("left", "right") for n, _, _ in LEG if n not in without]
         + ["waist_pitch", "waist_yaw"]
         + [f"{s}_{n}" for s in ("left", "right") for n in ("shoulder_pitch", "shoulder_roll", "elbow")]
     )
@@ -96,7 +97,7 @@ def write_small_humanoid(folder: Path) -> Path:
         <geom type="box" size="0.09 0.14 0.16" pos="0 0 0.18"/>
         {_arm("left", 0.19)}{_arm("right", -0.19)}
       </body>
-      </body>{_leg("left", 0.1)}{_leg("right", -0.1)}
+      </body>{_leg("left", 0.1, without)}{_leg("right", -0.1, without)}
     </body>
   </worldbody>
   <actuator>

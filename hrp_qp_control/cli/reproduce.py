@@ -37,6 +37,7 @@ SUMMARY_KEYS = (
     "ticks",
     "torque_limit_violations",
     "qp_failures",
+    "qp_failed_share",
     "cycle_ms_median",
     "cycle_ms_p99",
     "normal_force_gap_mean_N",
@@ -102,11 +103,15 @@ def default_out_dir() -> Path:
 
 
 def final_table(summaries) -> str:
+    from hrp_qp_control.experiments.closed_loop import failed_ticks_note
+
     lines = [
         f"{'run':<26} {'result':<10} {'sim s':>6} {'torque-lim':>10} {'chest err':>9} {'CoM xy':>8} {'max dFz':>8}"
     ]
     for s in summaries:
         result = "fell" if s["fell"] else ("completed" if s["completed"] else "stopped")
+        if failed_ticks_note(s):
+            result = f"QP {100 * s['qp_failed_share']:.1f}%"
         chest = s.get("chest_pitch_final_error_deg")
         com = s.get("com_xy_rms_m")
         gap = s.get("normal_force_discrepancy_max_N")

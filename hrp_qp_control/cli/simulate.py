@@ -81,7 +81,7 @@ def run(args) -> int:
     from sim_bridge.params import load_sim_params
     from sim_bridge.simulator import Simulator
 
-    from hrp_qp_control.experiments.closed_loop import ClosedLoop
+    from hrp_qp_control.experiments.closed_loop import ClosedLoop, failed_ticks_note
     from hrp_qp_control.controller.controller import WholeBodyController
     from hrp_qp_control.controller.config import ControllerConfig
     from hrp_qp_control.robot.model import build_controller_model
@@ -105,6 +105,8 @@ def run(args) -> int:
         return 2
     for task, why in ctrl.skipped_tasks.items():
         print(f"hrpqp simulate: note: task {task} left out ({why})", file=sys.stderr)
+    if ctrl.contact_note:
+        print(f"hrpqp simulate: note: robot {desc.name}: {ctrl.contact_note}", file=sys.stderr)
     duration = args.duration if args.duration is not None else getattr(hook, "duration", 10.0)
     bar = None if args.no_progress else progress_bar()
     summary = loop.run(duration, hook=hook, progress=bar)
@@ -115,9 +117,11 @@ def run(args) -> int:
     summary["scenario"] = args.scenario
     summary["robot"] = desc.identity()
     write_json(summary, args.json)
+    failed = failed_ticks_note(summary)
     print(
         f"{args.scenario} [{args.mode}, {desc.name}]: {'FELL' if summary['fell'] else 'stood'} "
-        f"{summary['duration_s']:.2f} s, torque-limit violations {summary['torque_limit_violations']}, "
+        f"{summary['duration_s']:.2f} s, {failed + ', ' if failed else ''}"
+        f"torque-limit violations {summary['torque_limit_violations']}, "
         f"QP failures {summary['qp_failures']}, step median {summary['cycle_ms_median']:.3f} ms "
         f"p99 {summary['cycle_ms_p99']:.3f} ms",
         file=sys.stderr,

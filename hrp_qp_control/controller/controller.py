@@ -36,9 +36,10 @@ import pinocchio as pin
 from .constraints import Constraint, JointLimits
 from .config import ControllerConfig, TaskConfig, check_constraint, check_task, task_from_config
 from hrp_qp_control.robot.dynamics import RobotDynamics
+from .qp.contact_rank import dependent_soles_note
 from .qp.formulation import Formulation, contact_surfaces
 from .integral import IntegralTerm
-from hrp_qp_control.robot.model import build_controller_model, joint_map
+from hrp_qp_control.robot.model import build_controller_model, joint_map, start_configuration
 from .qp.solver import DenseQP
 from .reference import Reference, Sample
 from hrp_qp_control.robot.description import FRAME_ROLES, ConfigError, RobotDescription
@@ -105,6 +106,8 @@ class WholeBodyController:
         formulation: the QP's arrays (problem(): this tick's QPProblem).
         qp: the solver (its status, iterations, time).
         skipped_tasks: task -> why it was left out (a frame role this robot does not map).
+        contact_note: one line when the initial contacts' rows (34) are dependent at the robot's
+            start posture (which soles, which directions), else None: a note, not an error.
     """
 
     def __init__(self, desc: RobotDescription, config: dict | ControllerConfig, model: pin.Model | None = None):
@@ -235,6 +238,14 @@ class WholeBodyController:
         self.failure_streak = 0
         self.held_ticks = 0
         self._last_solution: tuple | None = None  # (alpha_dot_r, rho) of the last solved tick
+
+        # Said once, not an error: the soles' rows (34) dependent at the robot's start (contact_rank.py).
+        initial = {n: c.frame_id for n, c in self.soles.items() if n in cfg.contacts.soles}
+        self.contact_note: str | None = None
+        if initial:
+            start = RobotDynamics(model)
+            start.update(start_configuration(desc, model), np.zeros(nv))
+            self.contact_note = dependent_soles_note(start, initial, form.rank_tolerance)
 
     def _load_state(self, state: RobotState) -> None:
         q, v = np.asarray(state.q, dtype=float), np.asarray(state.v, dtype=float)

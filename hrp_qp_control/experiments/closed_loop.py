@@ -17,6 +17,20 @@ from hrp_qp_control.controller.controller import WholeBodyController
 from hrp_qp_control.robot.state import RobotState
 from hrp_qp_control.robot.velocity import velocity_source
 
+# A run with more than this share of its ticks failed by the QP is not completed: it ran on the
+# fallbacks (the held solution, the safe command), not on the controller. A held tick is a failed one.
+FAILED_TICK_SHARE = 0.01
+
+
+def failed_ticks_note(summary: dict) -> str | None:
+    """One line saying that a run's failed ticks were beyond FAILED_TICK_SHARE, or None."""
+    if summary["qp_failed_share"] <= FAILED_TICK_SHARE:
+        return None
+    return (
+        f"FAILED: {summary['qp_failures']} of {summary['ticks']} ticks ({100 * summary['qp_failed_share']:.1f} %) "
+        f"failed the QP or held its last solution (more than {100 * FAILED_TICK_SHARE:g} %)"
+    )
+
 
 @dataclass
 class TickLog:
@@ -176,8 +190,9 @@ class ClosedLoop:
         return self.summary(violations, fell, ticks)
 
     def summary(self, violations: int, fell: bool, ticks: int) -> dict:
-        """The run's outcome: fell, completed, QP failures, cycle times, final task errors, contact
-        force gaps, windup ticks, QP iteration statistics."""
+        """The run's outcome: fell, completed (every tick run, no fall, at most FAILED_TICK_SHARE of the
+        ticks failed), QP failures and their share, cycle times, final task errors, contact force
+        gaps, windup ticks, QP iteration statistics."""
         log, ctrl = self.log, self.ctrl
         if log is None:
             raise RuntimeError("no run to summarise")
@@ -187,16 +202,18 @@ class ClosedLoop:
             name: float(err[-1, i]) for i, name in enumerate(log.task_names) if log.n and np.isfinite(err[-1, i])
         }
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
+        failures = int(np.count_nonzero(~log.ok))
+        share = failures / log.n if log.n else 0.0
         return {
             "fell": bool(fell),
-            # a run whose every QP failed held safe commands only: never a completed run
-            "completed": bool(log.n == ticks and not fell and not (log.n and not log.ok.any())),
+            "completed": bool(log.n == ticks and not fell and share <= FAILED_TICK_SHARE),
             "every_qp_failed": bool(log.n and not log.ok.any()),
             "duration_s": float(log.n * ctrl.period),
             "ticks": int(log.n),
             "mode": ctrl.mode,
             "torque_limit_violations": int(violations),
-            "qp_failures": int(np.count_nonzero(~log.ok)),
+            "qp_failures": failures,
+            "qp_failed_share": share,
             "cycle_ms_median": float(np.median(cyc)) if log.n else float("nan"),
             "cycle_ms_p99": float(np.percentile(cyc, 99)) if log.n else float("nan"),
             "cycle_ms_max": float(cyc.max()) if log.n else float("nan"),

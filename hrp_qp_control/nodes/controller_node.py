@@ -124,6 +124,8 @@ class ControllerNode:
         self.ctrl = WholeBodyController(self.desc, cfg, model)
         for task, why in self.ctrl.skipped_tasks.items():
             self.log.info(f"task {task} left out ({why})")
+        if self.ctrl.contact_note:
+            self.log.info(f"note: robot {self.desc.name}: {self.ctrl.contact_note}")
         self.velocity_name = own["velocity"]
         self.velocity = velocity_source(self.velocity_name, model)  # a stamp that goes back restarts it
         self.period_ns = int(round(cfg.period * 1e9))

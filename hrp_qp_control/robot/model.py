@@ -100,3 +100,23 @@ def joint_map(desc: RobotDescription, model: pin.Model) -> JointMap:
         sole_vertex_frame_ids={s.name: tuple(frame(v) for v in s.vertex_sites) for s in desc.soles.values()},
         identity=bool(np.array_equal(v_idx, np.arange(6, 6 + nj)) and np.array_equal(q_idx, np.arange(7, 7 + nj))),
     )
+
+
+def start_configuration(desc: RobotDescription, model: pin.Model) -> np.ndarray:
+    """The pinocchio configuration of the robot's start: its initial keyframe (the MJCF's qpos0 when
+    it has none), the floating base in pinocchio's convention (quaternion x, y, z, w)."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(desc.model_path))
+    d = mujoco.MjData(m)
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, desc.initial_keyframe) if desc.initial_keyframe else -1
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(m, d, key)
+    q = pin.neutral(model)
+    if model.nq > len(desc.joint_names):  # the floating base: MuJoCo's free joint [p, qw, qx, qy, qz]
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, desc.floating_base_body)
+        a = m.jnt_qposadr[m.body_jntadr[b]]
+        q[:3], q[3:6], q[6] = d.qpos[a : a + 3], d.qpos[a + 4 : a + 7], d.qpos[a + 3]
+    for name, i in zip(desc.joint_names, joint_map(desc, model).q_idx):
+        q[i] = d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]]
+    return q

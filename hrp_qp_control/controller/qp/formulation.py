@@ -29,53 +29,11 @@ import numpy as np
 from collections.abc import Sequence
 
 from . import kernels
+from .contact_rank import DEPENDENT_ROW_TOLERANCE, independent_rows_numpy
 from .problem import QPProblem
 from ..constraints import Constraint, ConstraintRows, ContactSurface, JointLimits
 from hrp_qp_control.robot.dynamics import RobotDynamics
 from ..task_stack import TaskStack
-
-
-# A sole row (34) within this distance of the span of the others is dependent on them (units of the
-# Jacobian's rows: m for the linear ones, 1 for the angular ones). Measured (docs/architecture.md,
-# "Dependent contact rows"): the six-joint legs' rows stay >= 0.129 from the others' span (the
-# smallest singular value of the two soles' 12 rows, HRP-5P-like and TALOS through bowing and lifting
-# feet); a five-joint-leg humanoid's (Unitree H1) are 1e-17 at its start and up to 2.5e-3 while its
-# CoM task pushes sideways, where rows kept at 1e-3 made the QP infeasible.
-DEPENDENT_ROW_TOLERANCE = 1e-2
-
-
-def independent_rows_numpy(A, b, r0: int, r1: int, nv: int, tol: float, removed: np.ndarray) -> int:
-    """kernels.independent_rows in numpy (the formulation without numba): the same pivoted Cholesky
-    factorisation of J J^T, the same projection of b on range(J); the rows then in use from r0."""
-    k = r1 - r0
-    removed[:] = -1
-    if k == 0:
-        return 0
-    J = A[r0:r1, :nv]
-    G = J @ J.T
-    d = G.diagonal().copy()  # each row's squared distance from the span of the rows taken
-    L = np.zeros((k, k))
-    perm = np.arange(k)
-    rank = k
-    for m in range(k):
-        best = m + int(np.argmax(d[perm[m:]]))
-        if d[perm[best]] <= tol * tol:
-            rank = m
-            break
-        perm[[m, best]] = perm[[best, m]]
-        p, rest = perm[m], perm[m + 1 :]
-        L[p, m] = np.sqrt(d[p])
-        L[rest, m] = (G[rest, p] - L[rest, :m] @ L[p, :m]) / L[p, m]
-        d[rest] -= L[rest, m] ** 2
-    if rank == k:
-        return k
-    keep = np.sort(perm[:rank])
-    removed[: k - rank] = np.sort(perm[rank:])
-    Lr = L[:, :rank]
-    b_keep = Lr[keep] @ np.linalg.solve(Lr.T @ Lr, Lr.T @ b[r0:r1])
-    A[r0 : r0 + rank] = A[r0 + keep]
-    b[r0 : r0 + rank] = b_keep
-    return rank
 
 
 def _indices(idx, n: int) -> np.ndarray:

@@ -128,10 +128,16 @@ class Progress:
         self.stream.flush()
 
     def end(self, summary: dict) -> None:
-        """Close the bar of a run that stopped early (a fall)."""
+        """Close the bar of a run that stopped early (a fall); one line when too many of its ticks
+        failed (closed_loop.failed_ticks_note)."""
+        from ..closed_loop import failed_ticks_note
+
         if self.inline and not summary["loop_completed"]:
             self.stream.write("\n")
-            self.stream.flush()
+        failed = failed_ticks_note(summary)
+        if failed:
+            self.stream.write(f"{self.name}: {failed}\n")
+        self.stream.flush()
 
 
 class _Recorder:
@@ -419,6 +425,7 @@ SWEEP_KEYS = (
     "duration_s",
     "torque_limit_violations",
     "qp_failures",
+    "qp_failed_share",
     "scenario_phase",
     "com_xy_rms_m",
     "normal_force_discrepancy_max_N",
