@@ -29,6 +29,7 @@ setup(
         (f"share/{PACKAGE}/launch", tree("launch", "*.py")),
         (f"share/{PACKAGE}/models", tree("models", "*.xml")),
         (f"share/{PACKAGE}/models/talos", tree("models/talos")),
+        (f"share/{PACKAGE}/models/h1", tree("models/h1")),
     ],
     python_requires=">=3.10",
     install_requires=[

@@ -6,7 +6,7 @@
 # python -m hrp_qp_control.params.files
 controller:
   ros__parameters:
-    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
+    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos, h1) or a robot file
     period: 0.005                        # controller tick T [s, > 0]
     qp:
       regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]

@@ -4,7 +4,7 @@
 # python -m hrp_qp_control.params.files
 sim_bridge:
   ros__parameters:
-    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
+    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos, h1) or a robot file
     physics_dt: 0.001                    # physics time step [s, > 0]
     integrator: discrete                 # MuJoCo integrator (see docs/simulator.md) [discrete | implicitfast | implicit]
     actuator:

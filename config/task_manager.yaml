@@ -4,7 +4,7 @@
 # python -m hrp_qp_control.params.files
 task_manager:
   ros__parameters:
-    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos) or a robot file
+    robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos, h1) or a robot file
     reference_period: 0.005              # the controller's tick: references are sampled on this grid [s, > 0]
     update_period: 0.02                  # sim time between task-manager updates (a multiple of reference_period) [s, > 0]
     reference_lead: 0.2                  # references and contact switches computed from the state at t take effect at t + lead [s, > 0]

@@ -55,7 +55,7 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "robot",
                 default_value="hrp5p_like",
-                description="a packaged robot (hrp5p_like, talos) or a robot file, for all three nodes",
+                description="a packaged robot (hrp5p_like, talos, h1) or a robot file, for all three nodes",
             ),
             DeclareLaunchArgument(
                 "use_sim_time", default_value="true", description="nodes follow the simulator's /clock"

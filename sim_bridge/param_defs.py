@@ -20,7 +20,7 @@ SIM_BRIDGE_PARAMS = Schema(
         "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref",
     },
     params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos, h1) or a robot file"),
         Param("physics_dt", 0.001, "physics time step", "s", positive=True),
         Param(
             "integrator",

@@ -2,7 +2,8 @@
 its numpy version, the one without numba) against the straightforward numpy expressions of (22)
 and (32)-(34), in both contact models and the three integral modes, through a sole's release
 (active, releasing, released); the kernels compiled and run as Python on the same inputs;
-pinocchio's log3 against the kernels'; and no compilation inside a tick."""
+pinocchio's log3 against the kernels'; no compilation inside a tick; and the six-joint legs' QP the
+same, bit for bit, with the dependent-row cut (kernels.independent_rows) as without it."""
 
 import copy
 
@@ -11,14 +12,14 @@ import pinocchio as pin
 import pytest
 
 from hrp_qp_control.experiments.closed_loop import ClosedLoop
-from hrp_qp_control.controller.qp import kernels
+from hrp_qp_control.controller.qp import formulation, kernels
 from hrp_qp_control.controller.controller import WholeBodyController
 from hrp_qp_control.controller.config import ControllerConfig
 from hrp_qp_control.robot.dynamics import LOCAL, LWA
 from sim_bridge.params import SimParams
 from sim_bridge.simulator import Simulator
 
-KERNELS = ("fill_cost", "fill_constraints", "fill_force_regularisation", "fill_frame_tasks")
+KERNELS = ("fill_cost", "fill_constraints", "fill_force_regularisation", "fill_frame_tasks", "independent_rows")
 RELEASED_SOLE = "left"
 
 
@@ -214,6 +215,37 @@ def test_a_soles_anchor_and_gains_set_at_run_time_reach_the_qp(desc, compiled):
 
     run_releasing(ctrl, loop, 0.05, check)
     assert len(checked) > 5
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernels", "numpy"])
+@pytest.mark.parametrize("model", ["pyramid", "wrench"])
+def test_six_joint_legs_qp_is_unchanged_by_the_dependent_row_cut(desc, model, compiled, monkeypatch):
+    """The HRP-5P-like robot's QP, every tick through a sole's release: the arrays it was solved with
+    (the cut in) bit for bit those filled again at the same state with the cut replaced by keeping
+    every row (the QP before the cut). On the same state: two closed loops in one process differ
+    by proxsuite's rounding (runtime/determinism.py), not by the QP."""
+    if compiled and not kernels.COMPILED:
+        pytest.skip("kernels not compiled (numba missing or NUMBA_DISABLE_JIT)")
+    ctrl, loop = controller(desc, model, "passivity", compiled)
+    gamma, checked = ctrl.config.regularization, []
+
+    def keep_all(A, b, r0, r1, nv, tol, removed):
+        return r1 - r0
+
+    def check(c, Ls, MinvLs, aware):
+        form = c.formulation
+        solved = [x.tobytes() for x in form.problem()]
+        assert not form.released_rows
+        with monkeypatch.context() as m:
+            m.setattr(kernels, "independent_rows", keep_all)
+            m.setattr(formulation, "independent_rows_numpy", keep_all)
+            form.constraints(c.dyn, c._q, c._v, Ls, MinvLs, aware, c._t)
+            form.regularise_forces(gamma)
+        assert [x.tobytes() for x in form.problem()] == solved
+        checked.append(form.n_eq)
+
+    run_releasing(ctrl, loop, 0.15, check)
+    assert len(checked) == 30 and {18, 12} <= set(checked) and loop.log.ok.all()
 
 
 def test_compiled_and_plain_kernels_agree(desc, monkeypatch):

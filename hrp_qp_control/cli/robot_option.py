@@ -8,5 +8,5 @@ def add_robot_argument(parser) -> None:
         "--robot",
         default=None,
         metavar="ROBOT",
-        help="a packaged robot (hrp5p_like, talos) or a robot file (default: the params files', hrp5p_like)",
+        help="a packaged robot (hrp5p_like, talos, h1) or a robot file (default: the params files', hrp5p_like)",
     )

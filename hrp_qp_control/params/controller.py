@@ -65,7 +65,7 @@ CONTROLLER_PARAMS = Schema(
     },
     sections={"tasks": PACKAGED_TASKS},
     params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos, h1) or a robot file"),
         Param("period", 0.005, "controller tick T", "s", positive=True),
         Param(
             "failure_hold_ticks",

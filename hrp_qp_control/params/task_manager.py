@@ -58,7 +58,7 @@ TASK_MANAGER_PARAMS = Schema(
     "Generated from TASK_MANAGER_PARAMS (hrp_qp_control/params/task_manager.py): edit there, then run\n"
     "python -m hrp_qp_control.params.files",
     params=(
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos, h1) or a robot file"),
         Param(
             "reference_period", 0.005, "the controller's tick: references are sampled on this grid", "s", positive=True
         ),

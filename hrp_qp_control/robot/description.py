@@ -87,7 +87,7 @@ class RobotDescription:
 
     @classmethod
     def load(cls, robot: str | Path = "hrp5p_like") -> "RobotDescription":
-        """A packaged robot by name (hrp5p_like, talos) or a robot file by path."""
+        """A packaged robot by name (hrp5p_like, talos, h1) or a robot file by path."""
         p = robot_file(robot)
         return cls.from_dict(load_yaml(p, "robot file"), source=p)
 
