@@ -227,7 +227,11 @@ def runs_table(datas: list[dict]) -> str:
 
 
 def _simulate_name(summary: dict) -> str:
-    return f"{summary['scenario']}_{summary['mode']}"
+    """scenario_mode, and the robot file when it is not the robot's own (another start, say)."""
+    name = f"{summary['scenario']}_{summary['mode']}"
+    robot = summary.get("robot") or {}
+    file = Path(robot.get("file") or "")
+    return name if not robot.get("file") or file.stem == robot.get("name") else f"{name} ({file.name})"
 
 
 def sweep_table(datas: list[dict]) -> str:
@@ -253,6 +257,18 @@ TABLES = {
             "docs/data/talos_stand_none.json",
             "docs/data/talos_stand_decoupled.json",
             "docs/data/talos_stand_passivity.json",
+        ),
+        runs_table,
+    ),
+    "h1": Table(
+        (
+            "docs/data/h1_stand_none.json",
+            "docs/data/h1_stand_decoupled.json",
+            "docs/data/h1_stand_passivity.json",
+            "docs/data/h1_stand_bent_knees_passivity.json",
+            "docs/data/h1_lifting_feet_none.json",
+            "docs/data/h1_lifting_feet_decoupled.json",
+            "docs/data/h1_lifting_feet_passivity.json",
         ),
         runs_table,
     ),
