@@ -95,8 +95,9 @@ def test_five_joint_small_humanoid_stands_and_lifts_its_feet(five_joint_little, 
 
 
 @pytest.mark.integration
-def test_h1_stands_through_the_three_nodes():
-    b = Bringup({"launch": HRPQP + ["launch", "--robot", "h1", "--duration", "5"]}).start()
+@pytest.mark.parametrize("posture", ["straight", "bent_knees"])
+def test_h1_stands_through_the_three_nodes(posture):
+    b = Bringup({"launch": HRPQP + ["launch", "--robot", H1_FILES[posture], "--duration", "5"]}).start()
     codes = b.run_to_end("launch", 600.0)
     out = b.log_lines("launch")
     assert codes == {"launch": 0}, b.log_text()

@@ -4,7 +4,8 @@
           s: 1 / the task cost's largest curvature, P: the projector onto the forces' internal part
     s.t.  [M_B  -D_B] x = -(C alpha + g)_B - (L s)_B                    (32) underactuation
           -tau - (C alpha + g)_j - (L s)_j <= [M_j  -D_j] x <= tau - ...  (33) torque limits
-          J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact
+          J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact, the
+                soles' rows together cut to an independent subset where dependent (contact_rank.py)
           each contact model's rows on rho, joint range and speed as bounds on alpha_dot_r
           the extra constraints' rows (controller/constraints.py: Constraint), after the soles'
 
