@@ -23,8 +23,9 @@ FAILED_TICK_SHARE = 0.01
 
 
 def failed_ticks_note(summary: dict) -> str | None:
-    """One line saying that a run's failed ticks were beyond FAILED_TICK_SHARE, or None."""
-    if summary["qp_failed_share"] <= FAILED_TICK_SHARE:
+    """One line saying that a run's failed ticks were beyond FAILED_TICK_SHARE, or None (also for a
+    summary from before the share was recorded)."""
+    if summary.get("qp_failed_share", 0.0) <= FAILED_TICK_SHARE:
         return None
     return (
         f"FAILED: {summary['qp_failures']} of {summary['ticks']} ticks ({100 * summary['qp_failed_share']:.1f} %) "
