@@ -18,7 +18,7 @@ PRIORITY_HELP = (
 COMMON = {
     p.name: p
     for p in (
-        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos) or a robot file"),
+        Param("robot", "hrp5p_like", "a packaged robot (hrp5p_like, talos, h1) or a robot file"),
         Param(
             "control_period", 0.005, "the control tick T: a state, a command, a reference sample", "s", positive=True
         ),

@@ -4,7 +4,8 @@
           s: 1 / the task cost's largest curvature, P: the projector onto the forces' internal part
     s.t.  [M_B  -D_B] x = -(C alpha + g)_B - (L s)_B                    (32) underactuation
           -tau - (C alpha + g)_j - (L s)_j <= [M_j  -D_j] x <= tau - ...  (33) torque limits
-          J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact
+          J_c alpha_dot_r = Kp e - Kv v - Jdot alpha - J_c M^-1 L s     (34) each sole in contact, the
+                soles' rows together cut to an independent subset where dependent (contact_rank.py)
           each contact model's rows on rho, joint range and speed as bounds on alpha_dot_r
           the extra constraints' rows (controller/constraints.py: Constraint), after the soles'
 
@@ -29,6 +30,7 @@ import numpy as np
 from collections.abc import Sequence
 
 from . import kernels
+from .contact_rank import DEPENDENT_ROW_TOLERANCE, independent_rows_numpy
 from .problem import QPProblem
 from ..constraints import Constraint, ConstraintRows, ContactSurface, JointLimits
 from hrp_qp_control.robot.dynamics import RobotDynamics
@@ -114,6 +116,11 @@ class Formulation:
             self.C_in[row : row + k, self.rho_cols[name]] = c.inequalities
             self._in_rows[name] = slice(row, row + k)
             row += k
+        # The soles' rows (34) left out this tick as dependent on the others (kernels.independent_rows):
+        # how many, and which (from the first sole row, -1 after them).
+        self.rank_tolerance = DEPENDENT_ROW_TOLERANCE
+        self.removed_rows = np.full(6 * len(soles), -1, dtype=np.int64)
+        self.released_rows = 0
         # Constraints through their protocol, with their columns of x and rows of C_in, each one's
         # rows its own arrays (bound once): the soles (the numpy version's), then the extra ones.
         self.compiled = kernels.COMPILED  # else the numpy versions below (scratch arrays here)
@@ -184,6 +191,7 @@ class Formulation:
         # before any tick: the soles' terms and the outputs are rewritten by every tick's fill
         q = z(int(jl.q_index.max(initial=0)) + 1)
         self._fill_constraints(z((nv, nv)), z(nv), z(nv), z(nv), z(nv), True, np.zeros((6, nv), order="F"), q, z(nv))
+        kernels.independent_rows(z((1, nx)), z(1), 0, 1, nv, 1.0, np.zeros(1, dtype=np.int64))
 
     def _bind(self, dyn: RobotDynamics) -> None:
         """Read the soles' Jacobians from `dyn`'s joint Jacobians (pinocchio's data.J, world frame,
@@ -223,6 +231,10 @@ class Formulation:
             R[:] = R_s
             p[:] = p_s
         row = self._fill_constraints(dyn.M, dyn.nle, dyn.v, Ls, MinvLs, aware, self._J_world, q, v)
+        nb = self.n_b
+        kept = kernels.independent_rows(self.A_eq, self.b_eq, nb, row, self.nv, self.rank_tolerance, self.removed_rows)
+        self.released_rows = row - nb - kept
+        row = nb + kept
         self.n_eq = self._protocol_rows(dyn, extra, t, row, MinvLs, aware) if extra else row
 
     def _protocol_columns(self, dyn: RobotDynamics, protocol: list) -> None:
@@ -356,7 +368,11 @@ class Formulation:
         A_eq, b_eq, D = self.A_eq, self.b_eq, self.D
         # Contact force map D, the soles' constraints (29)/(34) and the extra constraints' rows.
         self._protocol_columns(dyn, self._protocol_all)
-        self.n_eq = self._protocol_rows(dyn, self._protocol_all, t, nb, MinvLs, aware)
+        ns = len(self.soles)
+        row = self._protocol_rows(dyn, self._protocol_all[:ns], t, nb, MinvLs, aware)
+        kept = independent_rows_numpy(self.A_eq, self.b_eq, nb, row, nv, self.rank_tolerance, self.removed_rows)
+        self.released_rows = row - nb - kept
+        self.n_eq = self._protocol_rows(dyn, self._protocol_all[ns:], t, nb + kept, MinvLs, aware)
         act, unact = self.act_v, self.unact_v
         # Underactuation (32).
         if nb:
