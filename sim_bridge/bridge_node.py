@@ -19,12 +19,12 @@ after it arrives. A simulator more than a period behind the wall clock drops the
 an overrun) rather than running a burst of steps the controller cannot follow. Stale-command watchdog: when the applied command answers a
 state older than `stale_periods` control periods (or none has arrived), the joints get the safe hold
 of controller/safety.py instead, at every physics step on the simulator's own state: joint impedance
-around the posture where the command went stale (full torque at `stale_full_torque_error` rad,
-damping time `stale_damping_time`) on top of the last fresh command, torque-limited (a pure damping
+around the posture where the command went stale (full torque at `safe_full_torque_error` rad,
+damping time `safe_damping_time`) on top of the last fresh command, torque-limited (a pure damping
 lets the robot sag onto its knees within a second; never a silent hold of a stale torque); logged
 once per stale episode, counted.
 
-Commands are used whole or not at all (ros/validation.py): a stamp out of range, names that are not
+Commands are used whole or not at all (ros/controller_output.py joint_command): a stamp out of range, names that are not
 exactly the robot's joints, an effort array of another length, a non-finite effort or one beyond
 `effort_limit_factor` times the joint's torque limit reject the message (counted, logged at most
 once a second with the count); the previous command stays in force, for at most the stale-command
@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from hrp_qp_control.ros.node_params import NodeParam
+from hrp_qp_control.ros.startup import NodeParam
 from hrp_qp_control.runtime.scheduling import checked_priority, node_loop
 
 from .param_defs import SIM_BRIDGE_PARAMS
@@ -66,25 +66,20 @@ class SimBridge:
         self.cfg = params.extra
         self.mode = self.cfg["mode"]
         self.thread_priority = checked_priority(self.cfg["thread_priority"])
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, not {self.mode!r}")
         self.desc = RobotDescription.load(params.robot)
         self.sim = Simulator(self.desc, params)
-        period = float(self.cfg["control_period"])
-        self.steps = int(round(period / params.physics_dt))
-        if self.steps < 1 or abs(self.steps * params.physics_dt - period) > 1e-12:
-            raise ValueError(f"control_period {period} is not a multiple of physics_dt {params.physics_dt}")
-        self.period_ns = int(round(period * 1e9))
+        self.period_ns = int(round(self.cfg["control_period"] * 1e9))
         self.physics_ns = int(round(params.physics_dt * 1e9))
+        self.steps = self.period_ns // self.physics_ns  # a whole number (the schema checks it)
         self.nj = self.desc.nj
         from hrp_qp_control.controller.safety import SafeHold
-        from hrp_qp_control.ros import validation
+        from hrp_qp_control.ros.state_input import JointMap, Rejects
 
-        self.validation, self.rejects = validation, validation.Rejects()
-        self.command_names = validation.JointNames(self.desc.joint_names)
+        self.rejects = Rejects()
+        self.command_joints = JointMap(self.desc.joint_names)
         self.torque_limits = np.asarray(self.desc.torque_limits, dtype=float)
         self.safe_hold = SafeHold(
-            self.torque_limits, float(self.cfg["stale_full_torque_error"]), float(self.cfg["stale_damping_time"])
+            self.torque_limits, float(self.cfg["safe_full_torque_error"]), float(self.cfg["safe_damping_time"])
         )
 
         msg = ros.msgs.get
@@ -122,12 +117,14 @@ class SimBridge:
 
     # -- topics -------------------------------------------------------------------------------
     def _on_command(self, msg):
-        v = self.validation
+        from hrp_qp_control.ros.controller_output import joint_command
+        from hrp_qp_control.ros.state_input import Invalid
+
         try:
-            stamp, tau = v.joint_command(
-                msg, self.command_names, self.torque_limits, float(self.cfg["effort_limit_factor"])
+            stamp, tau = joint_command(
+                msg, self.command_joints, self.torque_limits, float(self.cfg["effort_limit_factor"])
             )
-        except v.Invalid as e:
+        except Invalid as e:
             self.bad_commands += 1
             self.rejects.add("/joint_commands", e)
             self.log.error(

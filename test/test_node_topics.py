@@ -5,6 +5,7 @@ recursion, and every node answers --help."""
 
 import subprocess
 import sys
+from types import SimpleNamespace as NS
 
 import numpy as np
 import pinocchio as pin
@@ -12,10 +13,11 @@ import pytest
 
 from hrp_qp_control.controller.reference import Constant
 from hrp_qp_control.tasking.trajectory import LSPB, PoseLSPB
-from hrp_qp_control.nodes.controller_node import tolerated_lambda
+from hrp_qp_control.controller.integral import tolerated_lambda
 from hrp_qp_control.ros.middleware import dds_messages
 from hrp_qp_control.ros import reference_topics as rt
 from hrp_qp_control.ros import state_topics as st
+from hrp_qp_control.ros.state_input import JointMap, JointSetMismatch, StateInput
 
 T_NS = 5_000_000
 get = dds_messages.get
@@ -81,7 +83,7 @@ def test_posture_reference_round_trip_in_description_order():
     ref = LSPB([0.0, 0.1, -0.2], [0.5, 0.1, 0.3], 0.5, t0=0.0)
     msg = rt.posture_reference_msg(JT, names, ref, 0, T_NS)
     # the receiver's description lists the joints in another order
-    got = rt.decode_posture_reference(wire(msg), st.JointOrder(["c", "a", "b"]), T_NS)
+    got = rt.decode_posture_reference(wire(msg), JointMap(["c", "a", "b"]), T_NS)
     s = got.sample(0.25)
     want = ref.sample(0.25)
     np.testing.assert_allclose(s.pos, want.pos[[2, 0, 1]], atol=1e-12)
@@ -120,6 +122,12 @@ def test_settings_round_trip_and_bad_settings():
         rt.decode_settings(bad)
 
 
+def _state_input(names, robot="robot test"):
+    nj = len(names)
+    desc = NS(joint_names=tuple(names), position_limits=np.full((nj, 2), [-np.inf, np.inf]), summary=lambda: robot)
+    return StateInput(desc, joint_range_tolerance=0.2, max_joint_speed=50.0)
+
+
 def test_state_messages_round_trip_and_pairing():
     names = ["j0", "j1", "j2"]
     js = st.fill_joint_state(
@@ -128,20 +136,55 @@ def test_state_messages_round_trip_and_pairing():
     quat = np.array([0.1, -0.2, 0.3, 0.9])
     quat /= np.linalg.norm(quat)
     od = st.fill_odometry(get("nav_msgs/msg/Odometry")(), 42 * T_NS, [1.0, 2.0, 0.8], quat, [0.1, 0, 0], [0, 0, 0.2])
-    pairing = st.StatePairing()
+    states = _state_input(["j2", "j0", "j1"])  # the receiver's robot lists the joints in another order
     older = st.fill_odometry(get("nav_msgs/msg/Odometry")(), 41 * T_NS, [0, 0, 0], [0, 0, 0, 1], [0] * 3, [0] * 3)
-    assert pairing.add_odom(wire(older)) is None
-    assert pairing.add_joints(wire(js)) is None
-    pair = pairing.add_odom(wire(od))
-    assert pair is not None and pairing.dropped == 1  # the unmatched older half
-    state = st.robot_state(*pair, st.JointOrder(["j2", "j0", "j1"]))
-    assert state.stamp == 42 * T_NS
-    np.testing.assert_allclose(state.q, [1.0, 2.0, 0.8, *quat, 0.3, 0.1, 0.2])
-    np.testing.assert_allclose(state.v, [0.1, 0, 0, 0, 0, 0.2, 3.0, 1.0, 2.0])
-    np.testing.assert_allclose(state.tau_measured, [7.0, 5.0, 6.0])
+    assert states.odometry(wire(older)).state is None
+    assert states.joint_state(wire(js)).state is None
+    arrival = states.odometry(wire(od))
+    assert arrival.state is not None and not arrival.new_simulation
+    assert states.pairing.dropped == 1  # the unmatched older half
+    state = arrival.state
+    assert state.stamp == 42 * T_NS and state.t == pytest.approx(0.21)
+    np.testing.assert_array_equal(state.q, [1.0, 2.0, 0.8, *quat, 0.3, 0.1, 0.2])
+    np.testing.assert_array_equal(state.v, [0.1, 0, 0, 0, 0, 0.2, 3.0, 1.0, 2.0])
+    np.testing.assert_array_equal(state.tau_measured, [7.0, 5.0, 6.0])
     assert od.header.frame_id == "world" and od.child_frame_id == "base_link"
-    with pytest.raises(KeyError, match="j3"):
-        st.JointOrder(["j0", "j3"]).permutation(names)
+    with pytest.raises(JointSetMismatch, match="missing: 'j3'"):
+        JointMap(["j0", "j1", "j2", "j3"]).permutation(names)
+
+
+def test_state_input_rejects_once_counts_and_sees_a_new_simulation():
+    JS, Od = get("sensor_msgs/msg/JointState"), get("nav_msgs/msg/Odometry")
+    joints = lambda k, names=("j0",): wire(
+        st.fill_joint_state(JS(), k * T_NS, names, [0.0] * len(names), [0.0] * len(names), [])
+    )
+    odom = lambda k: wire(st.fill_odometry(Od(), k * T_NS, [0, 0, 0.8], [0, 0, 0, 1], [0] * 3, [0] * 3))
+    states = _state_input(["j0"], robot="robot one")
+    for k in (1, 2):
+        states.joint_state(joints(k))
+        assert states.odometry(odom(k)).state.stamp == k * T_NS
+    bad = odom(3)
+    bad.twist.twist.angular.x = float("nan")
+    arrival = states.odometry(bad)
+    assert arrival.state is None and arrival.stamp == 3 * T_NS and "non-finite" in arrival.rejected
+    assert states.rejects.total == 1 and states.rejects.by_topic[st.ODOM] == 1
+    states.joint_state(joints(0))  # a restarted simulator: its first state is before the last one
+    arrival = states.odometry(odom(0))
+    assert arrival.state.stamp == 0 and arrival.new_simulation
+    states.joint_state(joints(1))
+    assert not states.odometry(odom(1)).new_simulation
+    # another robot's joint states are only rejections while the robot's have arrived
+    assert not any(states.joint_state(joints(2, ("x0",))).robot_mismatch for _ in range(5))
+    assert states.robot_mismatch is None and states.rejects.by_topic[st.JOINT_STATES] == 5
+
+
+def test_another_robots_joint_states_are_said_once():
+    JS = get("sensor_msgs/msg/JointState")
+    states = _state_input(["j0", "j1"], robot="robot one")
+    other = wire(st.fill_joint_state(JS(), 0, ["x0", "x1"], [0.0] * 2, [0.0] * 2, []))
+    said = [states.joint_state(other).robot_mismatch for _ in range(5)]
+    assert said == [False, False, True, False, False]
+    assert states.robot_mismatch.startswith("the simulator's joints are not those of robot one: unknown joint(s)")
 
 
 @pytest.mark.parametrize("joints_first", [True, False])
@@ -150,23 +193,23 @@ def test_pairing_drops_a_dead_streams_halves_when_a_new_stream_starts(joints_fir
     JS, Od = get("sensor_msgs/msg/JointState"), get("nav_msgs/msg/Odometry")
     joints = lambda k, v: wire(st.fill_joint_state(JS(), k * T_NS, ["j0"], [v], [0.0], [0.0]))
     odom = lambda k: wire(st.fill_odometry(Od(), k * T_NS, [0, 0, 0.8], [0, 0, 0, 1], [0] * 3, [0] * 3))
-    pairing = st.StatePairing()
+    states = _state_input(["j0"])
     for k in range(1, 5):  # the old simulation, ticks 1..4 paired
-        pairing.add_joints(joints(k, 0.0))
-        assert pairing.add_odom(odom(k)) is not None
-    assert pairing.add_joints(joints(5, 0.0)) is None  # then it died: tick 5's odometry never came
-    dropped = pairing.dropped
+        states.joint_state(joints(k, 0.0))
+        assert states.odometry(odom(k)).state is not None
+    assert states.joint_state(joints(5, 0.0)).state is None  # then it died: tick 5's odometry never came
+    dropped = states.pairing.dropped
     for k in range(0, 5):  # the new simulation, from t = 0
-        pairing.add_joints(joints(k, 1.0))
-        assert pairing.add_odom(odom(k)) is not None
-    assert pairing.dropped == dropped + 1  # the dead stream's half went with the new stream's first pair
+        states.joint_state(joints(k, 1.0))
+        assert states.odometry(odom(k)).state is not None
+    assert states.pairing.dropped == dropped + 1  # the dead stream's half went with the new stream's first pair
     if joints_first:
-        pairing.add_joints(joints(5, 1.0))
-        pair = pairing.add_odom(odom(5))
+        states.joint_state(joints(5, 1.0))
+        state = states.odometry(odom(5)).state
     else:  # the dead stream's joints half would complete this odometry
-        pairing.add_odom(odom(5))
-        pair = pairing.add_joints(joints(5, 1.0))
-    assert pair is not None and list(pair[0].position) == [1.0]  # tick 5 is the new simulation's
+        states.odometry(odom(5))
+        state = states.joint_state(joints(5, 1.0)).state
+    assert state is not None and list(state.q[7:]) == [1.0]  # tick 5 is the new simulation's
 
 
 def _decays(lam: float, delay: int, period: float, ticks: int = 400) -> bool:
@@ -219,3 +262,107 @@ def test_node_refuses_a_bad_parameter_with_exit_code_2():
     )
     assert out.returncode == 2
     assert "integral.mode" in out.stderr and "bogus" in out.stderr
+
+
+def test_stamp_queue_orders_by_stamp_then_settings_then_arrival():
+    from hrp_qp_control.ros.reference_input import StampQueue
+
+    q, done = StampQueue(), []
+    for stamp, what, setting in (
+        (20, "ref a", False),
+        (10, "ref b", False),
+        (20, "set c", True),
+        (20, "ref d", False),
+        (5, "set e", True),
+    ):
+        q.push(stamp, what, lambda w=what: done.append(w), setting=setting)
+    assert len(q) == 5 and q.arrivals == 5
+    assert [(due, what) for due, what, _ in q.pop_due(10)] == [(5, "set e"), (10, "ref b")]
+    for _, _, apply in q.pop_due(20):
+        apply()
+    assert done == ["set c", "ref a", "ref d"] and len(q) == 0  # settings first at one stamp, then arrival order
+
+
+def test_diagnostics_carry_every_key_in_one_order():
+    from hrp_qp_control.ros.controller_output import DIAGNOSTIC_KEYS, diagnostics_msg
+
+    Array, Status, KeyValue = (
+        get(t)
+        for t in (
+            "diagnostic_msgs/msg/DiagnosticArray",
+            "diagnostic_msgs/msg/DiagnosticStatus",
+            "diagnostic_msgs/msg/KeyValue",
+        )
+    )
+    types = (Array, Status, KeyValue)
+    msg = wire(diagnostics_msg(types, 7, {"qp_status": "solved", "clipped_joints": 2}, {"com": 0.5}, ok=True))
+    s = msg.status[0]
+    assert [kv.key for kv in s.values] == [*DIAGNOSTIC_KEYS, "task_error.com"] and s.values[-1].value == "0.500000"
+    assert (s.level, s.message) == (Status.WARN, "solved")  # clipped torques
+    s = diagnostics_msg(types, 7, {"qp_status": "solved"}, {}, ok=True, condition="fallen: low").status[0]
+    assert (s.level, s.message) == (Status.ERROR, "fallen: low")
+    assert diagnostics_msg(types, 7, {"qp_status": "max_iter"}, {}, ok=False).status[0].level == Status.ERROR
+    with pytest.raises(KeyError, match="step_time_ms"):
+        diagnostics_msg(types, 7, {"step_time_ms": 1.0}, {}, ok=True)
+
+
+def test_the_mcap_logs_diagnostics_have_the_nodes_keys(tmp_path):
+    from mcap.reader import make_reader
+
+    from hrp_qp_control.experiments.closed_loop import TickLog
+    from hrp_qp_control.ros.controller_output import DIAGNOSTIC_KEYS
+    from hrp_qp_control.ros.mcap_log import typestore, write_closed_loop
+
+    log = TickLog.allocate(3, 8, 7, 1, ("left",), ("com", "posture"))
+    log.n, log.t[:] = 3, [0.0, 0.005, 0.01]
+    log.q[:, 6] = 1.0
+    log.ok[:] = [True, False, True]
+    log.task_errors[:, 0] = 0.25
+    log.cycle_s[:] = [1e-3, 3e-3, 2e-3]
+    path = tmp_path / "run.mcap"
+    write_closed_loop(
+        path,
+        log,
+        joint_names=["j"],
+        sole_frames={"left": "left_sole"},
+        tau_measured=np.zeros((3, 1)),
+        mode="passivity",
+        period=0.005,
+    )
+    with open(path, "rb") as f:
+        diags = [
+            typestore().deserialize_cdr(m.data, s.name)
+            for s, _, m in make_reader(f).iter_messages(topics=["/diagnostics"])
+        ]
+    assert len(diags) == 1
+    values = {kv.key: kv.value for kv in diags[0].status[0].values}
+    assert list(values) == [*DIAGNOSTIC_KEYS, "task_error.com"]
+    assert values["integral_mode"] == "passivity" and values["cycle_time_ms_max"] == "1.000" and values["safety"] == ""
+
+
+def test_delay_derating_lowers_lambda_to_the_measured_delays_bound_once():
+    from hrp_qp_control.controller.integral import DelayDerating, IntegralSettings
+
+    settings = IntegralSettings()  # passivity, lambda 200
+    ctrl = NS(mode="passivity", integral=NS(settings=settings))
+    ctrl.set_integral_lambda = lambda lam: setattr(settings, "lambda_passivity", lam)
+    d = DelayDerating(T_NS)
+    assert d.derate(ctrl) is None and d.values(200.0) == {"delay_ms_p99": "", "delay_ticks": "", "lambda_derated": "no"}
+    for _ in range(100):
+        d.add(int(1.5 * T_NS))  # 7.5 ms: the command first acts two ticks after its state
+    assert d.delay_ticks() == 2
+    said = d.derate(ctrl)
+    assert settings.lambda_passivity == pytest.approx(tolerated_lambda(2, 0.005)) and "from 200 to" in said
+    assert d.derate(ctrl) is None  # already within the bound
+    assert d.values(200.0)["lambda_derated"] == "from 200 for a 2-tick delay"
+
+
+def test_diagnostics_every_period_of_sim_time_and_at_once_on_a_new_simulation():
+    from hrp_qp_control.ros.controller_output import DiagnosticsOutput
+
+    ros = NS(msgs=NS(get=get), QOS_STATE=None)
+    node = NS(create_publisher=lambda *args: NS(publish=lambda msg: None))
+    out = DiagnosticsOutput(ros, node, 100 * T_NS)
+    stamps = [k * T_NS for k in range(0, 250, 10)]  # one state in ten
+    assert [s for s in stamps if out.due(s)] == [0, 100 * T_NS, 200 * T_NS]
+    assert out.due(5 * T_NS) and not out.due(50 * T_NS) and out.due(105 * T_NS)  # a new simulation, from 5 ticks

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from proxsuite import proxqp
 
-from hrp_qp_control.params.controller import SOLVERS, default
+from hrp_qp_control.params.controller import CONTROLLER_PARAMS, SOLVERS
+from hrp_qp_control.params.schema import FROM_SCHEMA
 from hrp_qp_control.robot.description import ConfigError
 from .problem import QPProblem
 
@@ -44,21 +45,22 @@ _PROXQP_STATUS = {  # in the backends' common words (QPSolver.status)
 
 
 @dataclass
+@CONTROLLER_PARAMS.fill("qp.", exclude=("qp.regularization",))
 class QPSettings:
     """The `qp.*` parameters (params/controller.py: their definitions) but qp.regularization."""
 
-    solver: str = default("qp.solver")  # one of SOLVERS
-    eliminate_equalities: bool = default("qp.eliminate_equalities")  # the reduced QP (controller/qp/reduced.py)
-    eps_abs: float = default("qp.eps_abs")
-    eps_rel: float = default("qp.eps_rel")
-    max_iter: int = default("qp.max_iter")  # proxsuite: outer iterations; the others: their own cap
-    max_iter_in: int = default("qp.max_iter_in")  # proxsuite: inner (Newton) iterations per outer one
-    active_set_max_iter: int = default("qp.active_set_max_iter")  # daqp: working-set changes per solve
+    solver: str = FROM_SCHEMA  # one of SOLVERS
+    eliminate_equalities: bool = FROM_SCHEMA  # the reduced QP (controller/qp/reduced.py)
+    eps_abs: float = FROM_SCHEMA
+    eps_rel: float = FROM_SCHEMA
+    max_iter: int = FROM_SCHEMA  # proxsuite: outer iterations; the others: their own cap
+    max_iter_in: int = FROM_SCHEMA  # proxsuite: inner (Newton) iterations per outer one
+    active_set_max_iter: int = FROM_SCHEMA  # daqp: working-set changes per solve
     # proxsuite's default 1e-4 called feasible wrench-model QPs infeasible (checked with HiGHS),
     # and so did 1e-6 in 7 ticks of the wrench model's extreme-task test once gamma was defined
     # on the normalised cost (the first one checked: solved cold, feasible for HiGHS); 1e-7: none
-    eps_primal_inf: float = default("qp.eps_primal_inf")
-    max_task_acceleration: float = default("qp.max_task_acceleration")  # |task objective| beyond it fails the tick
+    eps_primal_inf: float = FROM_SCHEMA
+    max_task_acceleration: float = FROM_SCHEMA  # |task objective| beyond it fails the tick
 
 
 class QPSolver:
