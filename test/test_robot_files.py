@@ -136,7 +136,7 @@ def test_every_qp_failed_is_never_completed(tmp_path):
     from hrp_qp_control.runtime.resources import config_path
 
     raw = yaml.safe_load(config_path("controller.yaml").read_text())
-    raw["controller"]["ros__parameters"]["qp"]["max_iter"] = 1
+    raw["controller"]["ros__parameters"]["qp"].update(solver="proxsuite", max_iter=1)  # one outer iteration: fails
     cfg = tmp_path / "controller.yaml"
     cfg.write_text(yaml.safe_dump(raw))
     code, out, err = _hrpqp(
