@@ -18,6 +18,9 @@ from .schema import Param, Schema
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (controller/integral.py)
 GAINS = ("mass", "identity")  # the passivity term's K
 CONTACT_MODELS = ("pyramid", "wrench")  # each a ContactSurface model, controller/constraints.py
+# QP backends (controller/qp/solver.py, backends.py): proxsuite's two dense factorisations, DAQP,
+# Goldfarb-Idnani (quadprog), PIQP
+SOLVERS = ("proxsuite", "proxsuite_primal", "daqp", "quadprog", "piqp")
 TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
 TASK_TYPES = ("posture", *TASK_DIMS)
 FRAME_TASKS = ("position", "orientation", "pose")
@@ -84,14 +87,35 @@ CONTROLLER_PARAMS = Schema(
             "and the contact forces' internal part (docs/architecture.md)",
             positive=True,
         ),
+        Param(
+            "qp.solver",
+            "daqp",
+            "the QP backend (docs/solvers.md: each measured on our recorded QPs); quadprog and piqp are the "
+            "solvers extra",
+            choices=SOLVERS,
+        ),
+        Param(
+            "qp.eliminate_equalities",
+            False,
+            "solve the reduced QP: the equality rows (32), (34) eliminated (controller/qp/reduced.py)",
+        ),
         Param("qp.eps_abs", 1.0e-6, "the solver's absolute tolerance", positive=True),
         Param("qp.eps_rel", 0.0, "the solver's relative tolerance", low=0.0),
-        Param("qp.max_iter", 12, "outer iterations; with max_iter_in they bound a tick's solve", positive=True),
-        Param("qp.max_iter_in", 6, "inner (Newton) iterations per outer one", positive=True),
+        Param(
+            "qp.max_iter", 12, "proxsuite: outer iterations; with max_iter_in they bound a tick's solve", positive=True
+        ),
+        Param("qp.max_iter_in", 6, "proxsuite: inner (Newton) iterations per outer one", positive=True),
+        Param(
+            "qp.active_set_max_iter",
+            100,
+            "daqp: iterations (one working-set change each) that bound a tick's solve; the recorded "
+            "legitimate QPs took at most 17 from a cold start (docs/solvers.md)",
+            positive=True,
+        ),
         Param(
             "qp.eps_primal_inf",
             1.0e-7,
-            "infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called "
+            "proxsuite: infeasibility test, checked at every Newton step (1e-4, the solver's, and 1e-6 called "
             "feasible wrench-model QPs infeasible)",
             positive=True,
         ),
