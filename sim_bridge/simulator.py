@@ -242,3 +242,14 @@ class Simulator:
         w, x, y, _z = d.qpos[rq + 3 : rq + 7]
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)  # world z . base z
         return cos_tilt < np.cos(np.deg2rad(self.desc.max_tilt_deg))
+
+    def open_viewer(self, warn):
+        """MuJoCo's passive viewer on this simulation; None without a display (said through `warn`)."""
+        import os
+
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            warn("viewer: no display; running headless")
+            return None
+        import mujoco.viewer
+
+        return mujoco.viewer.launch_passive(self.mj_model, self.mj_data)

@@ -334,7 +334,7 @@ def test_sim_bridge_command_callback_rejects_and_counts(nodes):
     @given(cmd=hostile_joint_states(names), valid=S.booleans())
     def run(cmd, valid):
         name, fields, stamp = cmd
-        before, tau_before = sim.bad_commands, sim.command_tau
+        before, tau_before = sim.commands.rejects.total, sim.commands.tau
         if valid:
             name, stamp = list(names), (0, 0)
             fields = {"effort": list(np.asarray(loop.desc.torque_limits) * 0.5)}
@@ -347,12 +347,12 @@ def test_sim_bridge_command_callback_rejects_and_counts(nodes):
             }
         cb[st.JOINT_COMMANDS](_joint_state(h.ros, name, fields, stamp))
         if valid:
-            assert sim.bad_commands == before and np.array_equal(sim.command_tau, fields["effort"])
+            assert sim.commands.rejects.total == before and np.array_equal(sim.commands.tau, fields["effort"])
         else:
-            assert sim.bad_commands == before + 1 and sim.command_tau is tau_before  # the previous one stays
+            assert sim.commands.rejects.total == before + 1 and sim.commands.tau is tau_before  # the previous one stays
 
     run()
-    assert sim.rejects.total == sim.bad_commands
+    assert sim.commands.rejects.by_topic["/joint_commands"] == sim.commands.rejects.total
 
 
 def test_controller_and_sim_bridge_still_work_after_the_fuzzing(nodes):
@@ -366,7 +366,7 @@ def test_controller_and_sim_bridge_still_work_after_the_fuzzing(nodes):
     m = h.ros.msgs.get("sensor_msgs/msg/JointState")(name=list(loop.desc.joint_names), effort=[1.0] * loop.desc.nj)
     _stamp(m, 10, 0)
     callbacks(sim)[st.JOINT_COMMANDS](m)
-    assert sim.command_stamp == 10_000_000_000 and np.all(sim.command_tau == 1.0)
+    assert sim.commands.stamp == 10_000_000_000 and np.all(sim.commands.tau == 1.0)
 
 
 def _goal_counts(tm):

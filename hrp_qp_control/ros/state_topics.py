@@ -11,7 +11,9 @@ controller -> sim_bridge:
 Every state message of one tick carries the same header.stamp (sim time), which pairs them.
 Joint order on the wire is the robot description's; a receiver maps names once per name list.
 
-Readers check and parse these messages in ros/state_input.py (the commands: ros/controller_output.py).
+Readers check and parse these messages in ros/state_input.py (the commands: ros/controller_output.py);
+the simulator publishes them through `StateOutput`, the MCAP writer (ros/mcap_log.py) writes them
+with the same fill helpers.
 """
 
 from __future__ import annotations
@@ -86,3 +88,48 @@ def fill_wrench(msg, stamp_ns: int, frame_id: str, wrench6):
 
 def wrench_of(msg) -> np.ndarray:
     return np.concatenate([xyz(msg.wrench.force), xyz(msg.wrench.torque)])
+
+
+class StateOutput:
+    """The simulator's state publishers (the state stream's QoS; /clock best effort): every tick
+    /joint_states, /floating_base/odom, /foot_wrenches/<sole>, /tf and /clock under one stamp, each
+    message built once and refilled."""
+
+    def __init__(self, ros, node, joint_names, sole_frames: dict[str, str], log):
+        """`sole_frames`: sole -> the frame its wrench is given in (its centre site)."""
+        msg = ros.msgs.get
+        JointState, Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
+        Wrench, Clock = msg("geometry_msgs/msg/WrenchStamped"), msg("rosgraph_msgs/msg/Clock")
+        stream = ros.qos_of(STATE_STREAM_QOS)
+        self.joint_names, self.sole_frames = tuple(joint_names), dict(sole_frames)
+        self.joints = node.create_publisher(JointState, JOINT_STATES, stream)
+        self.odom = node.create_publisher(Odometry, ODOM, stream)
+        self._wrenches = {
+            s: (node.create_publisher(Wrench, foot_wrench_topic(s), stream), Wrench()) for s in sole_frames
+        }
+        self._clock = node.create_publisher(Clock, CLOCK, ros.QOS_CLOCK)
+        self._joints_msg, self._odom_msg, self._clock_msg = JointState(), Odometry(), Clock()
+        try:
+            TFMessage, self._Transform = msg("tf2_msgs/msg/TFMessage"), msg("geometry_msgs/msg/TransformStamped")
+            self._tf, self._tf_msg = node.create_publisher(TFMessage, TF, ros.qos_of(TF_QOS)), TFMessage()
+        except ImportError:  # a minimal ROS 2 without tf2_msgs: the rest of the contract is unaffected
+            self._tf = None
+            log.info("tf2_msgs is not installed: /tf is not published")
+
+    def publish(self, stamp_ns: int, q, v, tau, wrenches: dict) -> None:
+        """One tick's state: `q`, `v` in pinocchio's convention (robot joint order), `tau` the applied
+        joint torques, `wrenches` sole -> (6,) in its frame."""
+        fill_joint_state(self._joints_msg, stamp_ns, self.joint_names, q[7:], v[6:], tau)
+        fill_odometry(self._odom_msg, stamp_ns, q[:3], q[3:7], v[:3], v[3:6])
+        for sole, (pub, msg) in self._wrenches.items():
+            pub.publish(fill_wrench(msg, stamp_ns, self.sole_frames[sole], wrenches[sole]))
+        self.joints.publish(self._joints_msg)
+        self.odom.publish(self._odom_msg)
+        if self._tf is not None:
+            self._tf.publish(fill_tf_from_odometry(self._tf_msg, self._Transform, self._odom_msg))
+        set_time_ns(self._clock_msg.clock, stamp_ns)
+        self._clock.publish(self._clock_msg)
+
+    def readers(self) -> int:
+        """State subscribers matched on both /joint_states and /floating_base/odom."""
+        return min(self.joints.get_subscription_count(), self.odom.get_subscription_count())
