@@ -2,20 +2,60 @@
 
     ros2 launch hrp_qp_control bringup.launch.py [scenario:=lifting_feet] [mode:=passivity]
         [realtime:=false] [use_sim_time:=true] [gain_set:=b] [robot:=talos]
+        [rviz:=true] [robot_state_publisher:=true]
 
 `mode` is the controller's integral mode (none | decoupled | passivity); `realtime:=true` runs the
 simulator at wall-clock pace instead of lockstep; `robot` (a packaged robot or a robot file)
-is the three nodes' `robot` parameter (default hrp5p_like). `hrpqp launch` starts the same processes without ROS.
+is the three nodes' `robot` parameter (default hrp5p_like). `rviz:=true` starts RViz with the
+package's view (rviz/hrp_qp_control.rviz: the robot, its contact forces and targets), where RViz is
+installed. `robot_state_publisher:=true` starts robot_state_publisher on the robot's URDF (the
+simulator then publishes world -> base_link only; by default it publishes the whole tree itself).
+`hrpqp launch` starts the same processes without ROS.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
 PACKAGE = "hrp_qp_control"
+
+
+def _true(context, name: str) -> bool:
+    return context.launch_configurations[name].strip().lower() == "true"
+
+
+def viewers(context):
+    """robot_state_publisher on the robot's URDF and RViz on the package's view, where asked."""
+    use_sim_time = _true(context, "use_sim_time")
+    actions = []
+    if _true(context, "robot_state_publisher"):
+        from hrp_qp_control.robot.description import RobotDescription
+        from hrp_qp_control.robot.urdf import urdf_of
+
+        urdf = urdf_of(RobotDescription.load(context.launch_configurations["robot"]))
+        actions.append(
+            Node(
+                package="robot_state_publisher",
+                executable="robot_state_publisher",
+                output="screen",
+                parameters=[{"robot_description": urdf, "use_sim_time": use_sim_time}],
+            )
+        )
+    if _true(context, "rviz"):
+        view = PathJoinSubstitution([FindPackageShare(PACKAGE), "rviz", "hrp_qp_control.rviz"])
+        actions.append(
+            Node(
+                package="rviz2",
+                executable="rviz2",
+                output="screen",
+                arguments=["-d", view],
+                parameters=[{"use_sim_time": use_sim_time}],
+            )
+        )
+    return actions
 
 
 def generate_launch_description():
@@ -27,6 +67,8 @@ def generate_launch_description():
     sim_mode = PythonExpression(
         ["'realtime' if '", LaunchConfiguration("realtime"), "'.lower() == 'true' else 'lockstep'"]
     )
+
+    robot_model = PythonExpression(["'", LaunchConfiguration("robot_state_publisher"), "'.lower() != 'true'"])
 
     def config(name):
         return PathJoinSubstitution([FindPackageShare(PACKAGE), "config", name])
@@ -60,10 +102,20 @@ def generate_launch_description():
             DeclareLaunchArgument(
                 "use_sim_time", default_value="true", description="nodes follow the simulator's /clock"
             ),
+            DeclareLaunchArgument("rviz", default_value="false", description="start RViz on the package's view"),
+            DeclareLaunchArgument(
+                "robot_state_publisher",
+                default_value="false",
+                description="robot_state_publisher publishes the links' /tf (else the simulator does)",
+            ),
             node(
                 "sim_bridge",
                 "sim_bridge.yaml",
-                {"mode": ParameterValue(sim_mode, value_type=str), "wait_for_subscribers": 2},
+                {
+                    "mode": ParameterValue(sim_mode, value_type=str),
+                    "wait_for_subscribers": 2,
+                    "robot_model": ParameterValue(robot_model, value_type=bool),
+                },
             ),
             node(
                 "controller",
@@ -81,5 +133,6 @@ def generate_launch_description():
                     "gain_set": ParameterValue(gain_set, value_type=str),
                 },
             ),
+            OpaqueFunction(function=viewers),
         ]
     )

@@ -76,9 +76,7 @@ class SimBridge:
         self.commands = CommandIntake(self.desc.joint_names, limits, self.cfg["effort_limit_factor"])
         hold = SafeHold(limits, float(self.cfg["safe_full_torque_error"]), float(self.cfg["safe_damping_time"]))
 
-        self.output = st.StateOutput(
-            ros, node, self.desc.joint_names, {n: sole.center_site for n, sole in self.desc.soles.items()}, self.log
-        )
+        self.output = st.StateOutput(ros, node, self.desc, self.log, bool(self.cfg["robot_model"]))
         JointState = ros.msgs.get("sensor_msgs/msg/JointState")
         self.sub_cmd = node.create_subscription(JointState, st.JOINT_COMMANDS, self._on_command, ros.QOS_STATE)
         rate = float(self.cfg["rate_factor"])

@@ -126,5 +126,12 @@ SIM_BRIDGE_PARAMS = Schema(
         Param("thread_priority", 40, PRIORITY_HELP + " (below the controller's; not with the viewer)", in_file=False),
         Param("max_sim_time", 0.0, "stop (exit 0) at this sim time; 0: run until SIGINT", "s", low=0.0, in_file=False),
         Param("viewer", False, "open the MuJoCo viewer (needs a display)", in_file=False),
+        Param(
+            "robot_model",
+            True,
+            "publish the robot for ROS tools: its URDF on /robot_description, /tf_static and every link on /tf "
+            "(false: world -> base_link only, for robot_state_publisher)",
+            in_file=False,
+        ),
     ),
 )

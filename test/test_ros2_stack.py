@@ -171,6 +171,41 @@ def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, r
         assert "goal rejected: " in out and "no_such_scenario" in out, out[-3000:]
 
 
+@pytest.mark.parametrize("backend", ["dds", "rclpy"])
+@pytest.mark.parametrize("robot", ["hrp5p_like", "talos", "file"])
+def test_ros2_topic_echo_prints_the_robots_urdf(backend, robot, tmp_path):
+    """`ros2 topic echo --once /robot_description` (latched) from a plain shell: a URDF pinocchio's
+    loader reads, with the robot's joints; the packaged robots and one given as a file."""
+    import pinocchio as pin
+    import yaml
+
+    from hrp_qp_control.robot.description import RobotDescription
+
+    from small_humanoid import write_small_humanoid
+
+    robot = str(write_small_humanoid(tmp_path)) if robot == "file" else robot
+    env = ros_env()
+    sim = start(
+        [sys.executable, "-m", "sim_bridge.bridge_node", "--ros-args", "-p", f"robot:={robot}"],
+        dict(env, HRP_ROS_BACKEND=backend),
+        start_new_session=True,
+    )
+    try:
+        echo = ros2(
+            env,
+            *("topic", "echo", "--once", "--full-length", "/robot_description", "std_msgs/msg/String"),
+            *("--qos-durability", "transient_local", "--qos-reliability", "reliable"),
+            timeout=90,
+        )
+    finally:
+        sim.send_signal(signal.SIGINT)
+    clean_exit(sim)
+    assert echo.returncode == 0, echo.stdout[-2000:] + echo.stderr
+    urdf = next(yaml.safe_load_all(echo.stdout))["data"]
+    model = pin.buildModelFromXML(urdf, pin.JointModelFreeFlyer())
+    assert {model.names[i] for i in range(2, model.njoints)} == set(RobotDescription.load(robot).joint_names)
+
+
 @pytest.mark.parametrize("backend", ["rclpy", "dds"])
 def test_hrpqp_launch_stops_cleanly_on_sigterm(backend):
     """SIGTERM to the launcher (SIGINT is in the test above, a terminal's Ctrl-C under `ros2 launch`

@@ -193,6 +193,7 @@ def write_closed_loop(
     reference_changes=(),
     statuses=(),
     desired=None,
+    robot=None,
 ) -> dict[str, int]:
     """Write a closed-loop run (a `TickLog`, duck-typed) as the nodes' topics; returns the number
     of messages per topic.
@@ -207,6 +208,9 @@ def write_closed_loop(
     /controller/expected_wrenches/<sole> (the QP's sole wrenches, Fig. 9's "calculated") and
     /controller/desired/<task> (`desired`: task -> (pos (n, k), quat xyzw (n, 4) or None), the
     reference each tick, NaN rows while inactive; PointStamped for the CoM, PoseStamped else).
+    With `robot` (its RobotDescription) the robot for viewers as the simulator publishes it
+    (ros/view/robot_model.py): /robot_description and /tf_static once at the start, every link on
+    /tf each tick.
     """
     n = log.n
     names = list(joint_names)
@@ -234,6 +238,16 @@ def write_closed_loop(
     status_at = dict(statuses)
     commands = tuple(_factory(t) for t in COMMAND_TYPES)
     diag_types = tuple(_factory(t) for t in DIAGNOSTIC_TYPES)
+    tree = None
+    if robot is not None:
+        from hrp_qp_control.robot.urdf import UrdfTree
+
+        from .view import robot_model as rm
+
+        urdf = UrdfTree(robot, st.BASE_FRAME)
+        tree = rm.TfTree(
+            urdf, names, _factory("geometry_msgs/msg/TransformStamped"), _factory("tf2_msgs/msg/TFMessage")
+        )
 
     with McapLog(path) as out:
         out.add_topic(st.CLOCK, "rosgraph_msgs/msg/Clock", CLOCK_QOS)
@@ -250,6 +264,13 @@ def write_closed_loop(
         out.add_topic("/task_manager/status", "diagnostic_msgs/msg/DiagnosticStatus", LATCHED_1)
         for s in soles:
             out.add_topic(f"/controller/expected_wrenches/{s}", "geometry_msgs/msg/WrenchStamped")
+        if tree is not None:
+            out.add_topic(rm.ROBOT_DESCRIPTION, "std_msgs/msg/String", rm.ROBOT_DESCRIPTION_QOS)
+            out.add_topic(rm.TF_STATIC, "tf2_msgs/msg/TFMessage", rm.TF_STATIC_QOS)
+            out.add_topic(st.TF, "tf2_msgs/msg/TFMessage", st.TF_QOS)
+            t0 = int(t_ns[0]) if n else 0
+            out.write(rm.ROBOT_DESCRIPTION, rm.description_msg(_factory("std_msgs/msg/String"), urdf.xml()), t0)
+            out.write(rm.TF_STATIC, tree.fill_static(t0), t0)
         for task in desired:
             out.add_topic(
                 f"/controller/desired/{task}",
@@ -293,6 +314,8 @@ def write_closed_loop(
                 ns,
             )
             out.write(st.ODOM, st.fill_odometry(new("nav_msgs/msg/Odometry"), ns, q[:3], q[3:7], v[:3], v[3:6]), ns)
+            if tree is not None:
+                out.write(st.TF, tree.fill(ns, q[:3], q[3:7], q[7:]), ns)
             for i, s in enumerate(soles):
                 out.write(
                     st.foot_wrench_topic(s),

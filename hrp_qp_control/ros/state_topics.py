@@ -4,7 +4,8 @@ sim_bridge -> controller, task_manager:
   /joint_states           sensor_msgs/JointState   name, position, velocity, effort (applied torque)
   /floating_base/odom     nav_msgs/Odometry        frame `world`, child `base_link`; twist in the child frame
   /foot_wrenches/<sole>   geometry_msgs/WrenchStamped  wrench on the sole at its centre, frame = sole site
-  /tf                     tf2_msgs/TFMessage       world -> base_link from the odometry (for RViz, Foxglove)
+  /tf                     tf2_msgs/TFMessage       world -> base_link from the odometry, and every link of
+                                                   the URDF (ros/view/robot_model.py; for RViz, Foxglove)
 controller -> sim_bridge:
   /joint_commands         sensor_msgs/JointState   name + effort; header.stamp = the answered state's stamp
 
@@ -93,28 +94,48 @@ def wrench_of(msg) -> np.ndarray:
 class StateOutput:
     """The simulator's state publishers (the state stream's QoS; /clock best effort): every tick
     /joint_states, /floating_base/odom, /foot_wrenches/<sole>, /tf and /clock under one stamp, each
-    message built once and refilled."""
+    message built once and refilled. With `robot_model` also the robot for ROS tools (ros/view/
+    robot_model.py): its URDF on /robot_description and the fixed joints on /tf_static, latched once,
+    and every link on /tf; without, /tf holds world -> base_link only (robot_state_publisher adds
+    the links)."""
 
-    def __init__(self, ros, node, joint_names, sole_frames: dict[str, str], log):
-        """`sole_frames`: sole -> the frame its wrench is given in (its centre site)."""
+    def __init__(self, ros, node, desc, log, robot_model: bool = True):
+        """`desc`: the robot description (joint order, soles: each wrench is given in its centre site)."""
         msg = ros.msgs.get
         JointState, Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
         Wrench, Clock = msg("geometry_msgs/msg/WrenchStamped"), msg("rosgraph_msgs/msg/Clock")
         stream = ros.qos_of(STATE_STREAM_QOS)
-        self.joint_names, self.sole_frames = tuple(joint_names), dict(sole_frames)
+        self.joint_names = tuple(desc.joint_names)
+        self.sole_frames = {n: sole.center_site for n, sole in desc.soles.items()}
         self.joints = node.create_publisher(JointState, JOINT_STATES, stream)
         self.odom = node.create_publisher(Odometry, ODOM, stream)
         self._wrenches = {
-            s: (node.create_publisher(Wrench, foot_wrench_topic(s), stream), Wrench()) for s in sole_frames
+            s: (node.create_publisher(Wrench, foot_wrench_topic(s), stream), Wrench()) for s in self.sole_frames
         }
         self._clock = node.create_publisher(Clock, CLOCK, ros.QOS_CLOCK)
         self._joints_msg, self._odom_msg, self._clock_msg = JointState(), Odometry(), Clock()
+        self.tree, self.urdf = None, None
+        if robot_model:
+            from hrp_qp_control.robot.urdf import UrdfTree
+
+            from .view import robot_model as rm
+
+            self.urdf = UrdfTree(desc, BASE_FRAME)
+            self._description = node.create_publisher(
+                msg("std_msgs/msg/String"), rm.ROBOT_DESCRIPTION, ros.qos_of(rm.ROBOT_DESCRIPTION_QOS)
+            )
+            self._description.publish(rm.description_msg(msg("std_msgs/msg/String"), self.urdf.xml()))
         try:
             TFMessage, self._Transform = msg("tf2_msgs/msg/TFMessage"), msg("geometry_msgs/msg/TransformStamped")
-            self._tf, self._tf_msg = node.create_publisher(TFMessage, TF, ros.qos_of(TF_QOS)), TFMessage()
         except ImportError:  # a minimal ROS 2 without tf2_msgs: the rest of the contract is unaffected
             self._tf = None
-            log.info("tf2_msgs is not installed: /tf is not published")
+            log.info("tf2_msgs is not installed: /tf and /tf_static are not published")
+            return
+        self._tf, self._tf_msg = node.create_publisher(TFMessage, TF, ros.qos_of(TF_QOS)), TFMessage()
+        if robot_model:
+            self.tree = rm.TfTree(self.urdf, self.joint_names, self._Transform, TFMessage)
+            self._static = node.create_publisher(TFMessage, rm.TF_STATIC, ros.qos_of(rm.TF_STATIC_QOS))
+            self._static.publish(self.tree.fill_static(0))
 
     def publish(self, stamp_ns: int, q, v, tau, wrenches: dict) -> None:
         """One tick's state: `q`, `v` in pinocchio's convention (robot joint order), `tau` the applied
@@ -125,7 +146,9 @@ class StateOutput:
             pub.publish(fill_wrench(msg, stamp_ns, self.sole_frames[sole], wrenches[sole]))
         self.joints.publish(self._joints_msg)
         self.odom.publish(self._odom_msg)
-        if self._tf is not None:
+        if self.tree is not None:
+            self._tf.publish(self.tree.fill(stamp_ns, q[:3], q[3:7], q[7:]))
+        elif self._tf is not None:
             self._tf.publish(fill_tf_from_odometry(self._tf_msg, self._Transform, self._odom_msg))
         set_time_ns(self._clock_msg.clock, stamp_ns)
         self._clock.publish(self._clock_msg)

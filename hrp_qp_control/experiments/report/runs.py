@@ -333,6 +333,7 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
                 reference_changes=hook.reference_changes,
                 statuses=hook.statuses,
                 desired=desired,
+                robot=desc,
             )
             result.mcap = str(path)
     result.wall_s = time.perf_counter() - wall0
