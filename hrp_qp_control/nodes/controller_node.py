@@ -1,10 +1,10 @@
 """`controller` node: the whole-body QP with integral gains (controller/controller.py) on the contract topics.
 
 Reads the state (ros/state_input.py) and the task manager's references and settings, applied at
-their stamps (ros/reference_input.py); publishes the commands and, every `diagnostics_period` of
-sim time, /diagnostics (ros/controller_output.py). Which command goes out, the QP's or the safe one,
-is the safety supervisor's (controller/safety.py); in lockstep a rejected state is answered with
-the safe command under its stamp, so the simulator advances under it rather than timing out.
+their stamps (ros/reference_input.py); publishes the commands, /diagnostics every `diagnostics_period`
+of sim time (ros/controller_output.py) and /controller/markers every `markers_period` (ros/view/
+markers.py). The safety supervisor (controller/safety.py) picks the QP's command or the safe one; in
+lockstep a rejected state gets the safe command under its stamp (the simulator advances, no timeout).
 
 mode `lockstep`: one controller step per received state; a repeated state (the simulator re-sends
 it after a command timeout) is answered with the command already computed, never stepped twice.
@@ -53,6 +53,7 @@ class ControllerNode:
         from hrp_qp_control.ros.reference_input import ReferenceInput
         from hrp_qp_control.ros.startup import guarded
         from hrp_qp_control.ros.state_input import StateInput
+        from hrp_qp_control.ros.view.markers import MarkerOutput
 
         self.ros, self.node, self.log = ros, node, node.get_logger()
         own = CONTROLLER_NODE_PARAMS.read({k: values[k] for k in NODE_PARAMS})  # checked (ConfigError)
@@ -81,6 +82,7 @@ class ControllerNode:
 
         self.commands = CommandOutput(ros, node, desc.joint_names)
         self.diagnostics = DiagnosticsOutput(ros, node, int(round(own["diagnostics_period"] * 1e9)))
+        self.markers = MarkerOutput(ros, node, self.ctrl, own["markers_period"], self.log)
         guard = lambda fn, what="": guarded(fn, self._callback_error, what)
         self.states.subscribe(ros, node, ros.QOS_STATE, self._arrived, guard)
         self.refs.subscribe(ros, node, guard, then=self._step_when_synced)
@@ -91,8 +93,7 @@ class ControllerNode:
         self._answer: tuple | None = None  # its command messages
         self.latest_state = None  # realtime: the newest state
         self.waiting = None  # lockstep: the state held until the task manager's references are in
-        self.callback_errors = 0
-        self.last_error = ""
+        self.callback_errors, self.last_error = 0, ""
         self.solve_ms: deque[float] = deque(maxlen=200)
 
     def _callback_error(self, error: str) -> None:
@@ -158,6 +159,7 @@ class ControllerNode:
         self.last_stamp = stamp
         self.solve_ms.append(cmd.solve_time_s * 1e3)
         self._answer = self.commands.send(cmd.tau, cmd.com, stamp)
+        self.markers.publish(cmd, stamp)
         if self.mode == "realtime" and self.use_sim_time:
             self.delays.add(self.node.get_clock().now().nanoseconds - stamp)
         self._report(cmd, stamp, derate=self.mode == "realtime")

@@ -197,6 +197,13 @@ CONTROLLER_NODE_PARAMS = Schema(  # the controller node's own (command line only
                 Param("seed", 0, "seed of the link-mass error", low=0),
                 Param("diagnostics_period", 0.1, "sim time between /diagnostics messages", "s", positive=True),
                 Param(
+                    "markers_period",
+                    0.2,
+                    "sim time between /controller/markers arrays (CoM, support polygon, forces, targets); 0: off",
+                    "s",
+                    low=0.0,
+                ),
+                Param(
                     "velocity",
                     "measured",
                     "the controller's alpha: measured (the state's velocity) | finite_difference "

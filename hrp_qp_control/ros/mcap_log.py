@@ -31,6 +31,7 @@ from .middleware.profiles import CLOCK as CLOCK_QOS
 from .middleware.profiles import QosSpec
 
 DIAGNOSTICS_PERIOD_S = CONTROLLER_NODE_PARAMS["diagnostics_period"].default
+MARKERS_PERIOD_S = CONTROLLER_NODE_PARAMS["markers_period"].default
 LATCHED_1 = QosSpec(reliable=True, depth=1, transient_local=True)
 
 
@@ -135,6 +136,48 @@ def _factory(ros_type: str):
     return make
 
 
+class _LoggedMarkers:
+    """The controller's markers from a logged tick (the node's MarkerSet, the log's data)."""
+
+    def __init__(self, robot, soles, sole_frames: dict, target_tasks):
+        import pinocchio as pin
+
+        from .view import markers as mk
+
+        self.pin, self.model = pin, pin.buildModelFromMJCF(str(robot.model_path))
+        self.data = self.model.createData()
+        self.soles = list(soles)
+        self.vertices = {s: [self.model.getFrameId(v) for v in robot.soles[s].vertex_sites] for s in self.soles}
+        self.targets = tuple(target_tasks)
+        self.set = mk.MarkerSet(tuple(_factory(t) for t in mk.MARKER_TYPES), sole_frames, self.targets)
+        self.Scene = mk.Scene
+
+    def fill(self, ns: int, q, com, log, k: int, desired: dict):
+        self.pin.framesForwardKinematics(self.model, self.data, q)
+        support = [
+            self.data.oMf[f].translation
+            for i, s in enumerate(self.soles)
+            if log.wrench_expected[k, i, 2] > 0
+            for f in self.vertices[s]
+        ]
+        targets = {}
+        for task in self.targets:
+            pos, quat = desired[task]
+            ok = np.all(np.isfinite(pos[k]))
+            r = quat[k] if quat is not None and np.all(np.isfinite(quat[k])) else (0.0, 0.0, 0.0, 1.0)
+            targets[task] = (pos[k], r) if ok else None
+        com_target = desired["com"][0][k] if "com" in desired and np.all(np.isfinite(desired["com"][0][k])) else None
+        scene = self.Scene(
+            com=com,
+            com_target=com_target,
+            support=np.array(support).reshape(-1, 3),
+            calculated={s: log.wrench_expected[k, i, :3] for i, s in enumerate(self.soles)},
+            measured={s: log.wrench_measured[k, i, :3] for i, s in enumerate(self.soles)},
+            targets=targets,
+        )
+        return self.set.fill(ns, scene)
+
+
 def _stamped_point(t_ns: int, p):
     msg = new("geometry_msgs/msg/PointStamped")
     set_time_ns(msg.header.stamp, t_ns)
@@ -210,7 +253,10 @@ def write_closed_loop(
     reference each tick, NaN rows while inactive; PointStamped for the CoM, PoseStamped else).
     With `robot` (its RobotDescription) the robot for viewers as the simulator publishes it
     (ros/view/robot_model.py): /robot_description and /tf_static once at the start, every link on
-    /tf each tick.
+    /tf each tick; and the controller's /controller/markers (ros/view/markers.py) every
+    MARKERS_PERIOD_S: the CoM and its target (`desired`), the support polygon (the vertex sites of
+    the soles with a calculated normal force > 0, at the logged configuration), the calculated and
+    measured sole forces, the targets of the `desired` tasks named as a hand or foot role.
     """
     n = log.n
     names = list(joint_names)
@@ -242,12 +288,15 @@ def write_closed_loop(
     if robot is not None:
         from hrp_qp_control.robot.urdf import UrdfTree
 
+        from .view import markers as mk
         from .view import robot_model as rm
 
         urdf = UrdfTree(robot, st.BASE_FRAME)
         tree = rm.TfTree(
             urdf, names, _factory("geometry_msgs/msg/TransformStamped"), _factory("tf2_msgs/msg/TFMessage")
         )
+        marks = _LoggedMarkers(robot, soles, sole_frames, [t for t in desired if t in mk.TARGET_ROLES])
+        markers_ns, next_markers = int(round(MARKERS_PERIOD_S * 1e9)), None
 
     with McapLog(path) as out:
         out.add_topic(st.CLOCK, "rosgraph_msgs/msg/Clock", CLOCK_QOS)
@@ -268,6 +317,7 @@ def write_closed_loop(
             out.add_topic(rm.ROBOT_DESCRIPTION, "std_msgs/msg/String", rm.ROBOT_DESCRIPTION_QOS)
             out.add_topic(rm.TF_STATIC, "tf2_msgs/msg/TFMessage", rm.TF_STATIC_QOS)
             out.add_topic(st.TF, "tf2_msgs/msg/TFMessage", st.TF_QOS)
+            out.add_topic(mk.MARKERS, "visualization_msgs/msg/MarkerArray", mk.MARKERS_QOS)
             t0 = int(t_ns[0]) if n else 0
             out.write(rm.ROBOT_DESCRIPTION, rm.description_msg(_factory("std_msgs/msg/String"), urdf.xml()), t0)
             out.write(rm.TF_STATIC, tree.fill_static(t0), t0)
@@ -316,6 +366,9 @@ def write_closed_loop(
             out.write(st.ODOM, st.fill_odometry(new("nav_msgs/msg/Odometry"), ns, q[:3], q[3:7], v[:3], v[3:6]), ns)
             if tree is not None:
                 out.write(st.TF, tree.fill(ns, q[:3], q[3:7], q[7:]), ns)
+                if next_markers is None or ns >= next_markers:
+                    next_markers = ns + markers_ns
+                    out.write(mk.MARKERS, marks.fill(ns, q, log.com[k], log, k, desired), ns)
             for i, s in enumerate(soles):
                 out.write(
                     st.foot_wrench_topic(s),

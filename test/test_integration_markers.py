@@ -1,0 +1,64 @@
+"""/controller/markers from the three nodes over DDS: every `markers_period` of sim time an array with
+the CoM (the controller's /controller/com of that stamp), its target, the support polygon of both
+soles standing, and each sole's calculated and measured force arrow (the measured one a
+/foot_wrenches value the simulator sent); and with `markers_period:=0` nothing is built or
+subscribed."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace as NS
+
+import numpy as np
+import pytest
+
+from hrp_qp_control.ros.conversions import time_to_ns
+from hrp_qp_control.ros.launch_support import node_commands
+from hrp_qp_control.ros.view import markers as mk
+
+from launch_fixtures import Bringup
+
+pytestmark = pytest.mark.integration
+PERIOD_NS = 200_000_000  # the default markers_period
+
+
+def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces():
+    b = Bringup(node_commands(extra={"sim_bridge": ["-p", "max_sim_time:=1.0"]})).start()
+    arrays = {}
+    b.node.create_subscription(
+        b.ros.msgs.get("visualization_msgs/msg/MarkerArray"),
+        mk.MARKERS,
+        lambda m: arrays.__setitem__(time_to_ns(m.markers[0].header.stamp), {x.ns: x for x in m.markers}),
+        b.ros.qos_of(mk.MARKERS_QOS),
+    )
+    codes = b.run_to_end("sim_bridge", 180.0)
+    assert codes["sim_bridge"] == 0, b.log_text()
+    stamps = sorted(arrays)
+    assert stamps[:5] == [k * PERIOD_NS for k in range(5)], stamps  # one every period of sim time
+    for stamp in stamps:
+        by = arrays[stamp]
+        assert set(by) >= {"com", "com_target", "support_polygon"}
+        p = by["com"].pose.position
+        if stamp in b.seen.com:
+            assert np.array_equal([p.x, p.y, p.z], b.seen.com[stamp])  # the controller's CoM of that state
+        poly = by["support_polygon"]
+        xy = np.array([(pt.x, pt.y) for pt in poly.points])
+        area = 0.5 * np.sum(xy[:-1, 0] * xy[1:, 1] - xy[1:, 0] * xy[:-1, 1])
+        # both soles: at least the 4 outer corners, closed, counter-clockwise, wider than one sole
+        assert poly.action == poly.ADD and len(xy) >= 5 and np.array_equal(xy[0], xy[-1]) and area > 0
+        assert np.ptp(xy[:, 1]) > 0.15
+        for sole in ("left", "right"):
+            calc, meas = by[f"force_calculated/{sole}"], by[f"force_measured/{sole}"]
+            assert calc.header.frame_id == meas.header.frame_id != "world"  # the sole's centre frame
+            assert calc.points[1].z > 0.2  # standing: over 200 N on each sole (FORCE_SCALE m per N)
+            if meas.action == meas.ADD:
+                heard = [w[2] * mk.FORCE_SCALE for s, w in b.seen.wrenches[sole].items() if s <= stamp]
+                assert meas.points[1].z in heard
+    assert sum(by["force_measured/left"].action == by["force_measured/left"].ADD for by in arrays.values()) > 1
+
+
+def test_markers_period_0_builds_and_subscribes_nothing():
+    made = []
+    node = NS(create_publisher=lambda *a: made.append(a), create_subscription=lambda *a: made.append(a))
+    out = mk.MarkerOutput(NS(), node, ctrl=None, period_s=0.0, log=None)
+    out.publish(None, 0)
+    assert not out.on and made == []
