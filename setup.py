@@ -27,6 +27,8 @@ setup(
         (f"share/{PACKAGE}/config/scenarios", tree("config/scenarios", "*.yaml")),
         (f"share/{PACKAGE}/config/robots", tree("config/robots", "*.yaml")),
         (f"share/{PACKAGE}/launch", tree("launch", "*.py")),
+        (f"share/{PACKAGE}/rviz", tree("rviz", "*.rviz")),  # the ready views (docs/visualization.md)
+        (f"share/{PACKAGE}/foxglove", tree("foxglove", "*.json")),
         (f"share/{PACKAGE}/models", tree("models", "*.xml")),
         (f"share/{PACKAGE}/models/talos", tree("models/talos")),
         (f"share/{PACKAGE}/models/h1", tree("models/h1")),

@@ -49,6 +49,7 @@ def test_colcon_installs_ament_index_marker(workspace):
     assert (share / "package.xml").exists()
     assert (share / "models/hrp5p_like.xml").exists() and (share / "models/talos/talos.xml").exists()
     assert (share / "config/robots/hrp5p_like.yaml").exists()
+    assert (share / "rviz/hrp_qp_control.rviz").exists() and (share / "foxglove/hrp_qp_control.json").exists()
 
 
 @pytest.mark.parametrize("exe", EXECUTABLES)

@@ -4,6 +4,8 @@ the array's markers, and the scene of a real controller step against independent
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 import mujoco
 import numpy as np
 import pytest
@@ -150,3 +152,25 @@ def test_the_mcap_log_has_the_markers_of_the_logged_ticks(tmp_path):
         assert np.abs(poly - mk.support_polygon(loaded)).max() < 1e-12
         tip = by[f"force_measured/{soles[1]}"].points[1]
         assert tip.z == pytest.approx(390.0 * mk.FORCE_SCALE)
+
+
+@pytest.mark.slow
+def test_the_docs_picture_is_drawn_from_the_messages(tmp_path):
+    """The docs' view (experiments/report/viewer_figure.py): every URDF link placed by the tree, the
+    markers of the standing robot with its hand target, drawn with the markers' colours."""
+    import matplotlib.image as mpimg
+
+    from hrp_qp_control.experiments.report import viewer_figure as vf
+
+    urdf, transforms, array = vf.viewer_messages("hrp5p_like")
+    links = {link.get("name") for link in ET.fromstring(urdf).findall("link")}
+    assert set(transforms) == links
+    shown = {m.ns for m in array.markers if m.action == m.ADD}
+    assert {"com", "com_target", "support_polygon", "target/left_hand"} <= shown
+    assert {f"force_{kind}/{s}" for kind in ("calculated", "measured") for s in ("left", "right")} <= shown
+    hand = next(m for m in array.markers if m.ns == "target/left_hand").pose.position
+    palm = vf._world(RobotDescription.load("hrp5p_like").frames["left_hand"], transforms)[:3, 3]
+    assert np.linalg.norm(np.array([hand.x, hand.y, hand.z]) - palm) > 0.05  # the target apart from the hand
+    image = mpimg.imread(vf.draw(urdf, transforms, array, tmp_path / "view.png"))[..., :3]
+    for color in (mk.COLORS["force_calculated"], mk.COLORS["force_measured"], mk.COLORS["support_polygon"]):
+        assert np.any(np.abs(image - np.array(color[:3])).max(axis=-1) < 0.08), color
