@@ -23,12 +23,13 @@ from hrp_qp_control.ros.view.robot_model import TfTree
 from small_humanoid import write_small_humanoid
 
 TOL = 1e-9
+TETRAHEDRON = "v 0 0 0\nv 0.2 0 0\nv 0 0.1 0\nv 0 0 0.3\nv 0.05 0.05 0.02\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
 
 
 def _offbeat_robot(folder):
     """The small humanoid of a robot file, with what the packaged robots lack: welded joints (bodies
     without a joint), a hinge off its body's origin, an unlimited hinge, a slide joint, a sphere, an
-    ellipsoid, a cylinder."""
+    ellipsoid, a cylinder, a mesh."""
     robot = write_small_humanoid(folder, without=("hip_yaw",))
     model = folder / "models" / "little.xml"
     xml = model.read_text()
@@ -46,6 +47,13 @@ def _offbeat_robot(folder):
         '<joint name="left_slide" type="slide" axis="0.6 0 0.8" range="-0.05 0.05"/>'
         '<geom type="sphere" size="0.02" pos="0.01 0 0"/><geom type="ellipsoid" size="0.01 0.02 0.03" euler="0.4 0 0"/>'
         '<geom type="cylinder" size="0.01 0.03" euler="0 1.2 0.3" pos="0 0.02 0"/></body>',
+    )
+    (folder / "models" / "tet.obj").write_text(TETRAHEDRON)
+    xml = xml.replace("<worldbody>", '<asset><mesh name="tet" file="tet.obj" scale="1 2 0.5"/></asset><worldbody>')
+    xml = xml.replace(
+        '<geom type="box" size="0.09 0.14 0.16" pos="0 0 0.18"/>',
+        '<geom type="box" size="0.09 0.14 0.16" pos="0 0 0.18"/>'
+        '<geom type="mesh" mesh="tet" pos="0.1 0.02 0.3" euler="0.3 0.2 0.1"/>',
     )
     model.write_text(
         xml.replace("</actuator>", '<motor name="left_slide" joint="left_slide" ctrlrange="-50 50"/></actuator>')
@@ -264,3 +272,38 @@ def test_the_mcap_log_has_the_robot_description_and_every_link_on_tf(tmp_path):
         r = moving[j.child].transform.rotation
         want = pin.Quaternion(*j.quat).toRotationMatrix() @ pin.AngleAxis(angle, j.axis).toRotationMatrix()
         assert np.abs(pin.Quaternion(r.w, r.x, r.y, r.z).toRotationMatrix() - want).max() < TOL
+
+
+def test_a_mesh_is_its_file_where_mujoco_puts_it(tmp_path):
+    """MuJoCo moves a mesh's vertices to its inertial frame: the URDF's visual, applied to the file's
+    scaled vertices, puts them where MuJoCo does."""
+    desc = RobotDescription.load(_offbeat_robot(tmp_path))
+    tree = UrdfTree(desc)
+    model = pin.buildModelFromXML(tree.xml(), pin.JointModelFreeFlyer())
+    data = model.createData()
+    m = mujoco.MjModel.from_xml_path(str(desc.model_path))
+    d = mujoco.MjData(m)
+    a = m.jnt_qposadr[m.body(desc.floating_base_body).jntadr[0]]
+    qpos, by_name = _random_pose(desc, m, np.random.default_rng(5))
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    pin.framesForwardKinematics(model, data, _pin_q(model, qpos[a : a + 7], by_name))
+    (g,) = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
+    link = next(l for l in ET.fromstring(tree.xml()).findall("link") if l.find("visual/geometry/mesh") is not None)
+    assert link.get("name") == m.body(m.geom_bodyid[g]).name
+    visual = next(v for v in link.findall("visual") if v.find("geometry/mesh") is not None)
+    mesh = visual.find("geometry/mesh")
+    assert mesh.get("filename") == (tmp_path / "models" / "tet.obj").resolve().as_uri()
+    o = visual.find("origin")
+    frame = data.oMf[model.getFrameId(link.get("name"))] * pin.SE3(
+        pin.rpy.rpyToMatrix(np.array(o.get("rpy").split(), float)), np.array(o.get("xyz").split(), float)
+    )
+    file_vertices = np.array([l.split()[1:] for l in TETRAHEDRON.splitlines() if l.startswith("v ")], float)
+    scaled = file_vertices * np.array(mesh.get("scale").split(), float)
+    ours = scaled @ frame.rotation.T + frame.translation
+    k = m.geom_dataid[g]
+    compiled = m.mesh_vert[m.mesh_vertadr[k] : m.mesh_vertadr[k] + m.mesh_vertnum[k]]
+    mujocos = compiled @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+    assert len(compiled) == len(file_vertices)
+    # MuJoCo keeps the vertices in float32: each of ours within that of one of its own
+    assert all(np.abs(mujocos - v).max(axis=1).min() < 1e-6 for v in ours)

@@ -7,7 +7,7 @@ continuous when unlimited, prismatic) with its range and its motor's torque limi
 joint `<body>_fixed` for a body without joints and `<site>_fixed` for each site, a massless link
 named as the site (the sole centres the wrenches are given in, the hands); the visuals from the
 geoms (box, sphere, cylinder; a capsule as a cylinder and two spheres, an ellipsoid as its bounding
-sphere, a mesh by its file); the inertial as MuJoCo computes it. The root link is `root_link` (the
+sphere, a mesh by its file's file:// URI); the inertial as MuJoCo computes it. The root link is `root_link` (the
 state contract's base frame): the base body itself when it has that name, else a massless link
 fixed to it.
 
@@ -21,6 +21,7 @@ each movable joint's parent -> child transform; `UrdfTree.fixed` the fixed ones 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import mujoco
@@ -48,15 +49,17 @@ class Joint:
 
 
 def _num(x) -> str:
-    return " ".join(f"{float(v):.17g}" for v in np.atleast_1d(x))
+    """Space-separated, each the shortest text that reads back as the same float64 (exact)."""
+    return " ".join(repr(float(v)) for v in np.atleast_1d(x))
 
 
-def _rpy(quat_wxyz) -> np.ndarray:
-    return pin.rpy.matrixToRpy(pin.Quaternion(*quat_wxyz).normalized().toRotationMatrix())
+def _rotation(quat_wxyz) -> np.ndarray:
+    return pin.Quaternion(*quat_wxyz).normalized().toRotationMatrix()
 
 
-def _origin(xyz, quat_wxyz) -> str:
-    return f'<origin xyz="{_num(xyz)}" rpy="{_num(_rpy(quat_wxyz))}"/>'
+def _origin(xyz, quat_wxyz=None, R=None) -> str:
+    rpy = pin.rpy.matrixToRpy(_rotation(quat_wxyz) if R is None else R)
+    return f'<origin xyz="{_num(xyz)}" rpy="{_num(rpy)}"/>'
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -103,7 +106,7 @@ class UrdfTree:
             if b != base:
                 parent = m.body_parentid[b]
                 # the child link in the parent link: Trans(-shift_parent) * body pose * Trans(shift)
-                R = pin.Quaternion(*m.body_quat[b]).normalized().toRotationMatrix()
+                R = _rotation(m.body_quat[b])
                 xyz = m.body_pos[b] - offset[parent] + R @ shift
                 self.joints.append(self._joint(m, b, m.body(parent).name, name, xyz, m.body_quat[b], effort))
             for s in range(m.nsite):
@@ -120,9 +123,7 @@ class UrdfTree:
         self._p0 = np.array([j.xyz for j in mov]).reshape(-1, 3)
         self._axis = np.array([j.axis for j in mov]).reshape(-1, 3)
         self._prismatic = np.array([j.kind == "prismatic" for j in mov], dtype=bool)
-        self._axis_in_parent = np.array(
-            [pin.Quaternion(*j.quat).normalized().toRotationMatrix() @ j.axis for j in mov]
-        ).reshape(-1, 3)
+        self._axis_in_parent = np.array([_rotation(j.quat) @ j.axis for j in mov]).reshape(-1, 3)
 
     @staticmethod
     def _under(m, b: int, base: int) -> bool:
@@ -161,7 +162,7 @@ class UrdfTree:
 
     @staticmethod
     def _inertial(m, b: int, shift) -> str:
-        R = pin.Quaternion(*m.body_iquat[b]).normalized().toRotationMatrix()
+        R = _rotation(m.body_iquat[b])
         I = R @ np.diag(m.body_inertia[b]) @ R.T  # in the link's axes, about the CoM
         return (
             f'<inertial><origin xyz="{_num(m.body_ipos[b] - shift)}" rpy="0 0 0"/><mass value="{_num(m.body_mass[b])}"/>'
@@ -176,11 +177,12 @@ class UrdfTree:
             if m.geom_bodyid[g] != b:
                 continue
             rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+            rgba = np.round(rgba.astype(float), 4)  # MuJoCo's float32, as the MJCF wrote it
             if rgba[3] <= 0:
                 continue
-            color = f'<material name="rgba {_num(np.round(rgba, 3))}"><color rgba="{_num(rgba)}"/></material>'
+            color = f'<material name="rgba {_num(rgba)}"><color rgba="{_num(rgba)}"/></material>'
             pos, quat, size = m.geom_pos[g] - shift, m.geom_quat[g], m.geom_size[g]
-            R = pin.Quaternion(*quat).normalized().toRotationMatrix()
+            R = _rotation(quat)
             kind = G(m.geom_type[g])
             shapes = []  # (xyz in the link, shape xml)
             if kind == G.mjGEOM_BOX:
@@ -200,6 +202,20 @@ class UrdfTree:
                 ]
             for xyz, shape in shapes:
                 yield f"<visual>{_origin(xyz, quat)}<geometry>{shape}</geometry>{color}</visual>"
+            if kind == G.mjGEOM_MESH:
+                yield UrdfTree._mesh(m, g, pos, R, color)
+
+    @staticmethod
+    def _mesh(m, g: int, pos, R, color: str) -> str:
+        """A mesh geom by its file: MuJoCo keeps the file's (scaled) vertices moved to the mesh's
+        inertial frame, v = Rm^T (scale v_file - pm); the visual's frame undoes that."""
+        k = m.geom_dataid[g]
+        start = int(m.mesh_pathadr[k])
+        path = Path(m.paths[start : m.paths.index(b"\0", start)].decode()).resolve()
+        Rm = _rotation(m.mesh_quat[k])
+        frame_R, frame_p = R @ Rm.T, pos - R @ Rm.T @ m.mesh_pos[k]
+        shape = f'<mesh filename={quoteattr(path.as_uri())} scale="{_num(m.mesh_scale[k])}"/>'
+        return f"<visual>{_origin(frame_p, R=frame_R)}<geometry>{shape}</geometry>{color}</visual>"
 
     def _check_names(self, robot: str) -> None:
         for what, names in (("link", self.links), ("joint", [j.name for j in self.joints])):

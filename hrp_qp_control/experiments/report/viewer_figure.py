@@ -100,6 +100,8 @@ def _origin(el) -> np.ndarray:
 
 def _shape_faces(shape) -> list[np.ndarray]:
     """Faces (k, 3) of a URDF shape in its own frame."""
+    if shape.tag == "mesh":
+        return []  # not drawn here (the packaged robots have none)
     if shape.tag == "box":
         h = 0.5 * np.array(shape.get("size").split(), float)
         c = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * h
