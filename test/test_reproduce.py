@@ -15,7 +15,7 @@ from hrp_qp_control.cli.reproduce import DEFAULT_SETUP, SCENARIO_KEYS, SUMMARY_K
 from hrp_qp_control.experiments.report.runs import RunSpec
 from hrp_qp_control.experiments.setups import SETUPS
 from hrp_qp_control.ros import mcap_log
-from hrp_qp_control.ros.mcap_log import DIAGNOSTICS_PERIOD_S, McapLog, new
+from hrp_qp_control.ros.mcap_log import DIAGNOSTICS_PERIOD_S, MARKERS_PERIOD_S, McapLog, new
 
 pytestmark = pytest.mark.slow
 
@@ -110,9 +110,13 @@ def test_mcap_reads_back_with_the_counts_written(quick_run):
             "/effort_controller/commands",
             "/controller/com",
             "/controller/desired/com",
+            "/tf",
         ):
             assert counts[topic] == ticks, topic
         assert counts["/diagnostics"] == math.ceil(ticks / round(DIAGNOSTICS_PERIOD_S / 0.005))
+        # the robot for viewers (docs/visualization.md): its URDF and fixed joints once, the markers
+        assert counts["/robot_description"] == counts["/tf_static"] == 1
+        assert counts["/controller/markers"] == math.ceil(ticks / round(MARKERS_PERIOD_S / 0.005))
         # the task manager sent the initial holds and each phase's trajectories
         assert counts["/controller/reference/cartesian"] >= 6 and counts["/controller/reference/posture"] >= 1
         assert counts["/task_manager/status"] >= 4  # one per phase reached at least
