@@ -106,3 +106,44 @@ def test_the_command_intake_remembers_a_bounded_number_of_unanswered_states():
     assert intake.take(_command(("a",), (0.0,), 4), now=100.0) is None and intake.round_trips == []  # forgotten
     assert intake.take(_command(("a",), (0.0,), 5), now=100.0) is None and intake.round_trips == [95.0]
     assert CommandIntake(("a",), [1.0], 2.0).round_trip_note(0.005) == "no command round trips"
+
+
+class _Publisher:
+    def __init__(self, topic):
+        self.topic, self.sent, self.readers = topic, [], 0
+
+    def publish(self, msg):
+        self.sent.append(msg)
+
+    def get_subscription_count(self):
+        return self.readers
+
+
+def test_the_state_output_sends_the_whole_tree_only_while_tf_is_read():
+    """StateOutput (ros/state_topics.py) with the MCAP writer's message classes and recording
+    publishers: the URDF and /tf_static once; /tf every tick, every link while /tf has a reader,
+    world -> base_link alone otherwise; with robot_model false never the tree."""
+    from types import SimpleNamespace as NS
+
+    from hrp_qp_control.robot.description import RobotDescription
+    from hrp_qp_control.ros import state_topics as st
+    from hrp_qp_control.ros.mcap_log import _factory
+
+    desc = RobotDescription.load("h1")
+    q, v = np.zeros(7 + desc.nj), np.zeros(6 + desc.nj)
+    q[6] = 1.0
+    wrenches = {s: np.zeros(6) for s in desc.soles}
+    for robot_model in (True, False):
+        pubs = {}
+        node = NS(create_publisher=lambda cls, topic, qos: pubs.setdefault(topic, _Publisher(topic)))
+        ros = NS(msgs=NS(get=_factory), qos_of=lambda spec: spec, QOS_CLOCK=None)
+        out = st.StateOutput(ros, node, desc, log=None, robot_model=robot_model)
+        out.publish(0, q, v, np.zeros(desc.nj), wrenches)
+        pubs[st.TF].readers = 1
+        out.publish(5 * MS, q, v, np.zeros(desc.nj), wrenches)
+        sizes = [len(m.transforms) for m in pubs[st.TF].sent]
+        if robot_model:
+            assert len(pubs["/robot_description"].sent) == len(pubs["/tf_static"].sent) == 1
+            assert sizes == [1, len(out.urdf.movable) + 1]
+        else:
+            assert "/robot_description" not in pubs and "/tf_static" not in pubs and sizes == [1, 1]

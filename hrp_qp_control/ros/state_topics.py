@@ -96,8 +96,8 @@ class StateOutput:
     /joint_states, /floating_base/odom, /foot_wrenches/<sole>, /tf and /clock under one stamp, each
     message built once and refilled. With `robot_model` also the robot for ROS tools (ros/view/
     robot_model.py): its URDF on /robot_description and the fixed joints on /tf_static, latched once,
-    and every link on /tf; without, /tf holds world -> base_link only (robot_state_publisher adds
-    the links)."""
+    and every link on /tf while /tf has a reader (the tree costs ~0.2 ms a tick to fill and send);
+    else, and without, /tf holds world -> base_link only (robot_state_publisher adds the links)."""
 
     def __init__(self, ros, node, desc, log, robot_model: bool = True):
         """`desc`: the robot description (joint order, soles: each wrench is given in its centre site)."""
@@ -146,7 +146,7 @@ class StateOutput:
             pub.publish(fill_wrench(msg, stamp_ns, self.sole_frames[sole], wrenches[sole]))
         self.joints.publish(self._joints_msg)
         self.odom.publish(self._odom_msg)
-        if self.tree is not None:
+        if self.tree is not None and self._tf.get_subscription_count():  # the tree only while read
             self._tf.publish(self.tree.fill(stamp_ns, q[:3], q[3:7], q[7:]))
         elif self._tf is not None:
             self._tf.publish(fill_tf_from_odometry(self._tf_msg, self._Transform, self._odom_msg))

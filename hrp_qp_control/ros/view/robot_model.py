@@ -48,10 +48,18 @@ class TfTree:
         index = {n: i for i, n in enumerate(joint_names)}
         movable = tree.movable
         self._take = np.array([index.get(j.name, -1) for j in movable], dtype=int)
+        self._given = self._take >= 0
         self._positions = np.zeros(len(movable))
         self.msg = TFMessage()
         self._base = _transform(Transform, WORLD_FRAME, BASE_FRAME)
         self._joints = [_transform(Transform, j.parent, j.child) for j in movable]
+        # refilled per tick: one stamp object shared by all; a revolute joint's translation is fixed
+        self._stamp = self._base.header.stamp
+        for t, j in zip(self._joints, movable):
+            t.header.stamp = self._stamp
+            _set_transform(t, j.xyz, j.quat)
+        self._sliding = [(t, i) for i, (t, j) in enumerate(zip(self._joints, movable)) if j.kind == "prismatic"]
+        self._rotations = [t.transform.rotation for t in self._joints]
         self.msg.transforms = [self._base, *self._joints]
         self.static = TFMessage()
         self.static.transforms = [self._fixed(Transform, j) for j in tree.fixed]
@@ -64,14 +72,17 @@ class TfTree:
 
     def fill(self, stamp_ns: int, base_pos, base_quat_xyzw, joint_positions) -> object:
         """/tf at one state: the base's pose in the world and every movable joint's transform."""
-        given = self._take >= 0
+        given = self._given
         self._positions[given] = np.asarray(joint_positions, dtype=float)[self._take[given]]
         xyz, quat = self.tree.transforms(self._positions)
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        set_time_ns(self._stamp, stamp_ns)
         b = base_quat_xyzw
-        for t, p, r in zip([self._base, *self._joints], [base_pos, *xyz], [(b[3], b[0], b[1], b[2]), *quat]):
-            t.header.stamp.sec, t.header.stamp.nanosec = sec, nanosec
-            _set_transform(t, p, r)
+        _set_transform(self._base, base_pos, (b[3], b[0], b[1], b[2]))
+        for r, (w, x, y, z) in zip(self._rotations, quat.tolist()):
+            r.w, r.x, r.y, r.z = w, x, y, z
+        for t, i in self._sliding:
+            tr = t.transform.translation
+            tr.x, tr.y, tr.z = xyz[i].tolist()
         return self.msg
 
     def fill_static(self, stamp_ns: int) -> object:
