@@ -33,7 +33,8 @@ def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces():
     codes = b.run_to_end("sim_bridge", 180.0)
     assert codes["sim_bridge"] == 0, b.log_text()
     stamps = sorted(arrays)
-    assert stamps[:5] == [k * PERIOD_NS for k in range(5)], stamps  # one every period of sim time
+    # one every period of sim time from the first after this reader matched
+    assert len(stamps) >= 4 and stamps == [stamps[0] + k * PERIOD_NS for k in range(len(stamps))], stamps
     for stamp in stamps:
         by = arrays[stamp]
         assert set(by) >= {"com", "com_target", "support_polygon"}
@@ -56,9 +57,34 @@ def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces():
     assert sum(by["force_measured/left"].action == by["force_measured/left"].ADD for by in arrays.values()) > 1
 
 
-def test_markers_period_0_builds_and_subscribes_nothing():
+def test_markers_off_or_unread_build_and_subscribe_nothing():
+    """markers_period 0: no publisher, no subscription; on but with no reader: the publisher only,
+    no array built, the sole wrenches not subscribed."""
     made = []
-    node = NS(create_publisher=lambda *a: made.append(a), create_subscription=lambda *a: made.append(a))
+
+    class Publisher:
+        readers = 0
+
+        def get_subscription_count(self):
+            return self.readers
+
+        def publish(self, msg):
+            made.append(("published", msg))
+
+    pub = Publisher()
+    node = NS(
+        create_publisher=lambda *a: made.append(("publisher", a[1])) or pub,
+        create_subscription=lambda *a: made.append(("subscription", a[1])),
+    )
     out = mk.MarkerOutput(NS(), node, ctrl=None, period_s=0.0, log=None)
     out.publish(None, 0)
     assert not out.on and made == []
+    from hrp_qp_control.controller.config import ControllerConfig
+    from hrp_qp_control.controller.controller import WholeBodyController
+    from hrp_qp_control.robot.description import RobotDescription
+    from hrp_qp_control.ros.mcap_log import _factory
+
+    ctrl = WholeBodyController(RobotDescription.load(), ControllerConfig.load())
+    out = mk.MarkerOutput(NS(msgs=NS(get=_factory), qos_of=lambda q: q), node, ctrl, 0.2, log=None)
+    out.publish(None, 0)  # due, unread: cmd is never looked at
+    assert made == [("publisher", mk.MARKERS)] and out.measured is None

@@ -199,7 +199,7 @@ CONTROLLER_NODE_PARAMS = Schema(  # the controller node's own (command line only
                 Param(
                     "markers_period",
                     0.2,
-                    "sim time between /controller/markers arrays (CoM, support polygon, forces, targets); 0: off",
+                    "sim time between /controller/markers arrays (CoM, support polygon, forces, targets), sent while read; 0: off",
                     "s",
                     low=0.0,
                 ),

@@ -189,8 +189,10 @@ def target_tasks(ctrl) -> tuple[str, ...]:
 
 
 class MarkerOutput:
-    """The controller node's /controller/markers: an array every `period_s` of sim time (0: off,
-    nothing subscribed or built), the measured forces from /foot_wrenches/<sole>."""
+    """The controller node's /controller/markers: an array every `period_s` of sim time while the
+    topic has a reader (0: off, nothing built or subscribed). The measured forces come from
+    /foot_wrenches/<sole>, subscribed once a reader first shows up (so a controller nobody watches
+    pays one comparison a tick and a matched-readers query a period)."""
 
     def __init__(self, ros, node, ctrl, period_s: float, log):
         self.period_ns = int(round(float(period_s) * 1e9))
@@ -204,24 +206,32 @@ class MarkerOutput:
             self.on = False
             log.info("visualization_msgs is not installed: /controller/markers is not published")
             return
+        self.ros, self.node = ros, node
         self.ctrl, self.targets = ctrl, target_tasks(ctrl)
-        frames = {s: ctrl.desc.soles[s].center_site for s in ctrl.soles}
-        self.markers = MarkerSet(types, frames, self.targets)
+        self.frames = {s: ctrl.desc.soles[s].center_site for s in ctrl.soles}
+        self.markers = MarkerSet(types, self.frames, self.targets)
         self._pub = node.create_publisher(types[1], MARKERS, ros.qos_of(MARKERS_QOS))
-        self.measured: dict = {s: None for s in frames}
-        Wrench, stream = ros.msgs.get("geometry_msgs/msg/WrenchStamped"), ros.qos_of(STATE_STREAM_QOS)
-        for s in frames:
-            node.create_subscription(Wrench, foot_wrench_topic(s), lambda m, s=s: self._heard(s, m), stream)
+        self.measured: dict | None = None  # sole -> the latest force heard, once subscribed
+
+    def _listen(self) -> None:
+        self.measured = {s: None for s in self.frames}
+        Wrench, stream = self.ros.msgs.get("geometry_msgs/msg/WrenchStamped"), self.ros.qos_of(STATE_STREAM_QOS)
+        for s in self.frames:
+            self.node.create_subscription(Wrench, foot_wrench_topic(s), lambda m, s=s: self._heard(s, m), stream)
 
     def _heard(self, sole: str, msg) -> None:
         f = xyz(msg.wrench.force)
-        self.measured[sole] = f if np.all(np.isfinite(f)) else None
+        self.measured[sole] = f if np.all(np.isfinite(f)) else None  # type: ignore[index]  # set by _listen
 
     def publish(self, cmd, stamp_ns: int) -> None:
         """After the step answering `cmd` (the state stamped `stamp_ns`): the array, when due (a
-        stamp that goes back, a new simulation, has one at once)."""
+        stamp that goes back, a new simulation, has one at once) and read."""
         if not self.on or (self.next_ns is not None and self.next_ns - self.period_ns <= stamp_ns < self.next_ns):
             return
         self.next_ns = stamp_ns + self.period_ns
-        scene = controller_scene(self.ctrl, cmd, stamp_ns * 1e-9, dict(self.measured), self.targets)
+        if not self._pub.get_subscription_count():
+            return
+        if self.measured is None:
+            self._listen()
+        scene = controller_scene(self.ctrl, cmd, stamp_ns * 1e-9, dict(self.measured or {}), self.targets)
         self._pub.publish(self.markers.fill(stamp_ns, scene))
