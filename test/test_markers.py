@@ -174,3 +174,38 @@ def test_the_docs_picture_is_drawn_from_the_messages(tmp_path):
     image = mpimg.imread(vf.draw(urdf, transforms, array, tmp_path / "view.png"))[..., :3]
     for color in (mk.COLORS["force_calculated"], mk.COLORS["force_measured"], mk.COLORS["support_polygon"]):
         assert np.any(np.abs(image - np.array(color[:3])).max(axis=-1) < 0.08), color
+
+
+def test_every_float_field_is_a_python_float():
+    """rclpy's message classes refuse an int or a numpy scalar in a float64 field: the array and the
+    TF tree set Python floats only."""
+    from hrp_qp_control.robot.urdf import UrdfTree
+    from hrp_qp_control.ros.view.robot_model import TfTree
+
+    s = mk.MarkerSet(TYPES, {"left": "L_sole_center"}, ("left_hand",))
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    scene = mk.Scene(
+        com=np.zeros(3),
+        com_target=np.ones(3),
+        support=square,
+        calculated={"left": np.array([0.0, 0.0, 400.0])},
+        measured={"left": np.array([0.0, 0.0, 390.0])},
+        targets={"left_hand": (np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))},
+    )
+    floats = []
+    for m in s.fill(1, scene).markers:
+        floats += [m.scale.x, m.scale.y, m.scale.z, m.color.r, m.color.g, m.color.b, m.color.a]
+        p, o = m.pose.position, m.pose.orientation
+        floats += [p.x, p.y, p.z, o.x, o.y, o.z, o.w] + [c for pt in m.points for c in (pt.x, pt.y, pt.z)]
+    desc = RobotDescription.load("talos")
+    tf = TfTree(
+        UrdfTree(desc),
+        desc.joint_names,
+        *(_factory(t) for t in ("geometry_msgs/msg/TransformStamped", "tf2_msgs/msg/TFMessage")),
+    )
+    q = np.zeros(7 + desc.nj)
+    q[6] = 1.0
+    for t in [*tf.fill(1, q[:3], q[3:7], q[7:]).transforms, *tf.fill_static(0).transforms]:
+        tr, r = t.transform.translation, t.transform.rotation
+        floats += [tr.x, tr.y, tr.z, r.x, r.y, r.z, r.w]
+    assert floats and all(type(x) is float for x in floats), {type(x) for x in floats}

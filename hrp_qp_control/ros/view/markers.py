@@ -105,7 +105,7 @@ class MarkerSet:
         sizes = {
             "com": (0.06,) * 3,
             "com_target": (0.08,) * 3,
-            "support_polygon": (0.01, 0, 0),
+            "support_polygon": (0.01, 0.0, 0.0),
             "target": (0.12, 0.02, 0.02),
         }
         m.scale.x, m.scale.y, m.scale.z = sizes.get(ns, (0.02, 0.04, 0.05))  # arrows by points: shaft, head
