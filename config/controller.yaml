@@ -19,7 +19,8 @@ controller:
     integral:
       mode: passivity                    # the integral term L s of (30) [none | decoupled | passivity]
       gain: mass                         # passivity K: mass (K = lambda M, Remark 2) | identity (K = lambda I) [mass | identity]
-      windup_fraction: 0.5               # |L s| on each joint bounded to this fraction of its torque limit [> 0]
+      anti_windup: vector                # none (the paper's: L s unbounded) | vector (s scaled as a whole until the worst joint's |(L s)_j| is windup_fraction of its limit) | per_joint (each joint's (L s)_j clamped on its own) [none | vector | per_joint]
+      windup_fraction: 0.5               # the anti-windup's bound on |(L s)_j|, as a fraction of joint j's torque limit [> 0]
       reset_on_contact_change: true      # alpha_r <- alpha when a sole makes or breaks contact
       passivity:                         # L = C + K (section II-B)
         lambda: 200.0                    # lambda of the passivity term [1/s, > 0]

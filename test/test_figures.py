@@ -98,3 +98,13 @@ def test_agg_backend():
 def test_each_lifting_figure_alone(tmp_path, fn):
     p = fn({"passivity": synthetic_trace()}, tmp_path / "f.png")
     assert_image(p)
+
+
+def test_fig9_shades_the_transfer_onto_the_left_foot(tmp_path):
+    def gray_share(traces):
+        img = mpimg.imread(figures.left_normal_force(traces, tmp_path / "fig9.png"))[..., :3]
+        return np.mean(np.all(np.abs(img - 0.85) < 0.02, axis=-1))
+
+    plain = {"decoupled": synthetic_trace()}
+    shaded = {"decoupled": {**synthetic_trace(), "phases": [{"name": "com_over_left", "start_s": 0.3, "end_s": 1.2}]}}
+    assert gray_share(shaded) > gray_share(plain) + 0.1  # 0.9 s of the 1.5 s panel

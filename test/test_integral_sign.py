@@ -124,6 +124,64 @@ def test_anti_windup_bounds_the_term_and_keeps_its_direction(desc, base_config, 
     assert np.linalg.norm(s_stored) < np.linalg.norm(s0)
 
 
+def _beyond_the_bound(desc, cfg, mj, anti_windup, mode, gain="mass"):
+    """A controller whose s0 puts (L s) far beyond the bound on a few joints and well inside it on
+    the others, after one tick with `anti_windup`; the unbounded L s0 and where it was beyond."""
+    cfg = copy.deepcopy(cfg)
+    cfg.integral.mode, cfg.integral.gain, cfg.integral.anti_windup = mode, gain, anti_windup
+    ctrl = WholeBodyController(desc, cfg)
+    state = airborne_state(mj, 3)
+    ctrl.reset(state)
+    s0 = np.zeros(ctrl.nv)
+    s0[ctrl.act_v] = 1e-3
+    s0[ctrl.act_v[:3]] = 5.0
+    lam = cfg.integral.lambda_passivity if mode == "passivity" else cfg.integral.lambda_decoupled
+    if mode == "decoupled":
+        unbounded = lam * np.diagonal(ctrl.dyn.M) * s0
+        unbounded[ctrl.unact_v] = 0.0
+    else:
+        K = ctrl.dyn.M if gain == "mass" else np.eye(ctrl.nv)
+        unbounded = ctrl.dyn.C @ s0 + lam * K @ s0
+    ctrl.integral.alpha_r += s0
+    bound = cfg.integral.windup_fraction * ctrl.torque_limits
+    beyond = np.abs(unbounded[ctrl.act_v]) > bound
+    assert 0 < beyond.sum() < len(beyond)  # some joints beyond, most within
+    assert ctrl.step(state, 0.0).ok
+    return ctrl, unbounded, beyond, bound
+
+
+@pytest.mark.parametrize("mode,gain", [("decoupled", "mass"), ("passivity", "mass"), ("passivity", "identity")])
+def test_per_joint_anti_windup_clamps_only_the_joints_beyond_the_bound(desc, base_config, mj, mode, gain):
+    ctrl, unbounded, beyond, bound = _beyond_the_bound(desc, base_config, mj, "per_joint", mode, gain)
+    integral = ctrl.integral
+    Ls = integral.Ls[ctrl.act_v]
+    np.testing.assert_allclose(np.abs(Ls[beyond]), bound[beyond], rtol=1e-12)
+    np.testing.assert_array_equal(np.sign(Ls[beyond]), np.sign(unbounded[ctrl.act_v][beyond]))
+    np.testing.assert_allclose(Ls[~beyond], unbounded[ctrl.act_v][~beyond], rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(integral.s[ctrl.unact_v], 0.0)  # the base's error kept (it was 0)
+    # s back-calculated: the stored error gives the clamped term through the same gain
+    if mode == "decoupled":
+        again = ctrl.config.integral.lambda_decoupled * np.diagonal(ctrl.dyn.M) * integral.s
+        again[ctrl.unact_v] = 0.0
+    else:
+        K = ctrl.dyn.M if gain == "mass" else np.eye(ctrl.nv)
+        again = ctrl.dyn.C @ integral.s + ctrl.config.integral.lambda_passivity * K @ integral.s
+    np.testing.assert_allclose(again, integral.Ls, atol=1e-9 * np.abs(integral.Ls).max())
+    s_stored = integral.alpha_r - ctrl.period * ctrl.qp.x[: ctrl.nv] - ctrl.dyn.v
+    np.testing.assert_allclose(s_stored, integral.s, atol=1e-12)
+    assert integral.windup_ticks == integral.over_bound_ticks == 1
+
+
+def test_vector_anti_windup_shrinks_every_joint_and_none_leaves_the_term_unbounded(desc, base_config, mj):
+    ctrl, unbounded, beyond, bound = _beyond_the_bound(desc, base_config, mj, "vector", "decoupled")
+    Ls = ctrl.integral.Ls[ctrl.act_v]
+    ratio = np.max(np.abs(unbounded[ctrl.act_v]) / bound)
+    np.testing.assert_allclose(Ls, unbounded[ctrl.act_v] / ratio, rtol=1e-12)  # the joints within shrink too
+    ctrl, unbounded, beyond, bound = _beyond_the_bound(desc, base_config, mj, "none", "decoupled")
+    np.testing.assert_allclose(ctrl.integral.Ls, unbounded, rtol=1e-12)
+    assert ctrl.integral.windup_ticks == 0 and ctrl.integral.over_bound_ticks == 1 and not ctrl.integral.saturated
+
+
 def test_mode_switch_resets_the_integral(desc, base_config, mj):
     cfg = copy.deepcopy(base_config)
     ctrl, _ = command_with_integral_error(desc, cfg, mj)

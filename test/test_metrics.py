@@ -5,7 +5,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hrp_qp_control.experiments.metrics import bowing_metrics, lifting_feet_metrics, pitch_deg, replay
+from hrp_qp_control.experiments.closed_loop import integral_torque_stats
+from hrp_qp_control.experiments.metrics import (
+    bowing_metrics,
+    lifting_feet_metrics,
+    normal_force_gap_by_phase,
+    pitch_deg,
+    replay,
+)
 from hrp_qp_control.robot.description import RobotDescription
 from hrp_qp_control.robot.state import mujoco_to_pinocchio
 from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
@@ -49,6 +56,39 @@ def test_lifting_feet_metrics_on_known_errors():
     assert m["left_foot_lifted_s"] == pytest.approx(2.0)
     assert m["normal_force_discrepancy_max_N"] == pytest.approx(120.0)
     assert m["normal_force_discrepancy_p99_N"] == pytest.approx(0.0)  # one tick in 1800 samples
+
+
+def test_force_gap_by_phase_reads_each_phase_and_its_sustained_peak():
+    t = np.arange(0, 6, 0.005)
+    expected = np.full((t.size, 2), 500.0)
+    measured = expected.copy()
+    measured[(t >= 2.5) & (t < 3.1), 0] = 200.0  # a 0.6 s gap of 300 N on the first sole in phase b
+    measured[t >= 4.0, 1] = 0.0  # phase c, still running: a 500 N gap on the second sole
+    measured[100, 0] = 5000.0  # one tick's impact in phase a
+    phases = [("a", 0.0, 2.0), ("b", 2.0, 4.0), ("c", 4.0, None), ("never", 9.0, 10.0)]
+    g = normal_force_gap_by_phase(t, expected, measured, ("left", "right"), phases)
+    assert set(g) == {"a", "b", "c"}  # a phase without ticks is left out
+    b = g["b"]["left"]
+    assert b["mean_N"] == pytest.approx(300.0 * 0.6 / 2.0, rel=1e-9)
+    assert b["peak_avg_N"] == pytest.approx(300.0)  # the 0.5 s window fits inside the 0.6 s gap
+    assert 2.99 <= b["peak_avg_end_s"] < 3.1  # the first full window: ticks 2.5 to 2.995 s
+    assert b["p99_N"] == pytest.approx(300.0)
+    assert b["expected_mean_N"] == pytest.approx(500.0) and b["measured_mean_N"] == pytest.approx(500.0 - b["mean_N"])
+    assert g["b"]["right"]["peak_avg_N"] == 0.0
+    assert g["c"]["right"]["mean_N"] == pytest.approx(500.0)
+    # the impact dominates the max but not the 0.5 s average (one tick in 100)
+    assert g["a"]["left"]["peak_avg_N"] == pytest.approx(4500.0 / 100)
+
+
+def test_slow_integral_torque_sees_through_a_dither():
+    n, period = 400, 0.005
+    dither = np.where(np.arange(n) % 2 == 0, 30.0, -30.0)[:, None] * np.ones((1, 3))
+    fast = integral_torque_stats(dither, period)
+    assert fast["integral_torque_rms_Nm"] == pytest.approx(30.0)
+    assert fast["integral_torque_slow_rms_Nm"] == pytest.approx(0.0, abs=1e-9)  # 20-tick windows: +-30 cancel
+    steady = integral_torque_stats(np.full((n, 3), -12.0), period)
+    assert steady["integral_torque_rms_Nm"] == pytest.approx(12.0)
+    assert steady["integral_torque_slow_rms_Nm"] == pytest.approx(12.0)
 
 
 def test_configuration_measure_matches_mujoco_at_a_random_configuration():

@@ -147,7 +147,8 @@ def test_report_has_the_runs_and_the_claims(quick_run):
     assert "Why our results may differ" in text
     assert "![fig9_left_normal_force.png](fig9_left_normal_force.png)" in text
     assert f"Set-up **{DEFAULT_SETUP}**: {SETUPS[DEFAULT_SETUP].summary}." in text
-    assert "| Stability margin: the decoupled term's largest stable lambda" in text
+    assert "| Stability margin: the decoupled term's stability limit" in text
+    assert "ΔFz left, CoM over left, 0.5 s peak [N]" in text and "anti-windup active [%]" in text
     # Fig. 5 (lifting feet mid-motion) rendered offscreen, or the one line that says why not
     settings = json.loads((out / "summary.json").read_text())["settings"]
     if settings["renders"] == "rendered":
@@ -199,7 +200,19 @@ def lifting(mode, fell=False, gap=50.0, violations=0, com_rms=0.003):
         "scenario_phase": "completed",
         "torque_limit_violations": violations,
         "com_xy_rms_m": com_rms,
-        "normal_force_gap_mean_N": {"left": gap, "right": gap},
+        "normal_force_gap_mean_N": {"left": gap / 4, "right": gap / 4},  # diluted by the other phases
+        "normal_force_gap_by_phase": {
+            "com_over_left": {
+                "left": {
+                    "mean_N": 0.8 * gap,
+                    "p99_N": 1.2 * gap,
+                    "peak_avg_N": gap,
+                    "peak_avg_end_s": 13.0,
+                    "expected_mean_N": 700.0,
+                    "measured_mean_N": 700.0 - 0.8 * gap,
+                }
+            }
+        },
         "normal_force_discrepancy_max_N": 4 * gap,
     }
 
@@ -250,24 +263,32 @@ def test_claim_verdicts_follow_the_numbers():
     assert verdicts([lifting("passivity")])[:3] == ["not run"] * 3
 
 
-def test_margin_row_reads_the_margin_of_the_set_up_run():
+def test_margin_row_reads_the_intervals_of_the_set_up_run_without_anti_windup():
     from hrp_qp_control.experiments.report.report_md import margin_claim
 
     margin = {
-        "setups": ["current", "table2"],
+        "setups": ["table2_fd", "current"],
         "modes": ["decoupled", "passivity"],
-        "lambdas": [10.0, 30.0, 200.0],
+        "anti_windups": ["vector", "none"],
+        "grid": [30.0, 500.0],
         "seeds": [0, 1, 2],
-        "largest_stable_lambda": {
-            "current": {"decoupled": 200.0, "passivity": 200.0},
-            "table2": {"decoupled": 10.0, "passivity": 200.0},
+        "limit_interval": {
+            "table2_fd": {
+                "decoupled": {"none": [30.0, 50.0], "vector": [300.0, 400.0]},
+                "passivity": {"none": [400.0, 450.0], "vector": [400.0, 450.0]},
+            },
+            "current": {
+                "decoupled": {"none": [500.0, None], "vector": [500.0, None]},
+                "passivity": {"none": [500.0, None], "vector": [500.0, None]},
+            },
         },
     }
-    _, ours, verdict = margin_claim(margin, "table2")
-    assert verdict == "holds"
-    assert ours.startswith("decoupled 10, passivity >= 200 (table2, 3 seeds); other set-ups: current: decoupled 200")
+    _, ours, verdict = margin_claim(margin, "table2_fd")
+    assert verdict == "holds"  # read without the anti-windup, the paper's controller
+    assert ours.startswith("decoupled [30, 50), passivity [400, 450) (table2_fd, anti-windup none, 3 seeds)")
+    assert "other set-ups: current: decoupled >= 500 (the top), passivity >= 500 (the top)" in ours
     assert margin_claim(margin, "current")[2] == "not shown: both stable over the whole grid"
-    assert margin_claim(margin, "table2_fd")[2] == "not run for set-up table2_fd (the margin file has current, table2)"
+    assert margin_claim(margin, "table2")[2] == "not run for set-up table2 (the margin file has table2_fd, current)"
 
 
 def test_sweep_failures_name_their_reason():

@@ -55,6 +55,23 @@ def test_dask_cluster_gives_the_same_sweep_json(local_sweep, tmp_path):
     assert dask == local
 
 
+def test_each_executor_s_pool_runs_what_the_caller_picks_next():
+    """The pool `margin --refine` chooses its runs from: submit, wait for the first done, read it."""
+    import math
+
+    from hrp_qp_control.experiments.report.runs import DaskExecutor, LocalExecutor
+
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        for executor in (LocalExecutor(2), DaskExecutor(cluster.scheduler_address)):
+            with executor.pool() as pool:
+                assert pool.slots == 2
+                futures = [pool.submit(math.sqrt, x) for x in (4.0, 9.0)]
+                done = pool.wait_first(futures)
+                assert done and done <= set(futures)
+                assert sorted(f.result() for f in futures) == [2.0, 3.0]
+
+
 def test_success_is_completed_without_fall_nor_torque_limit_violation():
     ok = {"completed": True, "fell": False, "torque_limit_violations": 0}
     assert success(ok)

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from .json_output import with_provenance
+from hrp_qp_control.params.controller import ANTI_WINDUPS
 from .robot_option import add_robot_argument
 
 
@@ -43,6 +44,12 @@ SUMMARY_KEYS = (
     "com_final",
     "base_height_final",
     "windup_ticks",
+    "windup_fraction",
+    "over_bound_ticks",
+    "integral_torque_rms_Nm",
+    "integral_torque_slow_rms_Nm",
+    "normal_force_gap_by_phase",
+    "anti_windup",
     "scenario_phase",
     "phases",
     "mcap",
@@ -61,9 +68,8 @@ SCENARIO_KEYS = {
 }
 
 
-# Table II's contact: closer to the paper than `current`, and every run of `reproduce` stands
-# under it (docs/reproducing.md).
-DEFAULT_SETUP = "table2"
+# The paper's set-up: Table II's contact and finite-difference velocity (docs/margin.md).
+DEFAULT_SETUP = "table2_fd"
 
 
 EPILOG = "The controller's model has the paper's +-10 % link-mass errors (seed 0; section IV-A)."
@@ -83,8 +89,14 @@ def add_arguments(parser):
     parser.add_argument(
         "--margin",
         metavar="JSON",
-        help="an `hrpqp margin --json` file: its largest stable lambdas for this set-up make "
+        help="an `hrpqp margin --json` file: its limit intervals for this set-up make "
         "the claims table's margin row (without it the row says how to get one)",
+    )
+    parser.add_argument(
+        "--anti-windup",
+        choices=ANTI_WINDUPS,
+        default=None,
+        help="integral.anti_windup for every run (default controller.yaml's; none is the paper's controller)",
     )
     parser.add_argument("--quick", action="store_true", help="lifting_feet only (three runs)")
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or the cores, if fewer)")
@@ -121,6 +133,7 @@ def final_table(summaries) -> str:
 def run(args) -> int:
     from functools import partial
 
+    from hrp_qp_control.controller.config import ControllerConfig
     from hrp_qp_control.params.errors import ConfigError
     from hrp_qp_control.experiments.report import figures, renders, report_md
     from hrp_qp_control.experiments.report.runs import (
@@ -144,7 +157,7 @@ def run(args) -> int:
     if args.margin:
         try:
             margin = json.loads(Path(args.margin).read_text())
-            margin["largest_stable_lambda"]  # noqa: B018 - the key the claim reads
+            margin["limit_interval"]  # noqa: B018 - the key the claim reads
         except (OSError, ValueError, KeyError, TypeError) as e:
             print(
                 f"hrpqp reproduce: --margin {args.margin}: not a margin JSON ({type(e).__name__}: {e})", file=sys.stderr
@@ -152,7 +165,9 @@ def run(args) -> int:
             return 2
     out = Path(args.out) if args.out else default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
-    specs = paper_runs(quick=args.quick, duration=args.duration, robot=robot, setup=args.setup)
+    specs = paper_runs(
+        quick=args.quick, duration=args.duration, robot=robot, setup=args.setup, anti_windup=args.anti_windup
+    )
     executor = LocalExecutor(args.jobs)
     progress = "bar" if executor.jobs == 1 and sys.stderr.isatty() else "lines"
     print(
@@ -193,11 +208,15 @@ def run(args) -> int:
         "setup_summary": SETUPS[args.setup].summary,
         "renders": render_note or "rendered",
         "margin_file": args.margin,
+        "anti_windup": args.anti_windup or ControllerConfig.load("controller.yaml").integral.anti_windup,
     }
     body = {"settings": settings, "runs": summaries}
     if margin is not None:
-        body["margin"] = {k: margin[k] for k in ("setups", "modes", "lambdas", "seeds", "largest_stable_lambda")}
-    (out / "summary.json").write_text(json.dumps(with_provenance(body), indent=2) + "\n")
+        body["margin"] = {
+            k: margin[k]
+            for k in ("setups", "modes", "anti_windups", "grid", "seeds", "limit_interval", "predicted_lambda_limit")
+        }
+    (out / "summary.json").write_text(json.dumps(body, indent=2) + "\n")
     report = report_md.write_report(out, quick=args.quick)
     print(final_table(summaries))
     print(f"report: {report}")

@@ -91,6 +91,7 @@ _INTEGRAL = {  # IntegralSettings field -> parameter
     "gain": "integral.gain",
     "aware_passivity": "integral.passivity.aware",
     "aware_decoupled": "integral.decoupled.aware",
+    "anti_windup": "integral.anti_windup",
     "windup_fraction": "integral.windup_fraction",
     "reset_on_contact_change": "integral.reset_on_contact_change",
 }

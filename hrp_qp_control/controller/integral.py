@@ -7,11 +7,20 @@ Modes:
   passivity   L = C + K with K = lambda M (Remark 2) or K = lambda I (section II-B)
 `aware` says whether the QP sees L s in (32)-(34); by default passivity is aware, decoupled is not.
 
-Anti-windup (back-calculation): when some actuated |(L s)_j| exceeds `windup_fraction` of that
-joint's torque limit, s is scaled down (direction kept, as mc_rtc's IntegralTermAntiWindup does
-with the torque) until the largest ratio is exactly that fraction, and alpha_r is moved back to
-alpha + s so the stored integral never grows beyond what is applied. alpha_r is reset to alpha on
-start-up, on mode switches and (optionally) on contact changes.
+Anti-windup (`anti_windup`; the paper has none): the bound is `windup_fraction` of each joint's
+torque limit on the actuated |(L s)_j|, and alpha_r is moved back to alpha + s after a clamp
+(back-calculation) so the stored integral never grows beyond what is applied.
+  none        no bound (the paper's controller)
+  vector      s scaled down as a whole (direction kept, as mc_rtc's IntegralTermAntiWindup does
+              with the torque) until the worst joint's ratio is exactly 1: one joint beyond its
+              bound shrinks the term on every joint
+  per_joint   each joint beyond its bound clamped to it on its own, the other joints kept; the
+              joints' s back-calculated from that (decoupled: row by row; passivity: a solve
+              with C + K, the floating base's s kept)
+`over_bound_ticks` counts the ticks where some joint was beyond its bound before any clamp (in
+every setting), `windup_ticks` those where the clamp acted (0 with none): when a run's
+over_bound_ticks is 0 its settings did not matter. alpha_r is reset to alpha on start-up, on mode
+switches and (optionally) on contact changes.
 """
 
 from __future__ import annotations
@@ -21,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import tick_kernels
-from hrp_qp_control.params.controller import GAINS, MODES, default
+from hrp_qp_control.params.controller import ANTI_WINDUPS, GAINS, MODES, default
 from hrp_qp_control.robot.dynamics import RobotDynamics
 
-__all__ = ["GAINS", "MODES", "IntegralSettings", "IntegralTerm"]
+__all__ = ["ANTI_WINDUPS", "GAINS", "MODES", "IntegralSettings", "IntegralTerm"]
 
 
 @dataclass
@@ -37,6 +46,7 @@ class IntegralSettings:
     gain: str = default("integral.gain")  # passivity K: "mass" (K = lambda M) or "identity" (K = lambda I)
     aware_passivity: bool = default("integral.passivity.aware")
     aware_decoupled: bool = default("integral.decoupled.aware")
+    anti_windup: str = default("integral.anti_windup")
     windup_fraction: float = default("integral.windup_fraction")
     reset_on_contact_change: bool = default("integral.reset_on_contact_change")
 
@@ -52,10 +62,14 @@ class IntegralTerm:
         self.alpha_r = np.zeros(nv)
         self.s = np.zeros(nv)
         self.Ls = np.zeros(nv)
-        self.saturated = False
+        self.saturated = False  # the clamp acted this tick
         self.windup_ticks = 0
+        self.over_bound_ticks = 0
+        if settings.anti_windup not in ANTI_WINDUPS:
+            raise ValueError(f"integral anti_windup must be one of {ANTI_WINDUPS}, got '{settings.anti_windup}'")
         self._actuated_mask = np.zeros(nv)
         self._actuated_mask[self.actuated_v] = 1.0
+        self._unactuated_v = np.flatnonzero(self._actuated_mask == 0.0)
         # |(L s)_j| / windup limit_j is |L s| times this (0 on the unactuated rows)
         self._inv_windup = np.zeros(nv)
         self._inv_windup[self.actuated_v] = 1.0 / self.windup_limit
@@ -129,13 +143,36 @@ class IntegralTerm:
             ratios = np.abs(Ls, out=self._work)
             ratios *= self._inv_windup
             ratio = float(ratios[ratios.argmax()])  # the max (a NaN if any), without max()'s wrapper
-        self.saturated = ratio > 1.0
+        over = bool(ratio > 1.0)  # (False for a NaN: nothing to scale by)
+        self.over_bound_ticks += over
+        self.saturated = over and self.settings.anti_windup != "none"
         if self.saturated:
             self.windup_ticks += 1
-            self.s /= ratio
-            Ls /= ratio
+            if self.settings.anti_windup == "vector":
+                self.s /= ratio
+                Ls /= ratio
+            else:
+                self._clamp_per_joint(dyn)
             np.add(dyn.v, self.s, out=self.alpha_r)
         return Ls
+
+    def _clamp_per_joint(self, dyn: RobotDynamics) -> None:
+        """(L s)_j beyond its bound set to the bound (sign kept), the other joints' rows as they
+        are; the joints' part of s back-calculated from them with the floating base's part of s
+        kept (decoupled: row by row; passivity: a solve, on the ticks that need it), the base's
+        rows of L s then following from that s."""
+        Ls, s = self.Ls, self.s
+        ratios = np.abs(Ls) * self._inv_windup
+        beyond = ratios > 1.0
+        Ls[beyond] /= ratios[beyond]
+        if self._mode == "decoupled":  # L diagonal on the actuated rows, zero on the others
+            s[beyond] /= ratios[beyond]
+            return
+        lam = self.settings.lambda_passivity
+        L = dyn.C + (lam * dyn.M if self.settings.gain == "mass" else lam * np.eye(len(s)))
+        a, b = self.actuated_v, self._unactuated_v
+        s[a] = np.linalg.solve(L[np.ix_(a, a)], Ls[a] - L[np.ix_(a, b)] @ s[b])
+        np.dot(L, s, out=Ls)
 
     def advance(self, alpha_dot_r: np.ndarray) -> None:
         """alpha_r(t + T) = alpha_r(t) + T alpha_dot_r (zero-order hold over the period)."""

@@ -27,6 +27,8 @@ class TickLog:
     v: np.ndarray
     tau: np.ndarray
     tau_unclipped: np.ndarray
+    integral_term: np.ndarray  # (n, nj) L s on the actuated rows, as applied (after any clamp)
+    windup: np.ndarray  # (n,) the anti-windup clamped L s this tick
     wrench_expected: np.ndarray  # (n, n_soles, 6) QP's contact wrenches, sole frames
     wrench_measured: np.ndarray  # (n, n_soles, 6) simulator's, same convention
     task_errors: np.ndarray  # (n, n_tasks), NaN for inactive tasks
@@ -48,6 +50,8 @@ class TickLog:
             v=z((ticks, nv)),
             tau=z((ticks, nj)),
             tau_unclipped=z((ticks, nj)),
+            integral_term=z((ticks, nj)),
+            windup=np.zeros(ticks, dtype=bool),
             wrench_expected=z((ticks, len(sole_names), 6)),
             wrench_measured=z((ticks, len(sole_names), 6)),
             task_errors=np.full((ticks, len(task_names)), np.nan),
@@ -70,6 +74,8 @@ class TickLog:
                 "v",
                 "tau",
                 "tau_unclipped",
+                "integral_term",
+                "windup",
                 "wrench_expected",
                 "wrench_measured",
                 "task_errors",
@@ -142,6 +148,7 @@ class ClosedLoop:
         fell = False
         limits = ctrl.torque_limits
         violations = 0
+        over_bound0 = ctrl.integral.over_bound_ticks
         for k in range(ticks):
             state = self.robot_state()
             t = state.t - self._t0
@@ -156,6 +163,8 @@ class ClosedLoop:
             log.t[k] = t
             log.q[k], log.v[k] = state.q, state.v
             log.tau[k], log.tau_unclipped[k] = cmd.tau, cmd.tau_unclipped
+            log.integral_term[k] = cmd.integral_term[ctrl.act_v]
+            log.windup[k] = ctrl.integral.saturated
             measured = state.extras["sole_wrenches"]
             for i, name in enumerate(soles):
                 log.wrench_expected[k, i] = cmd.expected_wrenches[name]
@@ -173,11 +182,12 @@ class ClosedLoop:
                 fell = True
                 break
         self.log = log.trimmed()
-        return self.summary(violations, fell, ticks)
+        return self.summary(violations, fell, ticks, ctrl.integral.over_bound_ticks - over_bound0)
 
-    def summary(self, violations: int, fell: bool, ticks: int) -> dict:
+    def summary(self, violations: int, fell: bool, ticks: int, over_bound: int = 0) -> dict:
         """The run's outcome: fell, completed, QP failures, cycle times, final task errors, contact
-        force gaps, windup ticks, QP iteration statistics."""
+        force gaps, the anti-windup's share of ticks and the integral torque, QP iteration statistics
+        (`over_bound`: the run's ticks with some |(L s)_j| beyond the anti-windup's bound)."""
         log, ctrl = self.log, self.ctrl
         if log is None:
             raise RuntimeError("no run to summarise")
@@ -206,10 +216,33 @@ class ClosedLoop:
             },
             "com_final": log.com[-1].tolist() if log.n else None,
             "base_height_final": float(log.q[-1, 2]) if log.n else None,
-            "windup_ticks": int(ctrl.integral.windup_ticks),
+            "windup_ticks": int(np.count_nonzero(log.windup)),
+            # ticks with the anti-windup active / ticks: above SATURATED_FRACTION the integral
+            # action is the clamp's, not the gain's
+            "windup_fraction": float(np.count_nonzero(log.windup) / log.n) if log.n else float("nan"),
+            "over_bound_ticks": int(over_bound),  # some |(L s)_j| beyond the bound, clamped or not
+            **integral_torque_stats(log.integral_term, ctrl.period),
             "qp_status_last": ctrl.qp.status,
             "qp_iterations": qp_iteration_stats(log, ctrl.config.qp.max_iter),
         }
+
+
+SLOW_WINDOW_S = 0.1  # the slow integral torque: L s averaged over this long
+
+
+def integral_torque_stats(Ls: np.ndarray, period: float) -> dict:
+    """RMS over ticks and actuated joints of L s as applied, and of its moving average over
+    SLOW_WINDOW_S: the integral action that moves the robot. A term that flips sign every tick
+    (a dither at the loop's Nyquist rate) has a large first and a small second."""
+    if not len(Ls):
+        return {"integral_torque_rms_Nm": float("nan"), "integral_torque_slow_rms_Nm": float("nan")}
+    w = max(1, int(round(SLOW_WINDOW_S / period)))
+    c = np.cumsum(np.vstack([np.zeros((1, Ls.shape[1])), Ls]), axis=0)
+    slow = (c[w:] - c[:-w]) / w if len(Ls) >= w else Ls.mean(axis=0, keepdims=True)
+    return {
+        "integral_torque_rms_Nm": float(np.sqrt(np.mean(Ls * Ls))),
+        "integral_torque_slow_rms_Nm": float(np.sqrt(np.mean(slow * slow))),
+    }
 
 
 def qp_iteration_stats(log: TickLog, max_iter: int) -> dict:

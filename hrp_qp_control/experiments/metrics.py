@@ -88,3 +88,45 @@ def lifting_feet_metrics(
         # the max is one tick's spike; the percentile shows the discrepancy the robot lives with
         "normal_force_discrepancy_p99_N": float(np.percentile(gap, 99)) if gap.size else float("nan"),
     }
+
+
+GAP_WINDOW_S = 0.5  # the moving average whose peak reads a sustained gap, not one tick's impact
+
+
+def normal_force_gap_by_phase(t, expected, measured, sole_names, phases, window: float = GAP_WINDOW_S) -> dict:
+    """{phase: {sole: stats}} of the gap |QP-expected - measured| sole normal force (arrays
+    (n, n_soles), per tick) over each scenario phase's ticks (`phases`: (name, start, end or None
+    while running)): mean, 99th percentile, the peak of its `window` moving average (the phase's
+    mean if shorter) and where that window ends, and the means of both forces. Phases without
+    ticks are left out."""
+    t = np.asarray(t, dtype=float)
+    expected, measured = np.asarray(expected, dtype=float), np.asarray(measured, dtype=float)
+    gap = np.abs(expected - measured)
+    dt = t[1] - t[0] if t.size > 1 else 1.0
+    w = max(1, int(round(window / dt)))
+    out = {}
+    for name, start, end in phases:
+        sel = (t >= start) & (t < (np.inf if end is None else end))
+        idx = np.flatnonzero(sel)
+        if not idx.size:
+            continue
+        per_sole = {}
+        for i, sole in enumerate(sole_names):
+            g = gap[idx, i]
+            if g.size >= w:
+                c = np.cumsum(np.concatenate([[0.0], g]))
+                avg = (c[w:] - c[:-w]) / w
+                k = int(np.argmax(avg))
+                peak, peak_t = float(avg[k]), float(t[idx[k + w - 1]])
+            else:
+                peak, peak_t = float(g.mean()), float(t[idx[-1]])
+            per_sole[sole] = {
+                "mean_N": float(g.mean()),
+                "p99_N": float(np.percentile(g, 99)),
+                "peak_avg_N": peak,
+                "peak_avg_end_s": peak_t,
+                "expected_mean_N": float(expected[idx, i].mean()),
+                "measured_mean_N": float(measured[idx, i].mean()),
+            }
+        out[name] = per_sole
+    return out

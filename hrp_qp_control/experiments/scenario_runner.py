@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .closed_loop import ClosedLoop
-from .metrics import bowing_metrics, lifting_feet_metrics, pitch_deg, replay
+from .metrics import bowing_metrics, lifting_feet_metrics, normal_force_gap_by_phase, pitch_deg, replay
 from hrp_qp_control.tasking.task_manager import ConfigurationMeasure, TaskManager, TaskManagerParams, measure
 
 TRACKED = ("com", "chest", "right_hand", "left_foot")  # those the robot has are recorded; metrics skip the others
@@ -87,5 +87,8 @@ class ScenarioHook:
             )
             if "left_foot" in self.tracked:
                 summary["left_foot_rise_m"] = float(actual["left_foot"][0][:, 2].max() - actual["left_foot"][0][0, 2])
+        summary["normal_force_gap_by_phase"] = normal_force_gap_by_phase(
+            t, log.wrench_expected[:, :, 2], log.wrench_measured[:, :, 2], log.sole_names, run.phase_times
+        )
         summary["skipped_tasks"] = dict(self.loop.ctrl.skipped_tasks)
         return summary

@@ -1,11 +1,13 @@
-"""Simulation set-ups the paper's comparison runs under: our original one, and the paper's.
+"""Simulation set-ups the paper's comparison runs under: the paper's first, then ours.
 
-`current`: MuJoCo's soft contact (sim_bridge.yaml as shipped) at a 1 ms physics step, the
-simulator's exact velocity fed to the controller. `table2`: Table II's per-vertex penalty contact
-(sim_bridge/penalty_contact.py) at a 0.5 ms physics step (at 1 ms its explicit spring and
-stick-slip friction chatter: standing, the total normal force's std was 367 N at 1 ms, 1.2 N at
-0.5 ms). `table2_fd`: the same, with the controller's velocity by finite differences of the
-measured configuration, as the paper computes it.
+`table2_fd`, the closest to the paper's simulation: Table II's per-vertex penalty contact
+(sim_bridge/penalty_contact.py) at a 0.5 ms physics step, and the controller's velocity by finite
+differences of the measured configuration ("As for alpha, it is computed by using finite
+differences"). `table2`: the same contact, the simulator's exact velocity. (At 1 ms the penalty
+contact's explicit spring and stick-slip friction chatter: standing, the total normal force's std
+was 367 N at 1 ms, 1.2 N at 0.5 ms.) `current`: MuJoCo's soft contact (sim_bridge.yaml as
+shipped) at a 1 ms physics step, the exact velocity. `table2_fd_nofriction`: `table2_fd` without
+the actuators' joint friction, the plant the margin's prediction linearises (experiments/stability.py).
 """
 
 from __future__ import annotations
@@ -20,17 +22,29 @@ class SimSetup:
     physics_dt: float | None  # None: sim_bridge.yaml's
     velocity: str  # robot/velocity.py VELOCITY_SOURCES
     summary: str
+    joint_friction: bool = True  # Table I's friction in the actuators
 
     def sim_params(self, params):
-        """`params` (SimParams) changed to this set-up's contact model and physics step."""
+        """`params` (SimParams) changed to this set-up's contact model, physics step and friction."""
         params = replace(params, contact=replace(params.contact, model=self.contact_model))
+        if not self.joint_friction:
+            off = dict(enable_stribeck=False, enable_coulomb=False, enable_viscous=False)
+            params = replace(
+                params, actuator=replace(params.actuator, friction=replace(params.actuator.friction, **off))
+            )
         return params if self.physics_dt is None else replace(params, physics_dt=self.physics_dt)
 
 
-SETUPS = {
+SETUPS = {  # the paper's first: every table lists them in this order
     s.name: s
     for s in (
-        SimSetup("current", "mujoco_soft", None, "measured", "MuJoCo soft contact, 1 ms physics step, exact velocity"),
+        SimSetup(
+            "table2_fd",
+            "table2",
+            0.0005,
+            "finite_difference",
+            "Table II penalty contact, 0.5 ms physics step, velocity by finite differences (the paper's)",
+        ),
         SimSetup(
             "table2",
             "table2",
@@ -38,12 +52,14 @@ SETUPS = {
             "measured",
             "Table II penalty contact per sole vertex, 0.5 ms physics step, exact velocity",
         ),
+        SimSetup("current", "mujoco_soft", None, "measured", "MuJoCo soft contact, 1 ms physics step, exact velocity"),
         SimSetup(
-            "table2_fd",
+            "table2_fd_nofriction",
             "table2",
             0.0005,
             "finite_difference",
-            "Table II penalty contact, 0.5 ms physics step, velocity by finite differences",
+            "table2_fd without Table I's joint friction: the plant of the margin's prediction (a check, not the paper's)",
+            joint_friction=False,
         ),
     )
 }

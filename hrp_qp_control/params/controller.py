@@ -14,6 +14,7 @@ from .schema import Param, Schema
 
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (controller/integral.py)
 GAINS = ("mass", "identity")  # the passivity term's K
+ANTI_WINDUPS = ("none", "vector", "per_joint")  # how |L s| is bounded (controller/integral.py)
 CONTACT_MODELS = ("pyramid", "wrench")  # each a ContactSurface model, controller/constraints.py
 TASK_DIMS = {"position": 3, "com": 3, "orientation": 3, "pose": 6}
 TASK_TYPES = ("posture", *TASK_DIMS)
@@ -107,9 +108,16 @@ CONTROLLER_PARAMS = Schema(
             choices=GAINS,
         ),
         Param(
+            "integral.anti_windup",
+            "vector",
+            "none (the paper's: L s unbounded) | vector (s scaled as a whole until the worst joint's "
+            "|(L s)_j| is windup_fraction of its limit) | per_joint (each joint's (L s)_j clamped on its own)",
+            choices=ANTI_WINDUPS,
+        ),
+        Param(
             "integral.windup_fraction",
             0.5,
-            "|L s| on each joint bounded to this fraction of its torque limit",
+            "the anti-windup's bound on |(L s)_j|, as a fraction of joint j's torque limit",
             positive=True,
         ),
         Param("integral.reset_on_contact_change", True, "alpha_r <- alpha when a sole makes or breaks contact"),

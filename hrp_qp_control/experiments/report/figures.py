@@ -16,8 +16,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
 import numpy as np  # noqa: E402
 
-LABELS = {"none": "inverse dynamics", "decoupled": "decoupled integral", "passivity": "passivity-based"}
-COLORS = {"none": "tab:red", "decoupled": "tab:orange", "passivity": "tab:blue"}
+LABELS = {
+    "none": "inverse dynamics",
+    "decoupled": "decoupled integral",
+    "passivity": "passivity-based",
+    "decoupled_aware": "decoupled, L s in the QP",
+    "passivity_unaware": "passivity, L s outside the QP",
+}
+COLORS = {
+    "none": "tab:red",
+    "decoupled": "tab:orange",
+    "passivity": "tab:blue",
+    "decoupled_aware": "tab:brown",
+    "passivity_unaware": "tab:purple",
+}
 DESIRED = dict(color="black", linestyle="--", linewidth=1.0, label="desired")
 
 
@@ -88,13 +100,20 @@ def left_foot(lifting: dict, path) -> Path:
     return _xyz_figure(lifting, rows, "Left foot position (lifting feet)", path)
 
 
+TRANSFER_PHASE = "com_over_left"  # where the paper reads Fig. 9's ~500 N: the CoM moving onto the left foot
+
+
 def left_normal_force(lifting: dict, path) -> Path:
     """Fig. 9: left sole normal force, what the QP expects vs what the simulator measures, one
-    panel per controller."""
+    panel per controller, each run's CoM transfer onto the left foot shaded."""
     modes = list(lifting)
     fig, axes = plt.subplots(len(modes), 1, figsize=(8, 2.6 * len(modes)), sharex=True, squeeze=False)
     for ax, mode in zip(axes[:, 0], modes):
         tr = lifting[mode]
+        for p in tr.get("phases", []):
+            if p["name"] == TRANSFER_PHASE:
+                end = p["end_s"] if p["end_s"] is not None else tr["t"][-1]
+                ax.axvspan(p["start_s"], end, color="0.85", zorder=0, label="CoM over the left foot")
         ax.plot(tr["t"], tr["left_normal_force_measured"], color=COLORS.get(mode), label="measured")
         ax.plot(
             tr["t"], tr["left_normal_force_expected"], color="black", linestyle="--", linewidth=1.0, label="QP expected"

@@ -18,8 +18,11 @@ ZERO_ERROR_DEG = 0.5
 STEADY_ERROR_DEG = 1.0
 STEADY_RATIO = 2.0
 # The paper reports ~500 N between the QP's and the measured left normal force for the decoupled
-# controller only; we call it reproduced from half of that, and STEADY_RATIO times the others'.
+# controller only, during the CoM transfer onto the left foot (Fig. 9); we call it reproduced from
+# half of that, and STEADY_RATIO times the others', read as the peak of the gap's 0.5 s moving
+# average in that phase (a sustained gap, not one tick's impact).
 DISCREPANCY_N = 250.0
+TRANSFER_PHASE, TRANSFER_SOLE = "com_over_left", "left"
 
 MODES = ("none", "decoupled", "passivity")
 
@@ -36,8 +39,15 @@ COLUMNS = [
     ("R hand final [mm]", lambda s: _num(s.get("right_hand_final_error_m"), "{:.1f}", 1e3)),
     ("L foot RMS [mm]", lambda s: _num(s.get("left_foot_rms_m"), "{:.1f}", 1e3)),
     ("max ΔFz [N]", lambda s: _num(s.get("normal_force_discrepancy_max_N"), "{:.0f}")),
-    ("mean ΔFz left [N]", lambda s: _num((s.get("normal_force_gap_mean_N") or {}).get("left"), "{:.0f}")),
+    ("mean ΔFz left, whole run [N]", lambda s: _num((s.get("normal_force_gap_mean_N") or {}).get("left"), "{:.0f}")),
+    ("ΔFz left, CoM over left, 0.5 s peak [N]", lambda s: _num(_transfer(s).get("peak_avg_N"), "{:.0f}")),
+    ("anti-windup active [%]", lambda s: _num(s.get("windup_fraction"), "{:.2f}", 100.0)),
 ]
+
+
+def _transfer(s: dict) -> dict:
+    """The run's normal-force gap on the left sole while the CoM moves over the left foot (Fig. 9)."""
+    return ((s.get("normal_force_gap_by_phase") or {}).get(TRANSFER_PHASE) or {}).get(TRANSFER_SOLE) or {}
 
 
 def _num(value, fmt, scale=1.0) -> str:
@@ -65,25 +75,28 @@ def _verdict(n_ok: int, n: int) -> str:
 
 
 MARGIN_CLAIM = (
-    "Stability margin: the decoupled term's largest stable lambda is well below the passivity "
-    "term's (paper: 30 vs 200, each the largest found stable; we require at most half), "
-    "lifting feet over mass seeds (`hrpqp margin`)"
+    "Stability margin: the decoupled term's stability limit is well below the passivity term's "
+    "(paper: 30 vs 200, each the largest found stable; we require the decoupled limit interval's upper "
+    "end at most half the passivity's lower end), lifting feet over mass seeds, the paper's controller "
+    "(no anti-windup) when the margin has it (`hrpqp margin`)"
 )
 
 
 def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
-    from .margin import margin_verdict
+    from .margin import margin_verdict, show_interval
 
     if margin is None:
         return MARGIN_CLAIM, "-", "not run: `hrpqp margin --json FILE`, then `hrpqp reproduce --margin FILE`"
-    if setup not in margin["largest_stable_lambda"]:
+    if setup not in margin["limit_interval"]:
         return MARGIN_CLAIM, "-", f"not run for set-up {setup} (the margin file has {', '.join(margin['setups'])})"
-    ours, verdict = margin_verdict(margin, setup)
+    windup = "none" if "none" in margin["anti_windups"] else margin["anti_windups"][0]
+    ours, verdict = margin_verdict(margin, setup, windup)
     others = [
         f"{u}: "
         + ", ".join(
-            f"{m} {'< ' + format(min(margin['lambdas']), 'g') if v is None else format(v, 'g')}"
-            for m, v in margin["largest_stable_lambda"][u].items()
+            f"{m} {show_interval(*by_windup[windup], margin['grid'])}"
+            for m, by_windup in margin["limit_interval"][u].items()
+            if m in ("decoupled", "passivity") and windup in by_windup
         )
         for u in margin["setups"]
         if u != setup
@@ -150,29 +163,36 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
         )
     )
 
-    # IV-C: decoupled breaks the contact model (~500 N discrepancy) and falls.
+    # IV-C: decoupled breaks the contact model (~500 N discrepancy in the CoM transfer onto the left
+    # foot, Fig. 9) and falls.
     dec = _find(summaries, "lifting_feet", "decoupled")
     if dec is not None:
         others = [s for s in (_find(summaries, "lifting_feet", m) for m in ("none", "passivity")) if s]
 
         def gap(s):
-            return (s.get("normal_force_gap_mean_N") or {}).get("left") or 0.0
+            return _transfer(s).get("peak_avg_N") or 0.0
+
+        def show(s):
+            g = _transfer(s)
+            if not g:
+                return f"{s['mode']}: never in {TRANSFER_PHASE}"
+            return (
+                f"{s['mode']}: {g['peak_avg_N']:.0f} N (mean {g['mean_N']:.0f}, p99 {g['p99_N']:.0f}; QP "
+                f"{g['expected_mean_N']:.0f} N, measured {g['measured_mean_N']:.0f} N)"
+            )
 
         fell = dec["fell"]
         big = gap(dec) >= DISCREPANCY_N and all(gap(dec) >= STEADY_RATIO * gap(o) for o in others)
         text = (
-            f"decoupled: {'fell' if fell else 'did not fall'} at {dec['duration_s']:.2f} s "
-            f"({dec.get('scenario_phase')}); mean ΔFz left {gap(dec):.0f} N, max {dec.get('normal_force_discrepancy_max_N') or 0:.0f} N; "
-            + ", ".join(
-                f"{o['mode']}: mean {gap(o):.0f} N, max {o.get('normal_force_discrepancy_max_N') or 0:.0f} N"
-                for o in others
-            )
+            f"decoupled {'fell' if fell else 'did not fall'} at {dec['duration_s']:.2f} s "
+            f"({dec.get('scenario_phase')}). Left sole gap in {TRANSFER_PHASE}, 0.5 s peak: "
+            + "; ".join(show(s) for s in (dec, *others))
         )
         out.append(
             (
-                "Lifting feet: the decoupled controller breaks the contact model "
-                f"(~500 N normal-force discrepancy, we require mean >= {DISCREPANCY_N:.0f} N and "
-                f"{STEADY_RATIO:g}x the others) and falls (Fig. 9)",
+                "Lifting feet: the decoupled controller breaks the contact model (~500 N calculated-vs-"
+                f"measured normal force on the left sole while the CoM moves onto it, Fig. 9; we require a "
+                f"0.5 s peak >= {DISCREPANCY_N:.0f} N and {STEADY_RATIO:g}x the others') and falls",
                 text,
                 _verdict(int(fell) + int(big), 2),
             )
@@ -275,6 +295,19 @@ def sweep_failures(sweep: dict) -> list[str]:
     return lines
 
 
+def sweep_windup(sweep: dict) -> str:
+    """How much of the runs the anti-windup acted on (a run beyond 1 % did not test its gain)."""
+    lines = []
+    for mode in sweep["modes"]:
+        runs = [r for r in sweep["runs"] if r["mode"] == mode and r.get("windup_fraction") is not None]
+        if mode == "none" or not runs:
+            continue
+        worst = max(r["windup_fraction"] for r in runs)
+        over = sum(r["windup_fraction"] > 0.01 for r in runs)
+        lines.append(f"{mode}: at most {100 * worst:.2f} % of ticks, {over} of {len(runs)} runs beyond 1 %")
+    return ("Anti-windup active: " + "; ".join(lines) + ".") if lines else ""
+
+
 def sweep_section(sweep: dict) -> str:
     seeds = sweep["seeds"]
     return "\n".join(
@@ -293,6 +326,7 @@ def sweep_section(sweep: dict) -> str:
             "",
             sweep_table(sweep),
             "",
+            *([sweep_windup(sweep), ""] if sweep_windup(sweep) else []),
             *(["Failed runs:", "", *sweep_failures(sweep), ""] if sweep_failures(sweep) else []),
             *[f"![sweep {m}](sweep_success_{m}.png)" for m in sweep["modes"]],
             "",
@@ -342,8 +376,9 @@ DIFFERENCES = """## Why our results may differ from the paper's
   discrete integrator at a fixed 1 ms step, versus Simscape with ode15s (variable step). The
   QP is proxsuite, not quadprog.
 - **Mass errors.** +-10 % per link with our random generator and seed: not the paper's draw.
-- **Integral term details.** The windup bound and the reset of the integral state on contact
-  switches are our design choices (see `config/controller.yaml`); the paper does not give them.
+- **Integral term details.** The paper has no anti-windup; ours (`integral.anti_windup`, the runs'
+  share of ticks with it active is in the table) and the reset of the integral state on contact
+  switches are our design choices (see `config/controller.yaml`).
 
 - **Sensitivity.** Every run is bit-for-bit reproducible (a fresh process with a fixed
   environment and an aligned heap, see `determinism.py`). The peak metric max ΔFz comes from
@@ -383,8 +418,11 @@ def write_report(out_dir, quick: bool = False) -> Path:
         "chest err: mean |desired - actual| chest pitch over the last 0.5 s of the 60 deg hold. "
         "CoM xy RMS: whole run. L foot RMS: while the left sole is released. ΔFz: the absolute "
         "difference between the QP-expected and the measured sole normal force; max ΔFz: over both "
-        "soles after the first phase (contact switches and impacts included); mean ΔFz left: the "
-        "left sole's mean over the run.",
+        "soles after the first phase (contact switches and impacts included); mean ΔFz left, whole "
+        "run: the left sole's mean over the run (air and standing phases included); ΔFz left, CoM over "
+        "left: the peak of its 0.5 s moving average while the CoM moves over the left foot, the "
+        "quantity of the paper's Fig. 9. anti-windup active: the share of ticks the clamp acted on "
+        "L s (the paper has none).",
         "",
         "## The paper's claims",
         "",

@@ -23,7 +23,9 @@ import pickle
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, as_completed, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -64,30 +66,37 @@ class RunSpec:
     robot: str | None = None  # a packaged robot or a robot file; None: controller.yaml's
     setup: str = "current"  # hrp_qp_control/experiments/setups.py SETUPS
     integral_lambda: float | None = None  # the mode's lambda; None: controller.yaml's
+    aware: bool | None = None  # the QP sees L s (integral.<mode>.aware); None: controller.yaml's
+    anti_windup: str | None = None  # integral.anti_windup; None: controller.yaml's
 
     @property
     def name(self) -> str:
         parts = [self.scenario] + ([self.gains] if self.gains else []) + [self.mode]
+        if self.aware is not None:
+            parts.append("aware" if self.aware else "unaware")
         if self.setup != "current":
             parts.append(self.setup)
         if self.integral_lambda is not None:
             parts.append(f"lambda{self.integral_lambda:g}")
+        if self.anti_windup is not None:
+            parts.append(f"windup-{self.anti_windup}")
         if self.seed != SEED or self.torque_scale != TORQUE_SCALE:
             parts += [f"seed{self.seed}", f"ts{self.torque_scale:g}"]
         return "_".join(parts)
 
 
 def paper_runs(
-    quick: bool = False, duration: float | None = None, robot: str | None = None, setup: str = "current"
+    quick: bool = False,
+    duration: float | None = None,
+    robot: str | None = None,
+    setup: str = "current",
+    anti_windup: str | None = None,
 ) -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    bowing = (
-        []
-        if quick
-        else [RunSpec("bowing", m, g, duration=duration, robot=robot, setup=setup) for g in GAIN_SETS for m in MODES]
-    )
-    return bowing + [RunSpec("lifting_feet", m, duration=duration, robot=robot, setup=setup) for m in MODES]
+    common = dict(duration=duration, robot=robot, setup=setup, anti_windup=anti_windup)
+    bowing = [] if quick else [RunSpec("bowing", m, g, **common) for g in GAIN_SETS for m in MODES]
+    return bowing + [RunSpec("lifting_feet", m, **common) for m in MODES]
 
 
 @dataclass
@@ -277,6 +286,10 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     cfg.integral.mode = spec.mode
     if spec.integral_lambda is not None and spec.mode != "none":
         setattr(cfg.integral, f"lambda_{spec.mode}", float(spec.integral_lambda))
+    if spec.aware is not None and spec.mode != "none":
+        setattr(cfg.integral, f"aware_{spec.mode}", bool(spec.aware))
+    if spec.anti_windup is not None:
+        cfg.integral.anti_windup = spec.anti_windup
     robot = spec.robot or cfg.robot
     desc = RobotDescription.load(robot)
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, spec.mass_error, spec.seed))
@@ -303,11 +316,14 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
         robot=desc.identity(),
         setup=spec.setup,
         integral_lambda=None if spec.mode == "none" else getattr(cfg.integral, f"lambda_{spec.mode}"),
+        aware=ctrl.integral.aware,
+        anti_windup=cfg.integral.anti_windup,
     )
     result = RunResult(spec, _finite_or_none(summary), 0.0)
     if record:
         hook.trim(loop.log.n)
         result.trace = _trace(loop, hook, desc)
+        result.trace["phases"] = summary["phases"]  # Fig. 9 shades the CoM transfer onto the left foot
         if out_dir is not None:
             from hrp_qp_control.ros.mcap_log import write_closed_loop
 
@@ -360,10 +376,16 @@ def _child_main() -> None:
 
 
 class LocalExecutor:
-    """`jobs` runs at a time on this machine, each in its own process."""
+    """`jobs` runs at a time on this machine, each in its own process. `map` runs a list; `pool`
+    lets a caller choose each next run from the results so far (`margin --refine`)."""
 
     def __init__(self, jobs: int | None = None):
         self.jobs = max(1, jobs if jobs is not None else min(2, os.cpu_count() or 1))
+
+    @contextmanager
+    def pool(self):
+        with ThreadPoolExecutor(max_workers=self.jobs) as threads:  # threads only wait on processes
+            yield _Pool(lambda fn, item: threads.submit(isolated, fn, item), self.jobs, _wait_first)
 
     def map(self, fn, items, on_result=None) -> list:
         items = list(items)
@@ -403,6 +425,32 @@ class DaskExecutor:
                     on_result(out[index[f.key]])
         return out
 
+    @contextmanager
+    def pool(self):
+        from dask.distributed import wait
+
+        with self._client_cls(self.address) as client:
+            slots = max(1, sum(client.nthreads().values()))
+            yield _Pool(
+                lambda fn, item: client.submit(partial(isolated, fn), item, pure=False),
+                slots,
+                lambda futures: wait(futures, return_when="FIRST_COMPLETED").done,
+            )
+
+
+def _wait_first(futures) -> set:
+    return wait(futures, return_when=FIRST_COMPLETED).done
+
+
+@dataclass
+class _Pool:
+    """submit(fn, item) -> a future (its `result()`), `slots` runs at a time worth keeping in
+    flight, wait_first(futures) -> the set of those done (at least one)."""
+
+    submit: Callable
+    slots: int
+    wait_first: Callable
+
 
 def make_executor(jobs: int | None = None, scheduler: str | None = None):
     return DaskExecutor(scheduler) if scheduler else LocalExecutor(jobs)
@@ -422,6 +470,10 @@ SWEEP_KEYS = (
     "scenario_phase",
     "com_xy_rms_m",
     "normal_force_discrepancy_max_N",
+    "windup_ticks",
+    "windup_fraction",
+    "over_bound_ticks",
+    "integral_torque_slow_rms_Nm",
 )
 
 
@@ -451,18 +503,23 @@ def _rounded(value):
 
 def sweep_outcome(spec: RunSpec, keys=SWEEP_KEYS) -> dict:
     """One sweep run (no figure series, no MCAP), its summary's `keys` and whether it is a `success`."""
-    s = execute(spec, record=False, progress="lines").summary
+    return outcome(spec, execute(spec, record=False, progress="lines").summary, keys)
+
+
+def outcome(spec: RunSpec, summary: dict, keys) -> dict:
+    """A run's summary cut to `keys` (numbers to SWEEP_DIGITS), its spec's mode, seed, torque
+    scale, and whether it is a `success`."""
     out = {"mode": spec.mode, "seed": spec.seed, "torque_scale": spec.torque_scale}
-    out.update(
-        {
-            k: _finite_or_none(
-                {kk: _rounded(vv) for kk, vv in s[k].items()} if isinstance(s.get(k), dict) else _rounded(s.get(k))
-            )
-            for k in keys
-        }
-    )
-    out["success"] = success(s)
+    out.update({k: rounded(summary.get(k)) for k in keys})
+    out["success"] = success(summary)
     return out
+
+
+def rounded(value):
+    """A metric (a number, or a dict of them, nested) to SWEEP_DIGITS significant digits, JSON-safe."""
+    if isinstance(value, dict):
+        return {k: rounded(v) for k, v in value.items()}
+    return _finite_or_none(_rounded(value))
 
 
 def success(summary: dict) -> bool:
