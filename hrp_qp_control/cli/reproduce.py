@@ -20,8 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-from .json_output import with_provenance
 from hrp_qp_control.params.controller import ANTI_WINDUPS
+from .json_output import with_provenance
 from .robot_option import add_robot_argument
 
 
@@ -216,7 +216,7 @@ def run(args) -> int:
             k: margin[k]
             for k in ("setups", "modes", "anti_windups", "grid", "seeds", "limit_interval", "predicted_lambda_limit")
         }
-    (out / "summary.json").write_text(json.dumps(body, indent=2) + "\n")
+    (out / "summary.json").write_text(json.dumps(with_provenance(body), indent=2) + "\n")
     report = report_md.write_report(out, quick=args.quick)
     print(final_table(summaries))
     print(f"report: {report}")

@@ -243,8 +243,103 @@ def margin_tables(datas: list[dict]) -> str:
     return "\n\n".join([mg.margin_table(m), mg.rate_table(m), mg.comparison_table(m)])
 
 
+def _runs_measured_by(m: dict) -> str:
+    """The runs' own provenance in a combined margin (`--from`): each input's command, commit and
+    compute (the combined file's provenance is the combination's)."""
+    lines = []
+    for i in m.get("inputs") or []:
+        p, c = i.get("provenance") or {}, i.get("compute") or {}
+        what = f"`{p.get('command', '?')}` at commit {str(p.get('commit'))[:7]}"
+        if c:
+            what += (
+                f": {c['wall_s'] / 3600:.2f} h wall, {c['cpu_s_local_children'] / 3600:.2f} h CPU of its run "
+                f"processes, {c['runs_executed']} runs executed, {c['runs_shared']} shared"
+            )
+        lines.append(f"- {what}")
+    return "Runs by:\n\n" + "\n".join(lines) if lines else ""
+
+
+def margin_summary(datas: list[dict]) -> str:
+    """`hrpqp margin --json`: the limit interval of each set-up, mode and anti-windup beside the
+    prediction, then the runs' own provenance."""
+    (m,) = datas
+    return "\n\n".join(x for x in (mg.margin_table(m), _runs_measured_by(m)) if x)
+
+
+def margin_rates(datas: list[dict]) -> str:
+    return mg.rate_table(datas[0])
+
+
+def margin_comparison(datas: list[dict]) -> str:
+    return mg.comparison_table(datas[0])
+
+
+def margin_crossed(datas: list[dict], setup: str = "table2_fd") -> str:
+    return mg.crossed_table(datas[0], setup) or f"(no crossed mode on {setup} in this margin)"
+
+
+def margin_verdicts(datas: list[dict]) -> str:
+    """The paper's margin claim read on each set-up and anti-windup the margin has."""
+    (m,) = datas
+    lines = []
+    for u in m["setups"]:
+        for w in m["anti_windups"]:
+            ours, verdict = mg.margin_verdict(m, u, w)
+            if not verdict.startswith("not run"):
+                lines.append(f"- {ours}: **{verdict}**")
+    return "\n".join(lines)
+
+
+def margin_predictions(datas: list[dict]) -> str:
+    """predicted_lambda_limit per set-up and mode: the smallest over the seeds, each seed's, the
+    joints of the limiting mode (and how many modes share the limit)."""
+    (m,) = datas
+    rows = [
+        "| set-up | mode | velocity | predicted limit (smallest over the seeds) | per seed | limiting mode's joints |",
+        "|---|---|---|---|---|---|",
+    ]
+    for u, by_mode in m["predicted_lambda_limit"].items():
+        for mode, p in by_mode.items():
+            seeds = ", ".join("stable" if x is None else f"{x:g}" for x in p["by_seed"])
+            d = p["dominant_joints"]
+            joints = ", ".join(d["joints"])
+            if d["modes_at_the_limit"] > 1:
+                joints += f" (one of {d['modes_at_the_limit']} modes at the same limit)"
+            rows.append(f"| {u} | {mode} | {p['velocity']} | {mg.show_prediction(p)} | {seeds} | {joints} |")
+    return "\n".join(rows)
+
+
+def transfer_gap(datas: list[dict]) -> str:
+    """A reproduce summary's lifting-feet runs: the left sole's normal-force gap while the CoM moves
+    over the left foot (the paper's Fig. 9), beside the whole run's mean."""
+    (s,) = datas
+    rows = [
+        "| mode | fell | gap in com_over_left: mean | p99 | 0.5 s peak (window's end) | QP / measured mean force | "
+        "whole-run mean gap |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in s["runs"]:
+        if r["scenario"] != "lifting_feet":
+            continue
+        g = report_md._transfer(r)
+        whole = (r.get("normal_force_gap_mean_N") or {}).get("left")
+        cells = (
+            ["-"] * 4
+            if not g
+            else [
+                f"{g['mean_N']:.0f} N",
+                f"{g['p99_N']:.0f} N",
+                f"{g['peak_avg_N']:.0f} N ({g['peak_avg_end_s']:.1f} s)",
+                f"{g['expected_mean_N']:.0f} / {g['measured_mean_N']:.0f} N",
+            ]
+        )
+        rows.append(f"| {r['mode']} | {'yes' if r['fell'] else 'no'} | " + " | ".join(cells) + f" | {whole:.0f} N |")
+    return "\n".join(rows)
+
+
 TABLES = {
     "bench": Table(("docs/data/bench.json",), bench_table),
+    "reproduce-table2_fd": Table(("docs/data/reproduce_table2_fd.json",), reproduce_tables),
     "reproduce-table2": Table(("docs/data/reproduce_table2.json",), reproduce_tables),
     "reproduce-current": Table(("docs/data/reproduce_current.json",), reproduce_tables),
     "talos": Table(
@@ -257,5 +352,11 @@ TABLES = {
         runs_table,
     ),
     "sweep": Table(("docs/data/sweep.json",), sweep_table),
-    "margin": Table(("docs/margin.json",), margin_tables),
+    "margin": Table(("docs/margin.json",), margin_summary),
+    "margin-rates": Table(("docs/margin.json",), margin_rates),
+    "margin-comparison": Table(("docs/margin.json",), margin_comparison),
+    "margin-crossed": Table(("docs/margin.json",), margin_crossed),
+    "margin-verdicts": Table(("docs/margin.json",), margin_verdicts),
+    "margin-predictions": Table(("docs/margin.json",), margin_predictions),
+    "transfer-gap": Table(("docs/data/reproduce_table2_fd.json",), transfer_gap),
 }
