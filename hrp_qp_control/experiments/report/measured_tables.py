@@ -248,7 +248,8 @@ def _runs_measured_by(m: dict) -> str:
     compute (the combined file's provenance is the combination's)."""
     lines = []
     for i in m.get("inputs") or []:
-        p, c = i.get("provenance") or {}, i.get("compute") or {}
+        p = i.get("provenance") or {}
+        c = i.get("compute") or (p if "wall_s" in p else {})  # a margin written before `compute` had its own key
         what = f"`{p.get('command', '?')}` at commit {str(p.get('commit'))[:7]}"
         if c:
             what += (
