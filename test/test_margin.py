@@ -266,7 +266,7 @@ def test_tiny_grid_writes_json_and_plot(tmp_path):
     assert m["limit_interval"] == {
         "table2_fd": {mode: {"none": [None, 50.0], "vector": [None, 50.0]} for mode in ("decoupled", "passivity")}
     }
-    assert len(m["runs"]) == 4 and m["provenance"]["runs_executed"] + m["provenance"]["runs_shared"] == 4
+    assert len(m["runs"]) == 4 and m["compute"]["runs_executed"] + m["compute"]["runs_shared"] == 4
     for r in m["runs"]:
         assert r["duration_s"] == pytest.approx(0.5) and not r["fell"] and r["integral_lambda"] == 50.0
         assert r["outcome"] == "failed" and r["windup_fraction"] is not None

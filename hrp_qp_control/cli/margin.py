@@ -17,7 +17,7 @@ from pathlib import Path
 
 from hrp_qp_control.experiments.setups import SETUPS
 from .json_output import with_provenance
-from hrp_qp_control.params.controller import ANTI_WINDUPS, default
+from hrp_qp_control.params.controller import ANTI_WINDUPS, CONTROLLER_PARAMS
 from .robot_option import add_robot_argument
 
 MODES = ("decoupled", "passivity", "decoupled_aware", "passivity_unaware")
@@ -60,8 +60,8 @@ def add_arguments(parser):
         dest="anti_windups",
         nargs="+",
         choices=ANTI_WINDUPS,
-        default=[default("integral.anti_windup")],
-        help=f"integral.anti_windup settings to run (default controller.yaml's, {default('integral.anti_windup')}; "
+        default=[CONTROLLER_PARAMS["integral.anti_windup"].value],
+        help=f"integral.anti_windup settings to run (default controller.yaml's, {CONTROLLER_PARAMS['integral.anti_windup'].value}; "
         "none is the paper's controller)",
     )
     parser.add_argument(

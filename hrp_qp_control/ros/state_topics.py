@@ -10,14 +10,15 @@ controller -> sim_bridge:
 
 Every state message of one tick carries the same header.stamp (sim time), which pairs them.
 Joint order on the wire is the robot description's; a receiver maps names once per name list.
+
+Readers check and parse these messages in ros/state_input.py (the commands: ros/controller_output.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hrp_qp_control.robot.state import RobotState
-from .conversions import as_array, quat_xyzw, set_quat_xyzw, set_time_ns, set_xyz, time_to_ns, to_sequence, xyz
+from .conversions import set_quat_xyzw, set_time_ns, set_xyz, to_sequence, xyz
 from .middleware.profiles import QosSpec
 
 JOINT_STATES = "/joint_states"
@@ -85,87 +86,3 @@ def fill_wrench(msg, stamp_ns: int, frame_id: str, wrench6):
 
 def wrench_of(msg) -> np.ndarray:
     return np.concatenate([xyz(msg.wrench.force), xyz(msg.wrench.torque)])
-
-
-class JointOrder:
-    """Maps a message's joint name list to the description order (cached per name list)."""
-
-    CACHE = 64  # name lists remembered: a stream of ever-new lists (hostile input) must not grow it
-
-    def __init__(self, joint_names):
-        self.joint_names = tuple(joint_names)
-        self._known = frozenset(self.joint_names)
-        self._cache: dict[tuple, np.ndarray] = {}
-
-    def permutation(self, names) -> np.ndarray:
-        """idx such that values_in_description_order = values[idx]."""
-        key = tuple(names)
-        perm = self._cache.get(key)
-        if perm is None:
-            perm = self._map(key)
-            if len(self._cache) < self.CACHE:
-                self._cache[key] = perm
-        return perm
-
-    def _map(self, key: tuple) -> np.ndarray:
-        """KeyError naming the joints the list lacks (extra names are ignored)."""
-        where = {n: i for i, n in enumerate(key)}
-        missing = [n for n in self.joint_names if n not in where]
-        if missing:
-            raise KeyError(f"joints missing from the message: {missing}")
-        return np.array([where[n] for n in self.joint_names], dtype=int)
-
-    def efforts(self, msg) -> np.ndarray:
-        return as_array(msg.effort)[self.permutation(msg.name)]
-
-
-def robot_state(joints_msg, odom_msg, order: JointOrder) -> RobotState:
-    """RobotState (pinocchio convention, description joint order) from one tick's messages."""
-    perm = order.permutation(joints_msg.name)
-    pose, twist = odom_msg.pose.pose, odom_msg.twist.twist
-    q = np.concatenate([xyz(pose.position), quat_xyzw(pose.orientation), as_array(joints_msg.position)[perm]])
-    v = np.concatenate([xyz(twist.linear), xyz(twist.angular), as_array(joints_msg.velocity)[perm]])
-    stamp = time_to_ns(joints_msg.header.stamp)
-    effort = as_array(joints_msg.effort)
-    return RobotState(t=stamp * 1e-9, q=q, v=v, tau_measured=effort[perm] if effort.size else None, stamp=stamp)
-
-
-class StatePairing:
-    """Pairs /joint_states and /floating_base/odom messages by header stamp.
-
-    `add_joints` / `add_odom` return (joints, odom) once both halves of a stamp are in, else None.
-    Halves older than a completed pair are dropped (counted): the state stream is in order. A pair
-    older than the last one starts a new stream: the old stream's leftover halves are dropped too.
-    """
-
-    def __init__(self, keep: int = 50):
-        self._joints: dict[int, object] = {}
-        self._odom: dict[int, object] = {}
-        self.keep = keep
-        self.dropped = 0
-        self.last_stamp: int | None = None
-
-    def add_joints(self, msg):
-        return self._add(time_to_ns(msg.header.stamp), msg, self._joints, self._odom, first=True)
-
-    def add_odom(self, msg):
-        return self._add(time_to_ns(msg.header.stamp), msg, self._odom, self._joints, first=False)
-
-    def _add(self, stamp, msg, mine, other, first):
-        partner = other.pop(stamp, None)
-        if partner is None:
-            mine[stamp] = msg
-            if len(mine) > self.keep:
-                mine.pop(min(mine))
-                self.dropped += 1
-            return None
-        # a pair older than the last one is a new stream (a restarted simulator): the old stream's
-        # unpaired halves, stamped after its last pair, would pair with the new one's later
-        last = self.last_stamp
-        dead_after = last if last is not None and stamp < last else None
-        self.last_stamp = stamp
-        for pending in (self._joints, self._odom):
-            for s in [s for s in pending if s < stamp or (dead_after is not None and s > dead_after)]:
-                del pending[s]
-                self.dropped += 1
-        return (msg, partner) if first else (partner, msg)
