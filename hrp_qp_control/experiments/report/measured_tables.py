@@ -112,7 +112,8 @@ def bench_table(datas: list[dict]) -> str:
         rows.append(
             (
                 f"QP n / n_eq / n_in, QP failures ({s['contact_model']})",
-                f"{q['n']} / {q['n_eq']} / {q['n_in']}, {s['qp_failures']} in {s['repeats']} x {s['steps']} ticks",
+                f"{q['n']} / {q['n_eq']} / {q['n_in']}, {s['qp_failures']} in {s['repeats']} x {s['steps']} ticks"
+                + (f", {q['solver']}" if "solver" in q else ""),
             )
         )
     for key in ("floor", "floor_pyramid"):
@@ -242,11 +243,6 @@ def sweep_table(datas: list[dict]) -> str:
     )
 
 
-def margin_tables(datas: list[dict]) -> str:
-    (m,) = datas
-    return "\n\n".join([mg.margin_table(m), mg.rate_table(m), mg.comparison_table(m)])
-
-
 def _runs_measured_by(m: dict) -> str:
     """The runs' own provenance in a combined margin (`--from`): each input's command, commit and
     compute (the combined file's provenance is the combination's)."""
@@ -340,6 +336,88 @@ def transfer_gap(datas: list[dict]) -> str:
         )
         rows.append(f"| {r['mode']} | {'yes' if r['fell'] else 'no'} | " + " | ".join(cells) + f" | {whole:.0f} N |")
     return "\n".join(rows)
+def _table(head: tuple, rows: list[tuple]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    return "\n".join([*lines, *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
+
+
+def _e(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1e}"
+
+
+def solver_tables(datas: list[dict]) -> str:
+    """`hrpqp bench --solvers --json`: every backend and formulation on the recorded QPs (feasible
+    ones, infeasible ones), and the reduced QP against the full one."""
+    (r,) = datas
+    qs, bar, st = r["qp_set"], r["bar"], r["settings"]
+    before = r.get("load_average_before")
+    intro = (
+        f"{qs['qps']} QPs in {qs['segments']} segments ({qs['timed']} timed, {qs['infeasible']} infeasible), "
+        f"recorded by `{qs['recorded_by']}` at commit {str(qs['recorded_at_commit'])[:7]}; "
+        f"{r['repeats']} repeats, backends interleaved QP by QP, pinned to core {st.get('pinned_core')}"
+        + (f", load average {before[0]:g} before" if before else "")
+        + f". Bar: residuals <= {bar['residual']:g}, torques within {bar['torque_nm']:g} N m of the reference."
+    )
+    feasible, infeasible = [], []
+    for name, s in r["solvers"].items():
+        f, i = s["feasible"], s["infeasible"]
+        feasible.append(
+            (
+                f"`{name}`",
+                _us(f),
+                _us(f, "p99_us"),
+                _us(f, "max_us"),
+                f"{_us(f.get('cpu'))} / {_us(f.get('cpu'), 'p99_us')}",
+                f"{f['iterations_median']:.0f} / {f['iterations_max']}",
+                _e(f["primal_max"]),
+                _e(f["dual_max"]),
+                _e(f["torque_err_max_nm"]),
+                f"{f['solved']} / {f['qps']}",
+                f"{f['within_bar']} / {f['qps']}",
+                "**pass**" if s["passes_bar"] else "fail",
+            )
+        )
+        infeasible.append(
+            (
+                f"`{name}`",
+                f"{i['detected']} / {i['qps']}",
+                i["reported_solved"],
+                ", ".join(i["other_statuses"]) or "-",
+                _us(i),
+                _us(i, "max_us"),
+                i["iterations_max"],
+            )
+        )
+    reduced = [
+        (
+            f"`{name}`",
+            _e(c["torque_diff_max_nm"]),
+            c["both_solved"],
+            f"{c['time_ratio_median']:.2f}",
+            f"{c['time_ratio_p99']:.2f}",
+        )
+        for name, c in r["reduced_vs_full"].items()
+    ]
+    head = ("backend", "median us", "p99 us", "max us", "thread CPU median / p99 us", "iterations median / max")
+    head += ("primal max", "dual max", "torque error max [N m]", "solved", "within bar", "bar")
+    return "\n\n".join(
+        [
+            intro,
+            "Feasible QPs:",
+            _table(head, feasible),
+            "Infeasible QPs:",
+            _table(
+                ("backend", "reported infeasible", "reported solved", "else", "median us", "max us", "iterations max"),
+                infeasible,
+            ),
+            "The reduced QP against the full one, same backend, QP for QP:",
+            _table(
+                ("backend", "torque difference max [N m]", "both solved", "time reduced / full, median", "p99"), reduced
+            ),
+            f"Within the bar on every QP: {', '.join(f'`{n}`' for n in r['passing']) or 'none'}; the fastest of them "
+            f"(median, feasible QPs): `{r['fastest_passing']}`.",
+        ]
+    )
 
 
 TABLES = {
@@ -376,4 +454,5 @@ TABLES = {
     "margin-verdicts": Table(("docs/margin.json",), margin_verdicts),
     "margin-predictions": Table(("docs/margin.json",), margin_predictions),
     "transfer-gap": Table(("docs/data/reproduce_table2_fd.json",), transfer_gap),
+    "solvers": Table(("docs/data/solvers.json",), solver_tables),
 }
