@@ -214,6 +214,7 @@ def run(args) -> int:
         "renders": render_note or "rendered",
         "margin_file": args.margin,
         "anti_windup": args.anti_windup or ControllerConfig.load("controller.yaml").integral.anti_windup,
+        "qp_solver": ControllerConfig.load("controller.yaml").qp.solver,
     }
     body = {"settings": settings, "runs": summaries}
     if margin is not None:

@@ -374,7 +374,8 @@ DIFFERENCES = """## Why our results may differ from the paper's
   `table2_fd` differences the measured configuration, as the paper does.
 - **Actuators and solver.** Table I friction as implicit velocity-dependent damping in MuJoCo's
   discrete integrator at a fixed 1 ms step, versus Simscape with ode15s (variable step). The
-  QP is proxsuite, not quadprog.
+  QP is solved by {solver} (`qp.solver`); the paper's solver is quadprog (`qp.solver: quadprog`
+  runs ours with it).
 - **Mass errors.** +-10 % per link with our random generator and seed: not the paper's draw.
 - **Integral term details.** The paper has no anti-windup; ours (`integral.anti_windup`, the runs'
   share of ticks with it active is in the table) and the reset of the integral state on contact
@@ -440,7 +441,9 @@ def write_report(out_dir, quick: bool = False) -> Path:
     sweep_path = out_dir / "sweep.json"
     if sweep_path.exists():
         parts.append(sweep_section(json.loads(sweep_path.read_text())))
-    parts.append(DIFFERENCES.format(robot=robot_difference(settings.get("robot"))))
+    # a summary without the key predates qp.solver: proxsuite was the only backend
+    solver = settings.get("qp_solver", "proxsuite")
+    parts.append(DIFFERENCES.format(robot=robot_difference(settings.get("robot")), solver=solver))
     path = out_dir / "report.md"
     path.write_text("\n".join(parts))
     return path
