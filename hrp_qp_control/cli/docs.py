@@ -58,7 +58,8 @@ def _describe(prog: str, parser: argparse.ArgumentParser, summary: str, lines: l
             helps = {c.dest: c.help or "" for c in action._choices_actions}
             nested += [(f"{prog} {n}", p, helps.get(n, "")) for n, p in action.choices.items()]
             continue
-        rows.append((_argument(action), (action.help or "").replace("|", "\\|")))
+        shown = parser._get_formatter()._expand_help(action) if action.help else ""  # %(default)s, %% as --help
+        rows.append((_argument(action), shown.replace("|", "\\|")))
     if rows:
         lines += ["| argument | what it does |", "|---|---|", *(f"| {a} | {h} |" for a, h in rows), ""]
     for child_prog, child, child_summary in nested:

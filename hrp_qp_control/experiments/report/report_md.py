@@ -87,6 +87,8 @@ def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
 
     if margin is None:
         return MARGIN_CLAIM, "-", "not run: `hrpqp margin --json FILE`, then `hrpqp reproduce --margin FILE`"
+    if "limit_interval" not in margin:  # a summary written before saturated runs stopped counting as stable
+        return MARGIN_CLAIM, "-", "not read: its margin file predates limit intervals (saturated runs counted stable)"
     if setup not in margin["limit_interval"]:
         return MARGIN_CLAIM, "-", f"not run for set-up {setup} (the margin file has {', '.join(margin['setups'])})"
     windup = "none" if "none" in margin["anti_windups"] else margin["anti_windups"][0]
