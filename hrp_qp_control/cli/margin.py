@@ -24,7 +24,7 @@ MODES = ("decoupled", "passivity", "decoupled_aware", "passivity_unaware")
 LAMBDAS = (10.0, 30.0, 50.0, 100.0, 200.0, 300.0, 400.0, 500.0)
 RULE = (
     "A run succeeds when lifting_feet completes with no fall and no torque beyond the limits and the "
-    "anti-windup was active on at most 1 %% of its ticks; with the anti-windup active on more it is "
+    "anti-windup was active on at most 1 % of its ticks; with the anti-windup active on more it is "
     "'saturated' (the clamp, not the gain, made the integral action): neither a success nor a fall, "
     "it ends a mode's stable range as a fall does. limit_interval [lo, hi): lo the largest lambda up "
     "to which every seed succeeded at every lambda, hi the smallest at which one did not."
