@@ -336,6 +336,8 @@ def transfer_gap(datas: list[dict]) -> str:
         )
         rows.append(f"| {r['mode']} | {'yes' if r['fell'] else 'no'} | " + " | ".join(cells) + f" | {whole:.0f} N |")
     return "\n".join(rows)
+
+
 def _table(head: tuple, rows: list[tuple]) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     return "\n".join([*lines, *("| " + " | ".join(map(str, r)) + " |" for r in rows)])
