@@ -10,12 +10,20 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 from .json_output import write_json
 from .robot_option import add_robot_argument
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-TINY = {"steps": 200, "repeats": 1, "closed_loop_s": 0.5, "nodes_s": 0.5, "roundtrip_samples": 50, "flood_goals": 500}
+TINY: dict[str, Any] = {  # BenchSettings fields of `--tiny`
+    "steps": 200,
+    "repeats": 1,
+    "closed_loop_s": 0.5,
+    "nodes_s": 0.5,
+    "roundtrip_samples": 50,
+    "flood_goals": 500,
+}
 
 
 EPILOG = "The controller's model has the paper's +-10 % link-mass errors (seed 0), as in every experiment."

@@ -96,8 +96,9 @@ def _current_orientation(ros, node, robot_file: str, task: str, timeout: float):
     states.subscribe(ros, node, ros.QOS_STATE, keep, guard=lambda fn, what: fn)
     if not ros.spin_until(node, lambda: bool(got), timeout):
         raise TimeoutError(f"no robot state within {timeout:g} s to read the {task} orientation from; pass --rpy")
-    state = got[0]
-    return rotation_to_quaternion(ConfigurationMeasure(robot)(state.q)[task].rot)
+    rot = ConfigurationMeasure(robot)(got[0].q)[task].rot
+    assert rot is not None  # a frame's measure is a pose
+    return rotation_to_quaternion(rot)
 
 
 def _message(ros, node, args, status: dict):

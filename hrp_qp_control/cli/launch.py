@@ -30,6 +30,12 @@ def stop_with_parent() -> None:
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
 
 
+def _set_when_done(proc: subprocess.Popen, stop: threading.Event) -> None:
+    """Sets `stop` when `proc` exits: the first node to end ends the launch."""
+    proc.wait()
+    stop.set()
+
+
 def add_arguments(parser):
     parser.add_argument(
         "--scenario", default="", help="scenario to run (bowing, lifting_feet); default: hold half-sitting"
@@ -76,7 +82,7 @@ def run(args) -> int:
             )
             procs[name] = proc
             pumps.append(stream_with_prefix(proc.stdout, name))
-            threading.Thread(target=lambda p=proc: (p.wait(), stop.set()), daemon=True).start()
+            threading.Thread(target=_set_when_done, args=(proc, stop), daemon=True).start()
         stop.wait()
     finally:
         # all at once, as `ros2 launch` does: stopped one by one, a lockstep node left running waits

@@ -116,7 +116,7 @@ def _echo(args) -> int:
     ros.init(["hrpqp", "--ros-args", "-r", "__node:=hrpqp_topic_echo"])
     try:
         node = ros.Node("hrpqp_topic_echo")
-        printed = []
+        printed: list[bool] = []
 
         def show(msg):
             if args.once and printed:

@@ -27,7 +27,7 @@ class ScenarioHook:
         self.run = self.manager.run_scenario(scenario, gain_set)
         self._t: list[float] = []
         self.tracked = tuple(task for task in TRACKED if task in loop.ctrl.tasks)
-        self._desired = {task: [] for task in self.tracked}
+        self._desired: dict[str, list[np.ndarray]] = {task: [] for task in self.tracked}
         self._contacts: list[frozenset] = []
 
     @property
@@ -46,6 +46,7 @@ class ScenarioHook:
     def finish(self, summary: dict) -> dict:
         """The closed loop's summary, plus the scenario's phases, status and metrics."""
         log = self.loop.log
+        assert log is not None  # finish follows the loop's run
         n = log.n
         run = self.run
         summary = dict(summary)
@@ -61,7 +62,11 @@ class ScenarioHook:
         desired = {task: np.array(v[:n]) for task, v in self._desired.items()}
         actual = replay(ConfigurationMeasure(self.robot), log.q, self.tracked)
         t = log.t
-        have = lambda task, i: (desired[task], actual[task][i]) if task in self.tracked else (None, None)
+
+        def have(task: str, i: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+            """The task's desired and actual series (positions i=0, rotations i=1); None where the robot lacks it."""
+            return (desired[task], actual[task][i]) if task in self.tracked else (None, None)
+
         if run.name == "bowing" and "chest" in self.tracked:
             summary.update(
                 bowing_metrics(

@@ -90,7 +90,9 @@ def nodes_lockstep(duration: float, timeout_s: float | None = None, robot: str |
     )
     env = child_env()
     timeout_s = timeout_s if timeout_s is not None else 120.0 + 20.0 * duration
-    procs, logs, pumps = {}, {}, []
+    procs: dict[str, subprocess.Popen] = {}
+    logs: dict[str, list[str]] = {}  # node -> its output lines
+    pumps: list[threading.Thread] = []
     try:
         for name, argv in commands.items():
             procs[name] = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -24,7 +24,7 @@ import pinocchio as pin
 from hrp_qp_control.controller.controller import WholeBodyController
 from hrp_qp_control.controller.qp.solver import make_solver
 from hrp_qp_control.robot.dynamics import RobotDynamics
-from hrp_qp_control.controller.tasks import OrientationTask, PoseTask, PositionTask
+from hrp_qp_control.controller.tasks import FrameTask, OrientationTask, PoseTask, PositionTask
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL
@@ -33,7 +33,7 @@ LOCAL = pin.ReferenceFrame.LOCAL
 def controller_frames(ctrl: WholeBodyController) -> list[int]:
     """Frame ids of the contact soles and of the frame tasks (each once)."""
     fids = [c.frame_id for c in ctrl.soles.values()]
-    fids += [t.frame_id for t in ctrl.tasks.values() if getattr(t, "frame_id", None) is not None]
+    fids += [t.frame_id for t in ctrl.tasks.values() if isinstance(t, FrameTask)]
     return list(dict.fromkeys(fids))
 
 

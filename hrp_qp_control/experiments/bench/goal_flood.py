@@ -99,11 +99,11 @@ def goal_flood(goals: int) -> dict:
         alive = all(p.poll() is None for p in procs.values())
     finally:
         ros.shutdown()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
             else:
-                os.environ[k] = v
+                os.environ[var] = value
         codes = {name: stop_process(p) for name, p in reversed(list(procs.items()))}
     return {
         "source": f"the three nodes on {ros.BACKEND}, realtime; goals in bursts of half the goal queue, each once counted",

@@ -65,13 +65,22 @@ class _Precomputed:
         return self.value
 
 
+def current_position(ctrl: WholeBodyController, task: str) -> np.ndarray:
+    """A CoM, position or pose task's position at the controller's last state."""
+    pos = ctrl.current_value(task).pos
+    assert pos is not None, f"task {task} has no position"  # the scenario's tasks are CoM and hands
+    return pos
+
+
 class ScenarioReferences:
     """CoM sway and hand circles (hand orientations held) set on a controller after its reset."""
 
     def __init__(self, ctrl: WholeBodyController):
         hands = {side: ctrl.current_value(task) for side, task in HAND_TASKS.items()}
         self.hand_rot = {side: s.rot for side, s in hands.items()}
-        self.generator = ReferenceGenerator(ctrl.current_value(COM_TASK).pos, {s: h.pos for s, h in hands.items()})
+        self.generator = ReferenceGenerator(
+            current_position(ctrl, COM_TASK), {side: current_position(ctrl, task) for side, task in HAND_TASKS.items()}
+        )
         self.refs = {COM_TASK: _Precomputed(), **{task: _Precomputed() for task in HAND_TASKS.values()}}
         for task, ref in self.refs.items():
             ctrl.set_reference(task, ref)

@@ -185,7 +185,9 @@ def record_lifting_feet(model: str, before: int, after: int) -> list[dict]:
     ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, 0.10, 0))
     loop = ClosedLoop(Simulator(desc, replace(load_sim_params(), robot=cfg.robot)), ctrl)
     hook = ScenarioHook(loop, "lifting_feet")
-    tap, recent, taken = QPTap(ctrl, f"lifting_feet/{model}"), deque(maxlen=before), []
+    tap = QPTap(ctrl, f"lifting_feet/{model}")
+    recent: deque[dict] = deque(maxlen=before)  # the last QPs, taken when the equality rows change
+    taken: list[dict] = []
     state = {"tick": 0, "n_eq": None, "left": 0, "switch": 0}
 
     def on_step(t, s, c):
@@ -264,7 +266,7 @@ def save(qps: list[RecordedQP], path: Path, provenance: dict) -> None:
             }
         )
     header = {"format": FORMAT, "provenance": provenance, "qps": meta}
-    np.savez_compressed(path, meta=np.array(json.dumps(header)), **arrays)
+    np.savez_compressed(path, meta=np.array(json.dumps(header)), allow_pickle=False, **arrays)  # np.load's default
 
 
 def load(path: Path = QP_SET) -> tuple[dict, list[RecordedQP]]:

@@ -112,7 +112,8 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
             )
         except ConfigError as e:
             refused = str(e)
-    runs, peer_us = {model: [] for model in CONTACT_MODELS}, {name: [] for name in PEERS}
+    runs: dict[str, list[dict]] = {model: [] for model in CONTACT_MODELS}  # Bench.run's result of each repeat
+    peer_us: dict[str, list[float]] = {name: [] for name in PEERS}  # each repeat's median step
     for r in range(settings.repeats):
         progress(
             f"ours, {HEADLINE_MODE} mode, contact models {', '.join(CONTACT_MODELS)}"
@@ -125,7 +126,7 @@ def measure_headline_and_peers(settings: BenchSettings, progress=print) -> tuple
             for name, report in series.run_repeat().items():
                 peer_us[name].append(report["median_us"])
     if series is None:
-        peers = {name: None for name in PEERS}
+        peers: dict[str, dict | None] = {name: None for name in PEERS}
         peers["reasons"] = {name: refused or "not run (no --peers)" for name in PEERS}
     else:
         peers = series.results()

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from hrp_qp_control.controller.reference import Constant
-from .ours import SCENARIO_GAINS, Bench
+from .ours import SCENARIO_GAINS, Bench, current_position
 
 EPISODE_TICKS = 20
 EPISODES = ("com_1000km", "gains_1e12", "infeasible")
@@ -29,7 +29,7 @@ class Episode:
         ctrl = self.bench.ctrl
         if k + 1 == self.start:  # the next step is the first of the episode
             if self.name == "com_1000km":
-                ctrl.set_reference("com", Constant(pos=ctrl.current_value("com").pos + [1e6, 0.0, 0.0]))
+                ctrl.set_reference("com", Constant(pos=current_position(ctrl, "com") + [1e6, 0.0, 0.0]))
             elif self.name == "gains_1e12":
                 for task in ctrl.tasks:
                     ctrl.set_task_gains(task, 1e12, 1e12)
@@ -37,6 +37,7 @@ class Episode:
                 ctrl.joint_limits.v_max = np.full_like(self.v_max, 1e-9)
         elif k + 1 == self.start + EPISODE_TICKS:
             refs = self.bench.refs
+            assert refs is not None  # set when Bench.run started
             ctrl.set_reference("com", refs.refs["com"])
             for task, (kp, kv) in SCENARIO_GAINS.items():
                 ctrl.set_task_gains(task, kp, kv)
@@ -49,7 +50,7 @@ def measure_worst_tick(mode: str, contact_model: str, steps: int) -> dict:
     from .ours import BenchSetup
 
     bench = Bench(mode, BenchSetup(contact_model=contact_model))
-    out = {}
+    out: dict[str, dict] = {}
     for name in EPISODES:
         episode = Episode(bench, name, steps // 2)
         iters, outer = [], []
@@ -72,7 +73,9 @@ def measure_worst_tick(mode: str, contact_model: str, steps: int) -> dict:
             "max_qp_iterations": max(iters),
             "max_qp_outer_iterations": max(outer),
         }
-    out["max_tick_us"] = max(e["max_us"] for e in out.values())
-    out["cpu_max_tick_us"] = max(e["cpu_max_us"] for e in out.values() if isinstance(e, dict))
-    out["contact_model"] = contact_model
-    return out
+    return {
+        **out,
+        "max_tick_us": max(e["max_us"] for e in out.values()),
+        "cpu_max_tick_us": max(e["cpu_max_us"] for e in out.values()),
+        "contact_model": contact_model,
+    }

@@ -129,7 +129,8 @@ def left_normal_force(lifting: dict, path) -> Path:
 def paper_figures(results, out_dir) -> list[Path]:
     """Every figure whose runs are in `results` (RunResults with traces) into out_dir."""
     out_dir = Path(out_dir)
-    bowing, lifting = {}, {}
+    bowing: dict[str, dict[str, dict]] = {}  # gain set -> mode -> trace
+    lifting: dict[str, dict] = {}  # mode -> trace
     for r in results:
         if not r.trace:
             continue
@@ -158,7 +159,7 @@ def sweep_success(sweep: dict, out_dir) -> list[Path]:
         fig, ax = plt.subplots(figsize=(5, 3.5))
         x = np.arange(len(scales))
         ax.bar(x, [100 * r for r in rates], color=COLORS.get(mode))
-        for xi, r in zip(x, rates):
+        for xi, r in enumerate(rates):
             ax.text(xi, 100 * r + 2, f"{100 * r:.0f}%", ha="center", fontsize=9)
         ax.set_xticks(x, [f"{s:g}" for s in scales])
         ax.set_ylim(0, 110)

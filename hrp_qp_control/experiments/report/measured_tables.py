@@ -400,7 +400,14 @@ def solver_tables(datas: list[dict]) -> str:
         )
         for name, c in r["reduced_vs_full"].items()
     ]
-    head = ("backend", "median us", "p99 us", "max us", "thread CPU median / p99 us", "iterations median / max")
+    head: tuple[str, ...] = (
+        "backend",
+        "median us",
+        "p99 us",
+        "max us",
+        "thread CPU median / p99 us",
+        "iterations median / max",
+    )
     head += ("primal max", "dual max", "torque error max [N m]", "solved", "within bar", "bar")
     return "\n\n".join(
         [

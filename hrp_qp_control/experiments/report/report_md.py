@@ -112,7 +112,7 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
     out = []
 
     # IV-B: inverse dynamics keeps a steady-state chest error; higher gains reduce it.
-    checks, text = [], []
+    checks, found = [], []
     for g in ("a", "b"):
         none = _find(summaries, "bowing", "none", g)
         others = [_find(summaries, "bowing", m, g) for m in ("decoupled", "passivity")]
@@ -121,11 +121,11 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
         e = none["chest_pitch_final_error_deg"]
         e_int = max(o.get("chest_pitch_final_error_deg") or 0.0 for o in others)
         checks.append(none["completed"] and e >= STEADY_ERROR_DEG and e >= STEADY_RATIO * e_int)
-        text.append(f"gains {g}: ID {e:.2f} deg vs integral <= {e_int:.2f} deg")
+        found.append(f"gains {g}: ID {e:.2f} deg vs integral <= {e_int:.2f} deg")
     out.append(
         (
             "Bowing: inverse dynamics keeps a steady-state chest pitch error (Fig. 3)",
-            "; ".join(text) or "-",
+            "; ".join(found) or "-",
             _verdict(sum(checks), len(checks)),
         )
     )
@@ -148,7 +148,7 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
     else:
         out.append(("Bowing: with inverse dynamics, higher chest gains (set b) shrink that error", "-", "not run"))
 
-    checks, text = [], []
+    checks, found = [], []
     for g in ("a", "b"):
         for m in ("decoupled", "passivity"):
             s = _find(summaries, "bowing", m, g)
@@ -156,11 +156,11 @@ def claims(summaries: list[dict], margin: dict | None = None, setup: str = "curr
                 continue
             e = s["chest_pitch_final_error_deg"]
             checks.append(s["completed"] and e < ZERO_ERROR_DEG)
-            text.append(f"{m} {g}: {e:.2f} deg{'' if s['completed'] else ' (not completed)'}")
+            found.append(f"{m} {g}: {e:.2f} deg{'' if s['completed'] else ' (not completed)'}")
     out.append(
         (
             f"Bowing: decoupled and passivity reach zero steady-state chest error (< {ZERO_ERROR_DEG} deg)",
-            "; ".join(text) or "-",
+            "; ".join(found) or "-",
             _verdict(sum(checks), len(checks)),
         )
     )

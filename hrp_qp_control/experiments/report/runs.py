@@ -327,6 +327,7 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     )
     result = RunResult(spec, _finite_or_none(summary), 0.0)
     if record:
+        assert isinstance(hook, _Recorder) and loop.log is not None  # the recorder, after its run
         hook.trim(loop.log.n)
         result.trace = _trace(loop, hook, desc)
         result.trace["phases"] = summary["phases"]  # Fig. 9 shades the CoM transfer onto the left foot

@@ -124,6 +124,7 @@ class PeerSeries:
                 self.repo_root, name, self.model_path, self.steps, 1, self.torque_scale, self.robot_spec
             )
             if reason is None:
+                assert report is not None  # run_peer returns a report or a reason
                 self.runs[name].append(report)
                 done[name] = report
             else:
