@@ -80,6 +80,23 @@ def test_the_working_set_marks_the_bounds_a_point_meets():
     np.testing.assert_array_equal(qp_set.working_set(p, np.array([0.2, -1.2])), [-1, 0, 0])
 
 
+def test_a_saved_set_loads_back_the_same(tmp_path):
+    """save then load: every array and particular of each QP, and the provenance, unchanged
+    (the file holds no pickled object: np.load reads it with allow_pickle=False)."""
+    arrays = lambda q: (*q.problem, q.prev_x, q.prev_working_set, q.x_ref)
+    particulars = lambda q: (q.feasible, q.n_torque_rows, q.segment, q.tick, q.first)
+    kept = [QPS[0], next(q for q in QPS if not q.feasible), QPS[-1]]
+    path = tmp_path / "set.npz"
+    qp_set.save(kept, path, {"command": "test"})
+    header, back = qp_set.load(path)
+    assert header["provenance"] == {"command": "test"} and len(back) == len(kept)
+    for q, b in zip(kept, back):
+        assert particulars(q) == particulars(b)
+        for a, c in zip(arrays(q), arrays(b)):
+            assert a.dtype == c.dtype
+            np.testing.assert_array_equal(a, c)
+
+
 def _segments(*names):
     return [q for q in QPS if q.segment in names]
 

@@ -26,7 +26,7 @@ import numpy as np
 try:
     from .aggregate import over_repeats  # imported from the package (our bench)
 except ImportError:
-    from aggregate import over_repeats  # type: ignore[no-redef]  # the same one: a sibling file, as the peer scripts run it
+    from aggregate import over_repeats  # type: ignore[no-redef]  # the sibling file, as the peer scripts run it
 
 CONTROL_PERIOD = 0.005  # s, 200 Hz
 
