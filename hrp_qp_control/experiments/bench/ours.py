@@ -68,7 +68,7 @@ class _Precomputed:
 def current_position(ctrl: WholeBodyController, task: str) -> np.ndarray:
     """A CoM, position or pose task's position at the controller's last state."""
     pos = ctrl.current_value(task).pos
-    assert pos is not None, f"task {task} has no position"  # the scenario's tasks are CoM and hands
+    assert pos is not None, f"task {task} has no position"
     return pos
 
 
@@ -76,8 +76,7 @@ class ScenarioReferences:
     """CoM sway and hand circles (hand orientations held) set on a controller after its reset."""
 
     def __init__(self, ctrl: WholeBodyController):
-        hands = {side: ctrl.current_value(task) for side, task in HAND_TASKS.items()}
-        self.hand_rot = {side: s.rot for side, s in hands.items()}
+        self.hand_rot = {side: ctrl.current_value(task).rot for side, task in HAND_TASKS.items()}
         self.generator = ReferenceGenerator(
             current_position(ctrl, COM_TASK), {side: current_position(ctrl, task) for side, task in HAND_TASKS.items()}
         )

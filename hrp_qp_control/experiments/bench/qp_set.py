@@ -266,7 +266,8 @@ def save(qps: list[RecordedQP], path: Path, provenance: dict) -> None:
             }
         )
     header = {"format": FORMAT, "provenance": provenance, "qps": meta}
-    np.savez_compressed(path, meta=np.array(json.dumps(header)), allow_pickle=False, **arrays)  # np.load's default
+    # no object arrays: np.load (load) refuses pickles
+    np.savez_compressed(path, meta=np.array(json.dumps(header)), allow_pickle=False, **arrays)
 
 
 def load(path: Path = QP_SET) -> tuple[dict, list[RecordedQP]]:
