@@ -188,29 +188,29 @@ def record_lifting_feet(model: str, before: int, after: int) -> list[dict]:
     tap = QPTap(ctrl, f"lifting_feet/{model}")
     recent: deque[dict] = deque(maxlen=before)  # the last QPs, taken when the equality rows change
     taken: list[dict] = []
-    state = {"tick": 0, "n_eq": None, "left": 0, "switch": 0}
+    tick, left, switches = 0, 0, 0  # left: QPs still to take after the last change
+    n_eq_before: int | None = None
 
     def on_step(t, s, c):
-        k = state["tick"]
-        if k:
-            got = tap.take(k - 1)
-            if got is not None:
-                n_eq = got["problem"].A.shape[0]
-                if state["n_eq"] is not None and n_eq != state["n_eq"]:
-                    state["switch"] += 1
-                    got["segment"] = tap.segment = f"lifting_feet/{model}/switch{state['switch']}"
-                    for r in recent:
-                        r["segment"] = got["segment"]
-                    taken.extend(recent)
-                    recent.clear()
-                    state["left"] = after
-                state["n_eq"] = n_eq
-                if state["left"]:
-                    taken.append(got)
-                    state["left"] -= 1
-                else:
-                    recent.append(got)
-        state["tick"] = k + 1
+        nonlocal tick, left, switches, n_eq_before
+        got = tap.take(tick - 1) if tick else None
+        if got is not None:
+            n_eq = got["problem"].A.shape[0]
+            if n_eq_before is not None and n_eq != n_eq_before:
+                switches += 1
+                got["segment"] = tap.segment = f"lifting_feet/{model}/switch{switches}"
+                for r in recent:
+                    r["segment"] = got["segment"]
+                taken.extend(recent)
+                recent.clear()
+                left = after
+            n_eq_before = n_eq
+            if left:
+                taken.append(got)
+                left -= 1
+            else:
+                recent.append(got)
+        tick += 1
         hook(t, s, c)
 
     loop.run(hook.duration, hook=on_step)
