@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,7 @@ HAND_OFFSET = np.array([0.15, 0.0, 0.1])  # m, the left hand's target from where
 RUN_S, TARGET_AT_S = 0.8, 0.6  # the picture's time; the hand target set then
 
 
-def viewer_messages(robot: str = "hrp5p_like"):
+def viewer_messages(robot: str = "hrp5p_like") -> tuple[str, dict[str, tuple[str, np.ndarray]], Any]:
     """(URDF text, {child: (parent, 4x4 transform)} of /tf and /tf_static, the MarkerArray) of the
     closed loop's last state."""
     from hrp_qp_control.controller.config import ControllerConfig
@@ -58,9 +59,11 @@ def viewer_messages(robot: str = "hrp5p_like"):
         urdf, desc.joint_names, _factory("geometry_msgs/msg/TransformStamped"), _factory("tf2_msgs/msg/TFMessage")
     )
     q = state.q
+    tf_messages: list[Any] = [tf.fill(state.stamp, q[:3], q[3:7], q[7:]), tf.fill_static(0)]  # _factory's, untyped
     transforms = {}
-    for t in [*tf.fill(state.stamp, q[:3], q[3:7], q[7:]).transforms, *tf.fill_static(0).transforms]:
-        transforms[t.child_frame_id] = (t.header.frame_id, _matrix(t.transform))
+    for msg in tf_messages:
+        for t in msg.transforms:
+            transforms[t.child_frame_id] = (t.header.frame_id, _matrix(t.transform))
     measured = {s: w[:3] for s, w in state.extras["sole_wrenches"].items()}
     targets = mk.target_tasks(ctrl)
     scene = mk.controller_scene(ctrl, cmd, t, measured, targets)
@@ -85,6 +88,14 @@ def _world(frame: str, transforms: dict) -> np.ndarray:
         frame, step = transforms[frame]
         T = step @ T
     return T
+
+
+def _child(el: ET.Element, path: str) -> ET.Element:
+    """The element at `path` under `el`, which the URDF writer always writes."""
+    found = el.find(path)
+    if found is None:
+        raise ValueError(f"URDF <{el.tag}> without <{path}>")
+    return found
 
 
 def _origin(el) -> np.ndarray:
@@ -139,11 +150,11 @@ def draw(urdf: str, transforms: dict, array, path) -> Path:
     for link in ET.fromstring(urdf).findall("link"):
         if link.find("visual") is None:
             continue
-        T = _world(link.get("name"), transforms)
+        T = _world(link.attrib["name"], transforms)
         for v in link.findall("visual"):
             V = T @ _origin(v)
-            rgba = [float(x) for x in v.find("material/color").get("rgba").split()]
-            for f in _shape_faces(v.find("geometry")[0]):
+            rgba = [float(x) for x in _child(v, "material/color").attrib["rgba"].split()]
+            for f in _shape_faces(_child(v, "geometry")[0]):
                 faces.append(f @ V[:3, :3].T + V[:3, 3])
                 colors.append((*rgba[:3], 0.55))
     ax.add_collection3d(Poly3DCollection(faces, facecolors=colors, edgecolors=(0, 0, 0, 0.08), linewidths=0.3))
