@@ -257,7 +257,10 @@ def margin_result(meta: dict, runs: list[dict], predicted: dict | None = None) -
             r["seed"],
         ),
     )
-    counts, limit, at_lower = {}, {}, {}
+    # per set-up, mode and anti-windup: {lambda key: {outcome: runs}}, [lo, hi), its runs' means at lo
+    counts: dict[str, dict[str, dict[str, dict[str, dict[str, int]]]]] = {}
+    limit: dict[str, dict[str, dict[str, list[float | None]]]] = {}
+    at_lower: dict[str, dict[str, dict[str, dict | None]]] = {}
     for u in setups:
         counts[u], limit[u], at_lower[u] = {}, {}, {}
         for m in modes:
@@ -503,11 +506,11 @@ def margin_verdict(margin: dict, setup: str, anti_windup: str = "none") -> tuple
     if dec is None or pas is None:
         return "-", f"not run for anti-windup {anti_windup} on {setup}"
     grid = margin["grid"]
+    (dlo, dhi), (plo, phi) = dec, pas
     ours = (
-        f"decoupled {show_interval(*dec, grid)}, passivity {show_interval(*pas, grid)} "
+        f"decoupled {show_interval(dlo, dhi, grid)}, passivity {show_interval(plo, phi, grid)} "
         f"({setup}, anti-windup {anti_windup}, {len(margin['seeds'])} seeds)"
     )
-    (dlo, dhi), (plo, phi) = dec, pas
     if plo is None:
         return ours, "not shown: passivity has no stable lambda"
     if dhi is None and phi is None:

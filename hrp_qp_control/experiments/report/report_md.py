@@ -96,7 +96,7 @@ def margin_claim(margin: dict | None, setup: str) -> tuple[str, str, str]:
     others = [
         f"{u}: "
         + ", ".join(
-            f"{m} {show_interval(*by_windup[windup], margin['grid'])}"
+            f"{m} {show_interval(by_windup[windup][0], by_windup[windup][1], margin['grid'])}"
             for m, by_windup in margin["limit_interval"][u].items()
             if m in ("decoupled", "passivity") and windup in by_windup
         )

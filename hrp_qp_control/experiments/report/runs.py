@@ -94,9 +94,9 @@ def paper_runs(
 ) -> list[RunSpec]:
     """Section IV: bowing x gain sets a, b x three controllers, then lifting_feet x three
     controllers; `quick`: lifting_feet only. `duration` caps every run's simulated seconds."""
-    common = dict(duration=duration, robot=robot, setup=setup, anti_windup=anti_windup)
-    bowing = [] if quick else [RunSpec("bowing", m, g, **common) for g in GAIN_SETS for m in MODES]
-    return bowing + [RunSpec("lifting_feet", m, **common) for m in MODES]
+    spec = partial(RunSpec, duration=duration, robot=robot, setup=setup, anti_windup=anti_windup)
+    bowing = [] if quick else [spec("bowing", m, g) for g in GAIN_SETS for m in MODES]
+    return bowing + [spec("lifting_feet", m) for m in MODES]
 
 
 @dataclass
