@@ -10,6 +10,7 @@ process and returns the exit codes. Failures show the processes' logs.
 from __future__ import annotations
 
 import os
+import sys
 import subprocess
 import threading
 import time
@@ -225,3 +226,24 @@ class Bringup:
 
     def com_at_latest(self) -> np.ndarray:
         return self.seen.com[max(self.seen.com)]
+
+
+VIEWER_MESSAGES = ("visualization_msgs", "tf2_msgs")
+
+
+def here_or_on_dds(request, packages=VIEWER_MESSAGES) -> bool:
+    """True when this test runs in this process. When this process is on rclpy and the sourced
+    ROS 2 lacks `packages` (a minimal Jazzy without the viewers' messages), the test runs instead in
+    a child pytest on the DDS backend, which generates every message itself; its failure fails the
+    test here, and False is returned."""
+    import importlib.util
+
+    from hrp_qp_control import ros
+
+    if ros.backend.NAME != "rclpy" or all(importlib.util.find_spec(p) for p in packages):
+        return True
+    env = dict(os.environ, HRP_ROS_BACKEND="dds")
+    argv = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", request.node.nodeid]
+    done = subprocess.run(argv, env=env, cwd=request.config.rootpath, capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0 and "1 passed" in done.stdout, done.stdout[-4000:] + done.stderr[-2000:]
+    return False

@@ -15,13 +15,15 @@ from hrp_qp_control.ros.conversions import time_to_ns
 from hrp_qp_control.ros.launch_support import node_commands
 from hrp_qp_control.ros.view import markers as mk
 
-from launch_fixtures import Bringup
+from launch_fixtures import Bringup, here_or_on_dds
 
 pytestmark = pytest.mark.integration
 PERIOD_NS = 200_000_000  # the default markers_period
 
 
-def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces():
+def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces(request):
+    if not here_or_on_dds(request):  # the sourced ROS 2 lacks the viewers' messages
+        return
     b = Bringup(node_commands(extra={"sim_bridge": ["-p", "max_sim_time:=1.0"]})).start()
     arrays = {}
     b.node.create_subscription(
@@ -57,9 +59,11 @@ def test_the_nodes_markers_show_the_com_the_polygon_and_the_forces():
     assert sum(by["force_measured/left"].action == by["force_measured/left"].ADD for by in arrays.values()) > 1
 
 
-def test_markers_off_or_unread_build_and_subscribe_nothing():
+def test_markers_off_or_unread_build_and_subscribe_nothing(request):
     """markers_period 0: no publisher, no subscription; on but with no reader: the publisher only,
     no array built, the sole wrenches not subscribed."""
+    if not here_or_on_dds(request):  # the sourced ROS 2 lacks the viewers' messages
+        return
     made = []
 
     class Publisher:
