@@ -76,6 +76,7 @@ def shutdown():
     _on_signal()
     _stop = None
     _stop_guards.clear()
+    _loops.clear()
     executor = rclpy.get_global_executor()
     for node in executor.get_nodes():
         executor.remove_node(node)
@@ -94,22 +95,111 @@ def spin(node):
 
 
 def spin_once(node, timeout_sec: float | None = None):
-    """Run at most one ready callback, waiting up to `timeout_sec` (None: until one, or a stop).
+    """Wait up to `timeout_sec` (None: until something is ready, or a stop) and run what is ready.
 
-    A stop returns it through the node's stop guard condition (not `spin_once_until_future_complete`
-    on a stop future: that adds a done-callback to the future at every call, a list that grows at
-    the loop's rate).
+    Through the node's `WaitLoop`: one wait set, built again only when the node's entities change,
+    instead of rclpy's executor building one (and a timeout timer) in Python at every call. What
+    the loop does not serve itself (services, clients, QoS events) rclpy's executor serves: when
+    one is ready, and every `WaitLoop.EXECUTOR_PERIOD` anyway.
     """
-    executor = rclpy.get_global_executor()
-    if node not in _stop_guards:
+    loop = _loops.get(node)
+    if loop is None:
+        loop = _loops[node] = WaitLoop(node)
         _stop_guards[node] = node.create_guard_condition(lambda: None)
         if _stop is None or _stop.is_set():
             _stop_guards[node].trigger()
+    loop.spin_once(timeout_sec)
+
+
+def _executor_pass(node) -> None:
+    """One pass of rclpy's own executor, without waiting (a stop returns it through the guard)."""
+    executor = rclpy.get_global_executor()
     executor.add_node(node)
     try:
-        executor.spin_once(timeout_sec)
+        executor.spin_once(0.0)
     except ExternalShutdownException:
         pass
+
+
+class WaitLoop:
+    """A node's subscriptions, timers and guard conditions in one reused rcl wait set.
+
+    rclpy's SingleThreadedExecutor gathers every entity (with a context manager each), sizes a new
+    wait set and, with a timeout, creates a timer, at every spin_once: on this machine most of each
+    node's CPU time at 200 Hz (docs/performance.md). Here the handles are gathered once per entity
+    set; a wait adds them (a C call each), waits, and runs every ready timer, then every ready
+    subscription's callback on one taken message, in the order the node created them (rclpy's
+    executor's order). Callbacks run in the calling thread, one at a time (the nodes'
+    callbacks are plain functions, no coroutines). Entities are destroyed only at shutdown, in
+    this thread, so no handle is in use when one goes.
+    """
+
+    EXECUTOR_PERIOD = 0.2  # wall s: rclpy's executor serves the QoS events at least this often
+
+    def __init__(self, node):
+        self.node = node
+        self._key: tuple | None = None
+        self._next_pass = time.monotonic() + self.EXECUTOR_PERIOD
+
+    def _entities(self) -> tuple:
+        n = self.node
+        return tuple(n.subscriptions), tuple(n.timers), tuple(n.guards), tuple(n.services), tuple(n.clients)
+
+    def _build(self, subs, timers, guards, services, clients) -> None:
+        self.wait_set = _rclpy.WaitSet(
+            len(subs), len(guards), len(timers), len(clients), len(services), 0, self.node.context.handle
+        )
+        self.subs = {s.handle.pointer: s for s in subs}
+        self.timers = {t.handle.pointer: t for t in timers}
+        self.guards = {g.handle.pointer: g for g in guards}
+        self.adds = (
+            [(self.wait_set.add_subscription, s.handle) for s in subs]
+            + [(self.wait_set.add_timer, t.handle) for t in timers]
+            + [(self.wait_set.add_guard_condition, g.handle) for g in guards]
+            + [(self.wait_set.add_service, s.handle) for s in services]
+            + [(self.wait_set.add_client, c.handle) for c in clients]
+        )
+
+    def spin_once(self, timeout_sec: float | None) -> None:
+        entities = self._entities()
+        key = tuple(id(e) for group in entities for e in group)
+        if key != self._key:
+            self._build(*entities)
+            self._key = key
+        ws = self.wait_set
+        ws.clear_entities()
+        for add, handle in self.adds:
+            add(handle)
+        try:
+            ws.wait(-1 if timeout_sec is None else max(0, int(timeout_sec * 1e9)))
+        except _rclpy.RCLError:
+            if not rclpy.ok():  # the context went down meanwhile
+                return
+            raise
+        for pointer in ws.get_ready_entities("timer"):
+            timer = self.timers.get(pointer)
+            if timer is not None and timer.handle.is_timer_ready():
+                timer.handle.call_timer()
+                timer.callback()
+        for pointer in ws.get_ready_entities("subscription"):
+            sub = self.subs[pointer]
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is not None:
+                if sub._callback_type is sub.CallbackType.MessageOnly:
+                    sub.callback(taken[0])
+                else:
+                    sub.callback(*taken)
+        for pointer in ws.get_ready_entities("guard_condition"):
+            guard = self.guards.get(pointer)
+            if guard is not None and guard.callback is not None:
+                guard.callback()
+        now = time.monotonic()
+        if ws.get_ready_entities("service") or ws.get_ready_entities("client") or now >= self._next_pass:
+            self._next_pass = now + self.EXECUTOR_PERIOD
+            _executor_pass(self.node)
+
+
+_loops: dict = {}
 
 
 def create_draining_subscription(node, msg_type, topic: str, callback, qos, limit: int):
