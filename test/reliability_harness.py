@@ -80,8 +80,18 @@ class InProcess:
 
 
 def callbacks(node_obj) -> dict:
-    """topic -> the subscription callback the node registered (its guard included)."""
-    return {s.topic_name: s.callback for s in node_obj.node._subscriptions if s.topic_name != "/clock"}
+    """topic -> the subscription callback the node registered (its guard included), taking a
+    message; an rclpy subscription of serialised bytes (the package's codec topics) gets it
+    serialised, as rclpy would hand it over."""
+    return {s.topic_name: _taking_messages(s) for s in node_obj.node._subscriptions if s.topic_name != "/clock"}
+
+
+def _taking_messages(sub):
+    if not getattr(sub, "raw", False):
+        return sub.callback
+    from rclpy.serialization import serialize_message
+
+    return lambda msg: sub.callback(serialize_message(msg))
 
 
 class Loop:

@@ -24,7 +24,7 @@ def bench_run(tmp_path_factory):
         [sys.executable, "-c", ENTRY, "bench", "--tiny", "--json", str(out), "--plot", str(plot)],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=900,
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "ours passivity, wrench (headline)" in done.stdout  # the table
@@ -110,6 +110,28 @@ def test_the_tiny_runs_control_the_robot(report):
     assert not report["closed_loop"]["inprocess"]["fell"]
     nodes = report["closed_loop"]["nodes"]
     assert not nodes["fell"] and nodes["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}
+
+
+def test_the_nodes_run_on_each_backend_lockstep_and_realtime(report):
+    from hrp_qp_control.experiments.bench.closed_loop_bench import rclpy_missing
+
+    ros = report["closed_loop"]["ros_path"]
+    measured = ["dds"] + (["rclpy"] if rclpy_missing() is None else [])
+    if "rclpy" not in measured:
+        assert "does not import" in ros["rclpy"]["reason"]
+    else:
+        assert ros["rclpy_over_dds_lockstep_rtf"] > 0
+    for backend in measured:
+        b = ros[backend]
+        assert b["nodes_lockstep_rtf"] == b["lockstep"]["rtf"] > 0
+        for run, mode in ((b["lockstep"], "lockstep"), (b["realtime"], "realtime")):
+            assert run["backend"] == backend and run["mode"] == mode and not run["fell"]
+            assert run["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}
+            assert run["roundtrip_median_us"] <= run["roundtrip_p99_us"] <= run["roundtrip_max_us"]
+        assert b["realtime_skipped_ticks"] == b["realtime"]["skipped_ticks"] >= 0
+        assert b["realtime_stale_episodes"] == b["realtime"]["stale_episodes"] >= 0
+        assert b["realtime_roundtrip_max_us"] == b["realtime"]["roundtrip_max_us"]
+    assert report["closed_loop"]["nodes"] == ros["dds"]["lockstep"]
 
 
 def test_the_goal_flood_loses_nothing_and_stops_cleanly(report):

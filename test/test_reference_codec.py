@@ -183,3 +183,35 @@ def test_a_truncated_message_is_an_error_not_fewer_points():
     multi = MULTI[1](transforms=[MULTI[2]() for _ in range(4)])  # a sequence of 4 transforms cut after 2
     with pytest.raises(struct.error, match="beyond the end"):
         MULTI[1].deserialize(multi.serialize()[: 4 + 4 + 2 * 56])
+
+
+def _rclpy_types():
+    pytest.importorskip("rclpy", reason="rclpy does not import (no ROS 2 Jazzy sourced)")
+    from hrp_qp_control.ros.middleware import rclpy_backend
+
+    return rclpy_backend, tuple(rclpy_backend.message(m.__ros_type__) for m in (*MULTI, *JT))
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 60), oriented=st.booleans())
+def test_the_codec_topics_carry_rclpys_bytes_both_ways(seed, n, oriented):
+    """The rclpy backend's reference topics go through this codec (serialised bytes published and
+    taken raw): the bytes are rclpy's own for the same message, and rclpy reads ours back."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    backend, rclpy_types = _rclpy_types()
+    ref = random_table(seed, n, oriented)
+    ours = rt.cartesian_reference_msg(MULTI, "chest", ref, ref.t0_ns, T_NS)
+    theirs = rt.cartesian_reference_msg(rclpy_types[:4], "chest", ref, ref.t0_ns, T_NS)
+    assert ours.serialize() == serialize_message(theirs)
+    _, from_rclpy = rt.decode_cartesian_reference(deserialize_message(ours.serialize(), rclpy_types[0]), T_NS)
+    _, from_ours = rt.decode_cartesian_reference(wire(ours), T_NS)
+    for field in ("pos", "vel", "acc", "rot", "omega", "domega"):
+        np.testing.assert_array_equal(getattr(from_rclpy, field), getattr(from_ours, field))
+    names = [f"joint_{i}" for i in range(7)]
+    posture = random_table(seed, n, False, width=7)
+    ours = rt.posture_reference_msg(JT, names, posture, posture.t0_ns, T_NS)
+    assert ours.serialize() == serialize_message(
+        rt.posture_reference_msg(rclpy_types[4:], names, posture, posture.t0_ns, T_NS)
+    )
+    assert backend.codec_message(JT[0].__ros_type__) is JT[0]

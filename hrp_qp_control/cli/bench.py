@@ -21,6 +21,7 @@ TINY: dict[str, Any] = {  # BenchSettings fields of `--tiny`
     "repeats": 1,
     "closed_loop_s": 0.5,
     "nodes_s": 0.5,
+    "realtime_s": 0.5,
     "roundtrip_samples": 50,
     "flood_goals": 500,
 }

@@ -68,14 +68,15 @@ class ReferenceInput:
     def subscribe(self, ros, node, guard, then: Callable[[], None]) -> None:
         """Subscribe the three topics; `guard(fn, what)` makes each callback one that never raises
         (ros/startup.py guarded); `then` runs after each message (the node's lockstep gate)."""
-        msg = ros.msgs.get
         refs, latched = ros.qos_of(rt.REFERENCE_QOS), ros.qos_of(rt.SETTINGS_QOS)
         for kind, topic, take, qos in (
             ("trajectory_msgs/msg/MultiDOFJointTrajectory", rt.CARTESIAN_REFERENCE, self.cartesian, refs),
             ("trajectory_msgs/msg/JointTrajectory", rt.POSTURE_REFERENCE, self.posture, refs),
             ("diagnostic_msgs/msg/DiagnosticArray", rt.TASK_SETTINGS, self.settings, latched),
         ):
-            sub = node.create_subscription(msg(kind), topic, guard(lambda m, take=take: (take(m), then()), topic), qos)
+            # the package's codec: a reference is hundreds of points (ros/middleware/rclpy_backend.py)
+            callback = guard(lambda m, take=take: (take(m), then()), topic)
+            sub = ros.create_codec_subscription(node, kind, topic, callback, qos)
         self._settings_sub = sub
 
     @property

@@ -61,14 +61,17 @@ class ReferenceOutput:
     """The three publishers of the task manager -> controller contract, and what `relay` recorded."""
 
     def __init__(self, ros, node, joint_names, period_ns: int, update_ns: int, min_interval_ns: int):
-        msg = ros.msgs.get
+        # the package's codec: a reference is hundreds of points (ros/middleware/rclpy_backend.py)
+        msg = ros.codec_message
         self.multi_types = tuple(msg(t) for t in MULTI_TYPES)
         self.posture_types = tuple(msg(t) for t in POSTURE_TYPES)
         self.settings_types = tuple(msg(t) for t in SETTINGS_TYPES)
         refs = ros.qos_of(rt.REFERENCE_QOS)
-        self.pub_cartesian = node.create_publisher(self.multi_types[0], rt.CARTESIAN_REFERENCE, refs)
-        self.pub_posture = node.create_publisher(self.posture_types[0], rt.POSTURE_REFERENCE, refs)
-        self.pub_settings = node.create_publisher(self.settings_types[0], rt.TASK_SETTINGS, ros.qos_of(rt.SETTINGS_QOS))
+        self.pub_cartesian = ros.create_codec_publisher(node, MULTI_TYPES[0], rt.CARTESIAN_REFERENCE, refs)
+        self.pub_posture = ros.create_codec_publisher(node, POSTURE_TYPES[0], rt.POSTURE_REFERENCE, refs)
+        self.pub_settings = ros.create_codec_publisher(
+            node, SETTINGS_TYPES[0], rt.TASK_SETTINGS, ros.qos_of(rt.SETTINGS_QOS)
+        )
         self.joint_names = tuple(joint_names)
         self.period_ns, self.update_ns, self.min_interval_ns = int(period_ns), int(update_ns), int(min_interval_ns)
         self.relay = ControllerRelay()

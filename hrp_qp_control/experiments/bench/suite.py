@@ -26,7 +26,7 @@ from hrp_qp_control.params.controller import CONTACT_MODELS
 from hrp_qp_control.controller.controller import STEP_PHASES
 from hrp_qp_control.controller.integral import MODES
 from hrp_qp_control.robot.description import ConfigError
-from .closed_loop_bench import inprocess_rtf, nodes_lockstep, two_process_roundtrip
+from .closed_loop_bench import inprocess_rtf, ros_path, two_process_roundtrip
 from .floors import FloorProbe
 from ..report.runs import robot_identity
 from .goal_flood import goal_flood
@@ -46,7 +46,8 @@ class BenchSettings:
     repeats: int = 3
     peers: bool = False
     closed_loop_s: float | None = None  # simulated seconds of lifting_feet (None: the whole scenario)
-    nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes
+    nodes_s: float = 10.0  # simulated seconds of lifting_feet through the nodes, lockstep, each backend
+    realtime_s: float = 24.0  # the same in realtime (24 s: the whole scenario and its last hold)
     roundtrip_samples: int = 2000
     flood_goals: int = 10_000  # CoM goals of the goal flood (realtime, over DDS)
     repo_root: str = "."
@@ -221,8 +222,8 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
     progress("in-process closed loop (lifting_feet)")
     inprocess = inprocess_rtf(settings.closed_loop_s, robot=settings.robot)
     with _affinity(all_cores):
-        progress(f"the three nodes over DDS (lifting_feet, {settings.nodes_s:g} s simulated, lockstep)")
-        nodes = nodes_lockstep(settings.nodes_s, robot=settings.robot)
+        ros = ros_path(settings.nodes_s, settings.realtime_s, robot=settings.robot, progress=progress)
+        nodes = ros["dds"]["lockstep"]
         progress("middleware round trip (two processes)")
         roundtrip = two_process_roundtrip(settings.roundtrip_samples)
         progress(f"goal flood ({settings.flood_goals} CoM goals, realtime)")
@@ -275,6 +276,9 @@ def run_bench(settings: BenchSettings, progress=print, all_cores: set[int] | Non
             "roundtrip_median_us": nodes.get("roundtrip_median_us"),
             "inprocess": inprocess,
             "nodes": nodes,
+            # per backend: nodes_lockstep_rtf, realtime_skipped_ticks, realtime_stale_episodes, the
+            # realtime round trip's p50/p99/max (rclpy: a reason instead where it does not import)
+            "ros_path": ros,
             "middleware_roundtrip": roundtrip,
             "goal_flood": flood,
         },
@@ -433,6 +437,7 @@ def format_table(r: dict) -> str:
             f"RTF {nodes['rtf']:.2f}, sim -> command round trip median {nodes['roundtrip_median_us']:.1f} us, "
             f"p99 {nodes['roundtrip_p99_us']:.1f} us" + (", FELL" if nodes["fell"] else "")
         )
+    lines += ros_path_lines(cl["ros_path"])
     rt = cl["middleware_roundtrip"]
     lines.append(
         f"middleware round trip: median {rt['median_us']:.1f} us, p99 {rt['p99_us']:.1f} us "
@@ -449,3 +454,35 @@ def format_table(r: dict) -> str:
             f"{fl['before']['max_cycle_ms']:.2f} ms)"
         )
     return "\n".join(lines)
+
+
+def ros_path_lines(ros: dict) -> list[str]:
+    """The nodes per backend: lockstep RTF; realtime skipped ticks, stale episodes, round trip."""
+    lines = []
+    for backend in ("dds", "rclpy"):
+        b = ros.get(backend)
+        if b is None:
+            continue
+        if "reason" in b:
+            lines.append(f"the nodes on {backend}: not measured ({b['reason']})")
+            continue
+        lock, real = b["lockstep"], b["realtime"]
+        lock_text = (
+            f"lockstep RTF {lock['rtf']:.2f}"
+            if lock["rtf"] is not None
+            else f"lockstep not measured ({lock['reason']})"
+        )
+        if real["rtf"] is None:
+            real_text = f"realtime not measured ({real['reason']})"
+        else:
+            real_text = (
+                f"realtime ({real['simulated_s']:g} s): {real['skipped_ticks']} skipped ticks, "
+                f"{real['stale_episodes']} stale-command episodes, {real['late_references']} late references, "
+                f"round trip p50 / p99 / max {real['roundtrip_median_us'] / 1e3:.2f} / "
+                f"{real['roundtrip_p99_us'] / 1e3:.2f} / {real['roundtrip_max_us'] / 1e3:.2f} ms"
+                + (", FELL" if real["fell"] else "")
+            )
+        lines.append(f"the nodes on {backend} ({lock['scenario']}): {lock_text}; {real_text}")
+    if ros.get("rclpy_over_dds_lockstep_rtf"):
+        lines.append(f"lockstep RTF rclpy / DDS (paired): {ros['rclpy_over_dds_lockstep_rtf']:.2f}")
+    return lines

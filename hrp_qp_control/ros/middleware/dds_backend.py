@@ -733,5 +733,17 @@ def message(ros_type: str):
     return dds_messages.get(ros_type)
 
 
+# The codec topics (rclpy_backend.codec_message): here every topic goes through the codec.
+codec_message = message
+
+
+def create_codec_publisher(node, ros_type: str, topic: str, qos) -> Publisher:
+    return node.create_publisher(message(ros_type), topic, qos)
+
+
+def create_codec_subscription(node, ros_type: str, topic: str, callback, qos) -> Subscription:
+    return node.create_subscription(message(ros_type), topic, callback, qos)
+
+
 def remove_ros_args(argv: list[str]) -> list[str]:
     return split_ros_args(argv)[1]

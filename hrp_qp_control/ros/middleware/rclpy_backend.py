@@ -237,3 +237,53 @@ def spin_until(node, condition, timeout_sec: float) -> bool:
 def message(ros_type: str):
     pkg, kind, name = ros_type.split("/")
     return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+# --- long messages through the package's own CDR codec --------------------------------------------
+# rclpy converts a message between Python and C one field object at a time: a 401-point reference
+# (MultiDOFJointTrajectory) took 23 ms to build, 9 ms to serialise and 22 ms to deserialise in one
+# process; the generated classes and codec of the DDS backend (dds_messages, cdr) take 13, 2 and
+# 4 ms for the same bytes on the wire. Topics whose messages are long go that way: rclpy publishes
+# and takes the serialised bytes (`raw`), the codec makes them messages.
+
+
+def codec_message(ros_type: str):
+    """The class the codec topics carry (the DDS backend's generated class, same fields)."""
+    from . import dds_messages
+
+    return dds_messages.get(ros_type)
+
+
+class CodecPublisher:
+    """An rclpy publisher of `codec_message` instances, serialised by the package's codec."""
+
+    def __init__(self, node, ros_type: str, topic: str, qos):
+        self._pub = node.create_publisher(message(ros_type), topic, qos)
+
+    def publish(self, msg) -> None:
+        self._pub.publish(msg.serialize())  # rclpy publishes bytes as they are
+
+    def get_subscription_count(self) -> int:
+        return self._pub.get_subscription_count()
+
+
+def create_codec_publisher(node, ros_type: str, topic: str, qos) -> CodecPublisher:
+    return CodecPublisher(node, ros_type, topic, qos)
+
+
+def create_codec_subscription(node, ros_type: str, topic: str, callback, qos):
+    """A subscription whose callback gets `codec_message` instances, deserialised by the codec.
+
+    Bytes that are not a message of the type (truncated: no ROS publisher sends them) are dropped
+    with a one-line error, logged at most once a second."""
+    cls, log = codec_message(ros_type), node.get_logger()
+
+    def on_bytes(raw: bytes) -> None:
+        try:
+            msg = cls.deserialize(raw)
+        except Exception as e:  # noqa: BLE001 - whatever the bytes, the node goes on
+            log.error(f"{topic}: undecodable {ros_type} dropped ({type(e).__name__}: {e})", throttle_duration_sec=1.0)
+            return
+        callback(msg)
+
+    return node.create_subscription(message(ros_type), topic, on_bytes, qos, raw=True)
