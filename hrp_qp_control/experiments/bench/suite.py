@@ -482,7 +482,7 @@ def ros_path_lines(ros: dict) -> list[str]:
                 f"{real['roundtrip_p99_us'] / 1e3:.2f} / {real['roundtrip_max_us'] / 1e3:.2f} ms"
                 + (", FELL" if real["fell"] else "")
             )
-        lines.append(f"the nodes on {backend} ({lock['scenario']}): {lock_text}; {real_text}")
+        lines.append(f"the nodes on {backend} (lifting_feet): {lock_text}; {real_text}")
     if ros.get("rclpy_over_dds_lockstep_rtf"):
         lines.append(f"lockstep RTF rclpy / DDS (paired): {ros['rclpy_over_dds_lockstep_rtf']:.2f}")
     return lines
