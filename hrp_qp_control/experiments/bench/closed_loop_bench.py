@@ -107,7 +107,7 @@ def nodes_run(
         extra={"sim_bridge": ["-p", f"max_sim_time:={float(duration)}"]},
         robot=robot,
     )
-    env = child_env(**({"HRP_ROS_BACKEND": backend} if backend else {}))
+    env = child_env(HRP_ROS_BACKEND=backend) if backend else child_env()
     timeout_s = timeout_s if timeout_s is not None else 120.0 + 20.0 * duration
     procs: dict[str, subprocess.Popen] = {}
     logs: dict[str, list[str]] = {}  # node -> its output lines
