@@ -15,9 +15,10 @@ reason; whether a goal is feasible is the task manager core's to say.
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 from hrp_qp_control.tasking.goals import ComGoal, PoseGoal, PoseTrajectoryGoal, PostureGoal
 from .conversions import time_to_ns
@@ -101,7 +102,7 @@ def subscribe(ros, node, pose_tasks, submit: Callable, scenario: Callable, rejec
 
         return call
 
-    topics = [
+    topics: list[tuple[str, str, Callable[[Any], object], Callable]] = [  # (type, topic, decode, take)
         ("geometry_msgs/msg/PointStamped", "/task_manager/com_goal", com_goal, submit),
         ("trajectory_msgs/msg/JointTrajectory", "/task_manager/posture_goal", posture_goal, submit),
         ("std_msgs/msg/String", "/task_manager/scenario", lambda m: scenario_request(m.data), scenario),
@@ -112,13 +113,13 @@ def subscribe(ros, node, pose_tasks, submit: Callable, scenario: Callable, rejec
             (
                 "geometry_msgs/msg/PoseStamped",
                 f"/task_manager/{task}/pose_goal",
-                lambda m, t=task: pose_goal(t, m),
+                functools.partial(pose_goal, task),
                 submit,
             ),
             (
                 "trajectory_msgs/msg/MultiDOFJointTrajectory",
                 f"/task_manager/{task}/trajectory",
-                lambda m, t=task: pose_trajectory(t, m),
+                functools.partial(pose_trajectory, task),
                 submit,
             ),
         ]

@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,9 @@ def echo(argv) -> int:
     node = ros.Node("latency_echo")
     names = [f"joint_{i}" for i in range(N_JOINTS)]
     command = node.create_publisher(JointState, "/bench/command", ros.QOS_STATE)
-    one_way, states, odom_stamps = [], {}, set()
+    one_way: list[int] = []  # ns, sim -> here
+    states: dict[int, Any] = {}  # stamp -> JointState waiting for its odometry
+    odom_stamps: set[int] = set()
 
     # Replies once both halves of a stamp are in, whichever came first, as the controller pairs
     # them: a callback never waits for the other half.
@@ -88,6 +91,7 @@ def measure(samples: int) -> dict:
         [sys.executable, "-m", "hrp_qp_control.ros.latency", "--echo"], env=env, stdout=subprocess.PIPE, text=True
     )
     try:
+        assert child.stdout is not None  # stdout=PIPE
         assert child.stdout.readline().strip() == "ready"
         os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
         ros.init([])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Mapping
 
 from hrp_qp_control.runtime.resources import config_path
 
@@ -15,8 +16,9 @@ from hrp_qp_control.runtime.resources import config_path
 _DOMAIN_RANGE = (100, 232)
 
 
-def domain_id(env: dict | None = None) -> int:
-    env = os.environ if env is None else env
+def domain_id(env: Mapping[str, str] | None = None) -> int:
+    if env is None:
+        env = os.environ
     return int(env.get("ROS_DOMAIN_ID", "0") or 0)
 
 

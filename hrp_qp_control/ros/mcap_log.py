@@ -14,6 +14,7 @@ profiles in its current (version 9) YAML form; `ros2 bag play run.mcap` plays it
 from __future__ import annotations
 
 import functools
+from typing import Any, Callable
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
@@ -30,8 +31,16 @@ from .conversions import set_time_ns, set_xyz
 from .middleware.profiles import CLOCK as CLOCK_QOS
 from .middleware.profiles import QosSpec
 
-DIAGNOSTICS_PERIOD_S = CONTROLLER_NODE_PARAMS["diagnostics_period"].default
-MARKERS_PERIOD_S = CONTROLLER_NODE_PARAMS["markers_period"].default
+
+def _period_default(name: str) -> float:
+    """A node period's default, in s (the schema types a default as any parameter value)."""
+    value = CONTROLLER_NODE_PARAMS[name].default
+    assert isinstance(value, float), f"{name}: a period, got {value!r}"
+    return value
+
+
+DIAGNOSTICS_PERIOD_S = _period_default("diagnostics_period")
+MARKERS_PERIOD_S = _period_default("markers_period")
 LATCHED_1 = QosSpec(reliable=True, depth=1, transient_local=True)
 
 
@@ -87,7 +96,7 @@ class McapLog:
         self._writer = Writer(self._file, compression=compression)
         self._writer.start(profile="ros2", library="hrp_qp_control")
         self._schemas: dict[str, int] = {}
-        self._channels: dict[str, tuple[int, object]] = {}
+        self._channels: dict[str, tuple[int, Callable[[Any, bytearray], None]]] = {}  # id, serialize_into
         self.counts: dict[str, int] = {}
 
     def add_topic(self, topic: str, ros_type: str, qos: QosSpec = st.STATE_STREAM_QOS) -> None:

@@ -133,6 +133,7 @@ class StateOutput:
             return
         self._tf, self._tf_msg = node.create_publisher(TFMessage, TF, ros.qos_of(TF_QOS)), TFMessage()
         if robot_model:
+            assert self.urdf is not None  # made above, with the robot model
             self.tree = rm.TfTree(self.urdf, self.joint_names, self._Transform, TFMessage)
             self._static = node.create_publisher(TFMessage, rm.TF_STATIC, ros.qos_of(rm.TF_STATIC_QOS))
             self._static.publish(self.tree.fill_static(0))
@@ -146,10 +147,11 @@ class StateOutput:
             pub.publish(fill_wrench(msg, stamp_ns, self.sole_frames[sole], wrenches[sole]))
         self.joints.publish(self._joints_msg)
         self.odom.publish(self._odom_msg)
-        if self.tree is not None and self._tf.get_subscription_count():  # the tree only while read
-            self._tf.publish(self.tree.fill(stamp_ns, q[:3], q[3:7], q[7:]))
-        elif self._tf is not None:
-            self._tf.publish(fill_tf_from_odometry(self._tf_msg, self._Transform, self._odom_msg))
+        if self._tf is not None:
+            if self.tree is not None and self._tf.get_subscription_count():  # the tree only while read
+                self._tf.publish(self.tree.fill(stamp_ns, q[:3], q[3:7], q[7:]))
+            else:
+                self._tf.publish(fill_tf_from_odometry(self._tf_msg, self._Transform, self._odom_msg))
         set_time_ns(self._clock_msg.clock, stamp_ns)
         self._clock.publish(self._clock_msg)
 

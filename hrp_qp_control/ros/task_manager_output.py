@@ -36,7 +36,7 @@ SETTINGS_TYPES = (
 class ControllerRelay:
     """The controller API the TaskManager core drives, recorded for publishing after each update."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.now_ns = 0  # the stamp of what the update in progress computes
         self.references: list[tuple[str, object, int]] = []  # (task, reference, effective stamp)
         self.settings: dict[tuple, rt.Setting] = {}

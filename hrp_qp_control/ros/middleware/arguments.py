@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -20,7 +21,8 @@ from hrp_qp_control.params.errors import load_yaml
 
 @dataclass
 class RosArgs:
-    param_sources: list[tuple[str, object]] = field(default_factory=list)  # ("file", path) | ("p", (name, value))
+    # ("file", path) | ("p", (name, value)), in command-line order
+    param_sources: list[tuple[str, str | tuple[str, Any]]] = field(default_factory=list)
     namespace: str | None = None
     node_name: str | None = None
     remaps: dict[str, str] = field(default_factory=dict)
@@ -128,8 +130,8 @@ def params_from_file(path: str | Path, fq_node_name: str) -> dict:
 def parameter_overrides(args: RosArgs, fq_node_name: str) -> dict:
     """All overrides for one node, later sources winning, as rcl applies them."""
     params = {}
-    for kind, source in args.param_sources:
-        if kind == "file":
+    for _kind, source in args.param_sources:
+        if isinstance(source, str):  # ("file", path)
             params.update(params_from_file(source, fq_node_name))
         else:
             name, value = source
@@ -137,7 +139,13 @@ def parameter_overrides(args: RosArgs, fq_node_name: str) -> dict:
     return params
 
 
-_PARAMETER_KINDS = (bool, int, float, str, (list, tuple))  # bool first: it is an int subclass
+_PARAMETER_KINDS: tuple[type | tuple[type, ...], ...] = (
+    bool,
+    int,
+    float,
+    str,
+    (list, tuple),
+)  # bool first: it is an int subclass
 
 
 def same_kind(default, value) -> bool:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import struct
 from array import array
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from rosbags.typesys.base import Nodetype
 
@@ -46,6 +48,11 @@ _ARRAY_CODE = {
     "d": "d",
 }
 HEADER = b"\x00\x01\x00\x00"  # CDR_LE, options 0
+
+FieldDefs = Mapping[str, Any]  # rosbags' typestore.fielddefs: ROS type -> (constants, fields)
+GetClass = Callable[[str], type]  # ROS type -> its message class
+SerializeInto = Callable[[Any, bytearray], None]
+DeserializeFrom = Callable[[Any, int], tuple[Any, int]]
 
 
 def _pad(n: int) -> str:
@@ -112,7 +119,7 @@ def _run_format(run):
     return fmt
 
 
-def build_serializer(ros_type, fielddefs, get_class):
+def build_serializer(ros_type: str, fielddefs: FieldDefs, get_class: GetClass | None) -> SerializeInto:
     w = _Writer(fielddefs, get_class)
     lines = []
 
@@ -200,7 +207,7 @@ def _packed_struct(w: _Writer, desc, values: str):
     return packer, build(desc[1]), sizes[0]
 
 
-def build_deserializer(ros_type, fielddefs, get_class):
+def build_deserializer(ros_type: str, fielddefs: FieldDefs, get_class: GetClass) -> DeserializeFrom:
     """Generates `deserialize_from(buf, pos) -> (msg, pos)` with `pos` counted from the buffer start
     and alignment counted from byte 4 (after the encapsulation header)."""
     w = _Writer(fielddefs, get_class)
@@ -319,18 +326,18 @@ def build_deserializer(ros_type, fielddefs, get_class):
     return w.env["deserialize_from"]
 
 
-_serializers: dict = {}
-_deserializers: dict = {}
+_serializers: dict[str, SerializeInto] = {}
+_deserializers: dict[str, DeserializeFrom] = {}
 
 
-def serializer(ros_type, fielddefs, get_class):
+def serializer(ros_type: str, fielddefs: FieldDefs, get_class: GetClass | None) -> SerializeInto:
     """`serialize_into(msg, out: bytearray)` for `ros_type` (built once)."""
     if ros_type not in _serializers:
         _serializers[ros_type] = build_serializer(ros_type, fielddefs, get_class)
     return _serializers[ros_type]
 
 
-def deserializer(ros_type, fielddefs, get_class):
+def deserializer(ros_type: str, fielddefs: FieldDefs, get_class: GetClass) -> DeserializeFrom:
     """`deserialize_from(buf, pos) -> (msg, pos)` for `ros_type` (built once)."""
     if ros_type not in _deserializers:
         _deserializers[ros_type] = build_deserializer(ros_type, fielddefs, get_class)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 from pathlib import Path
 
 LOOPBACK_INTERFACE = '<Interfaces><NetworkInterface name="lo"/></Interfaces>'
@@ -36,7 +37,7 @@ class UserConfigError(ValueError):
     """A `CYCLONEDDS_URI` entry that names a file which cannot be read."""
 
 
-def discovery_range(env: dict) -> str:
+def discovery_range(env: Mapping[str, str]) -> str:
     """The discovery range rcl uses: OFF, LOCALHOST, SUBNET or SYSTEM_DEFAULT."""
     if env.get("ROS_LOCALHOST_ONLY") == "1":  # deprecated, and rcl still honours it first
         return "LOCALHOST"
@@ -46,12 +47,12 @@ def discovery_range(env: dict) -> str:
     return "SUBNET" if not value else "LOCALHOST"
 
 
-def _expand(text: str, env: dict) -> str:
+def _expand(text: str, env: Mapping[str, str]) -> str:
     """Cyclone's `${NAME}` and `${NAME:-default}` expansion, from `env`."""
     return _ENV.sub(lambda m: env.get(m.group(1)) or (m.group(2) or ""), text)
 
 
-def user_fragments(uri: str, env: dict) -> list[str]:
+def user_fragments(uri: str, env: Mapping[str, str]) -> list[str]:
     """The XML of each entry of a `CYCLONEDDS_URI` list (inline, or a file read), with the `${NAME}`s
     Cyclone expands in a config's text."""
     fragments = []
@@ -83,10 +84,11 @@ def is_loopback(interface: str) -> bool:
     return interface == "lo" or interface.startswith("lo:") or interface.startswith("127.") or interface == "::1"
 
 
-def participant_config(env: dict | None = None) -> str | None:
+def participant_config(env: Mapping[str, str] | None = None) -> str | None:
     """The config string for the participant (ours, then the user's `CYCLONEDDS_URI`), or None for
     Cyclone's defaults. UserConfigError when a file the user names cannot be read."""
-    env = os.environ if env is None else env
+    if env is None:
+        env = os.environ
     base = env.get("CYCLONEDDS_URI", "")
     kind = discovery_range(env)
     if kind == "SYSTEM_DEFAULT":

@@ -22,6 +22,8 @@ import sys
 import tempfile
 import threading
 import time as _time
+from collections.abc import Sequence
+from typing import Protocol, cast
 
 from cyclonedds.core import (
     DDSException,
@@ -102,7 +104,7 @@ class Time:
 class Clock:
     """ROS time: system time, or the last /clock value when use_sim_time is set (0 before any)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._sim_ns: int | None = None
         self._on_jump_back: list = []  # callables(now_ns), run when sim time goes back
 
@@ -235,32 +237,6 @@ def create_participant(did: int, qos: Qos | None = None) -> tuple[Domain | None,
 @contextlib.contextmanager
 def _stderr_captured():
     """Redirect file descriptor 2 (the C library's stderr) to a file; yields a function that reads
-    what was written. The text is passed on to the real stderr afterwards."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile(mode="w+b") as sink:
-        os.dup2(sink.fileno(), 2)
-        lines: list[str] = []
-
-        def read() -> list[str]:
-            sink.flush()
-            sink.seek(0)
-            lines[:] = sink.read().decode("utf-8", "replace").splitlines()
-            return lines
-
-        try:
-            yield read
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            text = read()
-            if text:
-                print("\n".join(text), file=sys.stderr, flush=True)
-
-
-@contextlib.contextmanager
-def _stderr_captured():
-    """Redirect file descriptor 2 (the C library's stderr) to a file; yields a function that reads
     what was written. That text goes on to the real stderr unless the block fails (its error then
     carries the cause, in one line)."""
     sys.stderr.flush()
@@ -388,6 +364,25 @@ def endpoint_info(endpoint) -> dict:
     }
 
 
+class _Gid(Protocol):
+    data: Sequence[int]
+
+
+class _NodeEntitiesInfo(Protocol):
+    node_namespace: str
+    node_name: str
+    reader_gid_seq: Sequence[_Gid]
+    writer_gid_seq: Sequence[_Gid]
+
+
+class _ParticipantEntitiesInfo(Protocol):
+    """The fields of `rmw_dds_common/msg/ParticipantEntitiesInfo` read here: the class is generated at
+    run time (dds_messages), so the reader's samples are typed only as IdlStruct."""
+
+    gid: _Gid
+    node_entities_info_seq: Sequence[_NodeEntitiesInfo]
+
+
 class GraphListener:
     """Reads `ros_discovery_info`: the ROS nodes of every participant, as `ros2 node list` does."""
 
@@ -398,7 +393,7 @@ class GraphListener:
 
     def update(self) -> dict[str, list]:
         """participant gid (hex) -> [(namespace, name, reader gids, writer gids)], newest info."""
-        for info in self._reader.take(_TAKE_BATCH):
+        for info in cast(list[_ParticipantEntitiesInfo], self._reader.take(_TAKE_BATCH)):
             self.participants[bytes(info.gid.data).hex()] = [
                 (
                     n.node_namespace,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import threading
+from typing import Any, cast
 
 from cyclonedds.idl import IdlMeta, IdlStruct, types
 from cyclonedds.idl._support import Endianness
@@ -143,17 +144,20 @@ def _build(ros_type: str) -> type[IdlStruct]:
     except KeyError:
         raise KeyError(f"unknown message type {ros_type!r} (not in the ROS 2 Jazzy typestore)") from None
     class_name = ros_type.rsplit("/", 1)[1]
-    namespace = IdlMeta.__prepare__(class_name, (IdlStruct,), typename=dds_type_name(ros_type))
+    # cyclonedds types these as `Mapping` and `IdlMeta`; at run time the namespace is the plain
+    # dict `type.__prepare__` returns and the metaclass call makes a subclass of IdlStruct.
+    namespace = cast(dict[str, Any], IdlMeta.__prepare__(class_name, (IdlStruct,), typename=dds_type_name(ros_type)))
     for name, desc in fields:
         namespace["__annotations__"][name] = _field_type(desc)
         namespace[name] = _default(desc)
-    cls = dataclasses.dataclass(cdrv0(IdlMeta(class_name, (IdlStruct,), namespace)))
+    namespace["serialize"] = _fast_serialize
+    namespace["deserialize"] = classmethod(_fast_deserialize)
+    namespace["__ros_type__"] = ros_type
+    namespace["__ros_fields__"] = tuple(name for name, _ in fields)
+    struct = cast(type[IdlStruct], IdlMeta(class_name, (IdlStruct,), namespace))
+    cls = dataclasses.dataclass(cdrv0(struct))
     for name, _, value in consts:
         setattr(cls, name, value)
-    cls.serialize = _fast_serialize
-    cls.deserialize = classmethod(_fast_deserialize)
-    cls.__ros_type__ = ros_type
-    cls.__ros_fields__ = tuple(name for name, _ in fields)
     return cls
 
 

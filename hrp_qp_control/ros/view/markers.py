@@ -18,6 +18,7 @@ MCAP writer's), so the node and the logs fill the same arrays (`MarkerSet`).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,7 +66,7 @@ def support_polygon(points) -> np.ndarray:
     def cross(o, a, b) -> float:
         return float((p[a, 0] - p[o, 0]) * (p[b, 1] - p[o, 1]) - (p[a, 1] - p[o, 1]) * (p[b, 0] - p[o, 0]))
 
-    def half(indices):
+    def half(indices: Iterable[int]) -> list[int]:
         chain: list[int] = []
         for i in indices:
             while len(chain) >= 2 and cross(chain[-2], chain[-1], i) <= 0:
@@ -165,7 +166,7 @@ def controller_scene(ctrl, cmd, t: float, measured: dict, target_tasks) -> Scene
         if cmd.expected_wrenches[sole][2] > 0:
             oMs = ctrl.dyn.placement(c.frame_id)
             support.append(c.vertices @ oMs.rotation.T + oMs.translation)
-    targets = {}
+    targets: dict[str, tuple | None] = {}  # Scene.targets
     for name in target_tasks:
         task = tasks[name]
         if task.active:
