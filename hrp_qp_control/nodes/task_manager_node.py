@@ -63,7 +63,7 @@ class TaskManagerNode:
         self.tm = TaskManager(self.out.relay, self.robot, params, on_reject=self._on_core_reject)
         self.measure = ConfigurationMeasure(self.robot)
         self.states = StateInput(self.robot, values["joint_range_tolerance"], values["max_joint_speed"])
-        self._status_key = None
+        self._status_key: tuple | None = None
         self._status_wall = -GOAL_STATUS_INTERVAL
         self.started = False
         self.next_update: int | None = None  # the stamp of the next update, on the update grid

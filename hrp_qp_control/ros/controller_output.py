@@ -129,8 +129,7 @@ class DiagnosticsOutput:
     def due(self, stamp_ns: int) -> bool:
         """Is a message due at `stamp_ns`? (If so the next one is a period later.) A stamp before the
         last message's is a new simulation: its first state has one at once."""
-        last = None if self.next_ns is None else self.next_ns - self.period_ns
-        if last is not None and last <= stamp_ns < self.next_ns:
+        if self.next_ns is not None and self.next_ns - self.period_ns <= stamp_ns < self.next_ns:
             return False
         self.next_ns = stamp_ns + self.period_ns
         return True

@@ -75,7 +75,7 @@ class ReferenceInput:
             ("diagnostic_msgs/msg/DiagnosticArray", rt.TASK_SETTINGS, self.settings, latched),
         ):
             # the package's codec: a reference is hundreds of points (ros/middleware/rclpy_backend.py)
-            callback = guard(lambda m, take=take: (take(m), then()), topic)
+            callback = guard(_then(take, then), topic)
             sub = ros.create_codec_subscription(node, kind, topic, callback, qos)
         self._settings_sub = sub
 
@@ -177,3 +177,13 @@ class ReferenceInput:
         if s.kind == "gains":
             return lambda: c.set_task_gains(s.name, s.value("kp"), s.value("kv"))
         return lambda: c.set_task_weight(s.name, s.value("weight"))
+
+
+def _then(take, then):
+    """`take(message)` followed by `then()`."""
+
+    def callback(message) -> None:
+        take(message)
+        then()
+
+    return callback

@@ -79,6 +79,7 @@ class SampledReference:
             return self._final
         if self.rot is None:
             return Sample(pos=self.pos[k], vel=self.vel[k], acc=self.acc[k])
+        assert self.omega is not None and self.domega is not None  # set with rot
         return Sample(
             pos=self.pos[k],
             vel=self.vel[k],
@@ -218,6 +219,7 @@ def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: in
     msg.joint_names = list(joint_names)
     points = []
     for dt_ns, s in grid_samples(ref, t0_ns, period_ns):
+        assert s.pos is not None  # a posture reference's samples carry positions
         n = len(s.pos)
         sec, nanosec = divmod(int(dt_ns), 1_000_000_000)
         points.append(
@@ -330,6 +332,7 @@ def decode_settings(msg) -> tuple[list[Setting], Sync | None]:
         kv = {v.key: v.value for v in st.values}
         try:
             stamp = int(kv.pop("stamp_ns"))
+            values: tuple[tuple[str, bool | float], ...]
             if kind == "contact":
                 values = (("active", {"true": True, "false": False}[kv["active"]]),)
             else:
