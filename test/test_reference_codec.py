@@ -197,9 +197,9 @@ def _rclpy_types():
 def test_the_codec_topics_carry_rclpys_bytes_both_ways(seed, n, oriented):
     """The rclpy backend's reference topics go through this codec (serialised bytes published and
     taken raw): the bytes are rclpy's own for the same message, and rclpy reads ours back."""
+    backend, rclpy_types = _rclpy_types()  # skips where rclpy does not import
     from rclpy.serialization import deserialize_message, serialize_message
 
-    backend, rclpy_types = _rclpy_types()
     ref = random_table(seed, n, oriented)
     ours = rt.cartesian_reference_msg(MULTI, "chest", ref, ref.t0_ns, T_NS)
     theirs = rt.cartesian_reference_msg(rclpy_types[:4], "chest", ref, ref.t0_ns, T_NS)
