@@ -458,6 +458,8 @@ TABLES = {
     "sweep": Table(("docs/data/sweep.json",), sweep_table),
     "margin": Table(("docs/margin.json",), margin_summary),
     "margin-rates": Table(("docs/margin.json",), margin_rates),
+    "margin-daqp": Table(("docs/data/margin_daqp.json",), margin_summary),
+    "margin-daqp-rates": Table(("docs/data/margin_daqp.json",), margin_rates),
     "margin-comparison": Table(("docs/margin.json",), margin_comparison),
     "margin-crossed": Table(("docs/margin.json",), margin_crossed),
     "margin-verdicts": Table(("docs/margin.json",), margin_verdicts),
