@@ -31,3 +31,16 @@ sim_bridge:
       min_timeconst_steps: 1.0           # stiffness cap: time constant >= this many physics steps [> 0]
       min_damping_ratio: 1.0             # damping at least this ratio of critical (1 = critical) [>= 0]
       condim: 3                          # MuJoCo contact dimensionality [1 | 3 | 4 | 6]
+    imu:                                 # at the base link: orientation, angular velocity, specific force (sim_bridge/sensors.py)
+      gyro_noise_density: 0.00017        # gyro white noise (0.01 deg/s/sqrt(Hz), a robot-grade MEMS IMU); per sample / sqrt(dt) [rad/s/sqrt(Hz), >= 0]
+      gyro_bias_random_walk: 2.0e-5      # gyro bias random walk; per sample * sqrt(dt) [rad/s^2/sqrt(Hz), >= 0]
+      gyro_bias_initial: 0.001           # gyro turn-on bias, std per axis [rad/s, >= 0]
+      accel_noise_density: 0.001         # accelerometer white noise (100 ug/sqrt(Hz)) [m/s^2/sqrt(Hz), >= 0]
+      accel_bias_random_walk: 0.0001     # accelerometer bias random walk [m/s^3/sqrt(Hz), >= 0]
+      accel_bias_initial: 0.01           # accelerometer turn-on bias, std per axis (1 mg) [m/s^2, >= 0]
+      orientation_noise: 0.0035          # white noise of the IMU's orientation output (its own filter's; 0.2 deg), per axis [rad, >= 0]
+      seed: 0                            # seed of the IMU's noise and biases [>= 0]
+    encoders:                            # the joint positions /joint_states carries (velocities exact)
+      noise: 0.0                         # joint position white noise on /joint_states (0: none) [rad, >= 0]
+      resolution: 0.0                    # joint position quantisation step on /joint_states (0: none; a 17-bit joint encoder: 4.8e-5) [rad, >= 0]
+      seed: 0                            # seed of the encoder noise [>= 0]

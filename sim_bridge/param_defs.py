@@ -19,6 +19,8 @@ SIM_BRIDGE_PARAMS = Schema(
     notes={
         "actuator.friction": "motor side, Table I; reflected through each joint's gear ratio",
         "contact": "Table II, per sole vertex; see sim_bridge/params.py contact_solref",
+        "imu": "at the base link: orientation, angular velocity, specific force (sim_bridge/sensors.py)",
+        "encoders": "the joint positions /joint_states carries (velocities exact)",
     },
     renamed={"stale_full_torque_error": "safe_full_torque_error", "stale_damping_time": "safe_damping_time"},  # 0.2.0
     checks=(
@@ -99,6 +101,48 @@ SIM_BRIDGE_PARAMS = Schema(
         ),
         Param("contact.min_damping_ratio", 1.0, "damping at least this ratio of critical (1 = critical)", low=0.0),
         Param("contact.condim", 3, "MuJoCo contact dimensionality", choices=(1, 3, 4, 6)),
+        # the robot's sensors (sim_bridge/sensors.py): an IMU at the base link, the joint encoders
+        Param(
+            "imu.gyro_noise_density",
+            1.7e-4,
+            "gyro white noise (0.01 deg/s/sqrt(Hz), a robot-grade MEMS IMU); per sample / sqrt(dt)",
+            "rad/s/sqrt(Hz)",
+            low=0.0,
+        ),
+        Param(
+            "imu.gyro_bias_random_walk",
+            2.0e-5,
+            "gyro bias random walk; per sample * sqrt(dt)",
+            "rad/s^2/sqrt(Hz)",
+            low=0.0,
+        ),
+        Param("imu.gyro_bias_initial", 1.0e-3, "gyro turn-on bias, std per axis", "rad/s", low=0.0),
+        Param(
+            "imu.accel_noise_density",
+            1.0e-3,
+            "accelerometer white noise (100 ug/sqrt(Hz))",
+            "m/s^2/sqrt(Hz)",
+            low=0.0,
+        ),
+        Param("imu.accel_bias_random_walk", 1.0e-4, "accelerometer bias random walk", "m/s^3/sqrt(Hz)", low=0.0),
+        Param("imu.accel_bias_initial", 0.01, "accelerometer turn-on bias, std per axis (1 mg)", "m/s^2", low=0.0),
+        Param(
+            "imu.orientation_noise",
+            0.0035,
+            "white noise of the IMU's orientation output (its own filter's; 0.2 deg), per axis",
+            "rad",
+            low=0.0,
+        ),
+        Param("imu.seed", 0, "seed of the IMU's noise and biases", low=0),
+        Param("encoders.noise", 0.0, "joint position white noise on /joint_states (0: none)", "rad", low=0.0),
+        Param(
+            "encoders.resolution",
+            0.0,
+            "joint position quantisation step on /joint_states (0: none; a 17-bit joint encoder: 4.8e-5)",
+            "rad",
+            low=0.0,
+        ),
+        Param("encoders.seed", 0, "seed of the encoder noise", low=0),
         # the node's own (command line only)
         *shared("mode"),
         *shared("control_period", in_file=False),

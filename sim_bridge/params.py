@@ -11,6 +11,7 @@ from hrp_qp_control.runtime.resources import config_path
 
 from .actuator import ActuatorParams, FrictionParams
 from .param_defs import SIM_BRIDGE_PARAMS
+from .sensors import EncoderParams, ImuParams
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,8 @@ class SimParams:
     integrator: str = FROM_SCHEMA  # MuJoCo integrator; see sim_bridge/simulator.py INTEGRATORS
     actuator: ActuatorParams = ActuatorParams()
     contact: ContactParams = ContactParams()
+    imu: ImuParams = ImuParams()
+    encoders: EncoderParams = EncoderParams()
     extra: dict = field(default_factory=dict, compare=False)  # the node's own parameters
 
 
@@ -87,6 +90,8 @@ def sim_params_from_dict(raw: dict) -> SimParams:
         v,
         actuator=build(ActuatorParams, v, friction=build(FrictionParams, v)),
         contact=build(ContactParams, v),
+        imu=build(ImuParams, v),
+        encoders=build(EncoderParams, v),
         extra={p.name: v[p.name] for p in SIM_BRIDGE_PARAMS.params if not p.in_file},
     )
 

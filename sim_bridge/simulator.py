@@ -17,6 +17,7 @@ from hrp_qp_control.robot.state import mujoco_to_pinocchio
 from .actuator import ActuatorModel
 from .params import ContactParams, SimParams, contact_solref
 from .penalty_contact import PenaltyContact
+from .sensors import Encoders, Imu, ImuReading
 
 
 # The joint friction is handed to MuJoCo as velocity-dependent joint damping (see ActuatorModel),
@@ -104,6 +105,9 @@ class Simulator:
 
         self._tau_applied = np.zeros(desc.nj)  # actuator joint torque of the last physics step
         self._qdot, self._damping = np.zeros(desc.nj), np.zeros(desc.nj)
+        # what a robot senses of the floating base and the joints (sim_bridge/sensors.py)
+        self.imu = Imu(params.imu, m.opt.gravity)
+        self.encoders = Encoders(params.encoders)
         self.reset()
 
     # -- set-up -----------------------------------------------------------------------------------
@@ -146,6 +150,8 @@ class Simulator:
             mujoco.mj_resetData(m, d)
         m.dof_damping[self._dadr] = self._base_damping
         self._tau_applied[:] = 0.0
+        self.imu.reset()
+        self.encoders.reset()
         mujoco.mj_forward(m, d)
         if self.penalty is not None:  # the read-out's sole forces before the first step
             self.penalty.apply(m, d)
@@ -201,6 +207,17 @@ class Simulator:
             sole_wrenches=wrenches,
             sole_contacts=contacts,
         )
+
+    def imu_reading(self) -> ImuReading:
+        """The base link's IMU sample now (read once per control tick: its accelerometer is the mean
+        specific force since the previous read)."""
+        d, rq, rv = self.mj_data, self._root_q, self._root_v
+        q, v = mujoco_to_pinocchio(d.qpos[rq : rq + 7], d.qvel[rv : rv + 6])
+        return self.imu.read(float(d.time), q, v)
+
+    def measured_joint_positions(self, positions: np.ndarray) -> np.ndarray:
+        """The encoders' reading of the joint positions `positions` (a SimState's q[7:]) now."""
+        return self.encoders.read(float(self.mj_data.time), positions)
 
     def sole_wrenches(self) -> tuple[dict[str, np.ndarray], dict[str, bool]]:
         """Sum of each sole geom's contact forces, as the wrench the environment applies to the
