@@ -9,6 +9,14 @@ controller:
     robot: hrp5p_like                    # a packaged robot (hrp5p_like, talos, h1) or a robot file
     control_period: 0.005                # the control tick T: a state, a command, a reference sample [s, > 0]
     failure_hold_ticks: 5                # QP failures in a row answered with the previous feasible solution shifted to the tick, then the safe command [>= 0]
+    state_source: ground_truth           # the floating base the controller reads: ground_truth (the simulator's, /floating_base/odom) | estimated (IMU and leg kinematics, estimation/kinematic_inertial.py; docs/estimation.md) [ground_truth | estimated]
+    estimator:
+      velocity_gain: 10.0                # alpha: the base velocity's correction towards the legs' (eq. E2) [1/s, > 0]
+      tilt_gain: 25.0                    # beta: the tilt's correction from the velocity error (eq. E3); alpha = 2 sqrt(beta): critically damped [1/s^2, > 0]
+      attitude_gain: 10.0                # the orientation's up axis pulled to the estimated tilt (eq. E5) [1/s, > 0]
+      yaw_gain: 1.0                      # the heading pulled to the soles' in contact (eq. E5) [1/s, >= 0]
+      gyro_bias_gain: 0.1                # the gyro bias's integral correction (eq. E6) [1/s, >= 0]
+      position_gain: 20.0                # the base position's correction towards the legs' (eq. E7) [1/s, > 0]
     qp:
       regularization: 1.0e-6             # gamma of eq. (22), on the cost divided by its largest curvature: on the accelerations and the contact forces' internal part (docs/architecture.md) [> 0]
       solver: daqp                       # the QP backend (docs/solvers.md: each measured on our recorded QPs); quadprog and piqp are the solvers extra [proxsuite | proxsuite_primal | daqp | quadprog | piqp]

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hrp_qp_control.estimation.imu import ImuReading
 from hrp_qp_control.params.schema import FROM_SCHEMA
 
 from .param_defs import SIM_BRIDGE_PARAMS
@@ -50,7 +51,7 @@ class ImuParams:
     @classmethod
     def exact(cls) -> "ImuParams":
         """No noise, no bias."""
-        return cls(*(0.0,) * 7, seed=0)  # type: ignore[call-arg]
+        return cls(*(0.0,) * 7, seed=0)
 
 
 @dataclass(frozen=True)
@@ -61,23 +62,6 @@ class EncoderParams:
     noise: float = FROM_SCHEMA  # rad
     resolution: float = FROM_SCHEMA  # rad
     seed: int = FROM_SCHEMA
-
-
-@dataclass(frozen=True)
-class ImuReading:
-    """One IMU sample, as sensor_msgs/Imu carries it (base link axes).
-
-    Attributes:
-        t: the sample's time (s).
-        orientation: (4,) quaternion x, y, z, w of the base, world <- base.
-        angular_velocity: (3,) rad/s, base axes.
-        linear_acceleration: (3,) the specific force (acceleration minus gravity), m/s^2, base axes.
-    """
-
-    t: float
-    orientation: np.ndarray
-    angular_velocity: np.ndarray
-    linear_acceleration: np.ndarray
 
 
 class Imu:

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from hrp_qp_control.estimation.imu import ImuReading
 from hrp_qp_control.robot.description import ConfigError, RobotDescription
 from hrp_qp_control.robot.state import mujoco_to_pinocchio
 
 from .actuator import ActuatorModel
 from .params import ContactParams, SimParams, contact_solref
 from .penalty_contact import PenaltyContact
-from .sensors import Encoders, Imu, ImuReading
+from .sensors import Encoders, Imu
 
 
 # The joint friction is handed to MuJoCo as velocity-dependent joint damping (see ActuatorModel),

@@ -10,14 +10,15 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 MIDDLEWARE = ("rclpy", "cyclonedds")
-CORE = ("params", "runtime", "robot", "controller", "tasking")
+CORE = ("params", "runtime", "robot", "estimation", "controller", "tasking")
 # Each folder of hrp_qp_control (and sim_bridge) with the folders it may import, bottom up.
 MAY_IMPORT = {
     "params": set(),
     "runtime": {"params"},  # the config error of a missing shared file
     "robot": {"params", "runtime"},
-    "controller": {"robot", "params", "runtime"},
-    "tasking": {"controller", "robot", "params", "runtime"},
+    "estimation": {"robot", "params", "runtime"},  # the floating base from the IMU and the legs
+    "controller": {"estimation", "robot", "params", "runtime"},  # its config holds the estimator's settings
+    "tasking": {"controller", "estimation", "robot", "params", "runtime"},
     "ros": {*CORE},
     "sim_bridge": {"ros", *CORE},
     "nodes": {"ros", *CORE},

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, overload
 
+from hrp_qp_control.estimation.kinematic_inertial import EstimatorSettings
 from hrp_qp_control.runtime.resources import config_file
 from hrp_qp_control.params.controller import (
     CONTROLLER_PARAMS,
@@ -86,7 +87,7 @@ class LimitConfig:
 @dataclass
 @CONTROLLER_PARAMS.fill(
     names={"period": "control_period", "regularization": "qp.regularization"},
-    exclude=("qp.", "integral.", "contacts.", "constraints."),
+    exclude=("qp.", "integral.", "contacts.", "constraints.", "estimator."),
 )
 class ControllerConfig:
     """The parameters of CONTROLLER_PARAMS (params/controller.py), checked, and the tasks.
@@ -104,16 +105,21 @@ class ControllerConfig:
             the contacts and the limits.
         source: the file it was read from ("" when built in code).
         failure_hold_ticks: QP failures in a row answered with the previous feasible solution.
+        state_source: the floating base the controller is fed: ground_truth | estimated (a state
+            source, such as the closed loop or the controller node, reads it).
+        estimator: the estimated base's gains (estimator.*, estimation/kinematic_inertial.py).
     """
 
     robot: str = FROM_SCHEMA
     period: float = FROM_SCHEMA  # control_period
     regularization: float = FROM_SCHEMA  # qp.regularization
     failure_hold_ticks: int = FROM_SCHEMA
+    state_source: str = FROM_SCHEMA
     qp: QPSettings = field(default_factory=QPSettings)
     integral: IntegralSettings = field(default_factory=IntegralSettings)
     contacts: ContactConfig = field(default_factory=ContactConfig)
     limits: LimitConfig = field(default_factory=LimitConfig)  # constraints.*
+    estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     tasks: dict[str, TaskConfig | Task] = field(default_factory=dict)
     source: str = ""
     extra_constraints: dict[str, Constraint] = field(default_factory=dict)
@@ -150,6 +156,7 @@ class ControllerConfig:
             integral=build(IntegralSettings, v),
             contacts=build(ContactConfig, v),
             limits=build(LimitConfig, v),
+            estimator=build(EstimatorSettings, v),
             tasks={name: _task_config(name, traw, source) for name, traw in tasks_raw.items()},
             source=source,
         )

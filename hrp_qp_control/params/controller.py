@@ -15,6 +15,7 @@ from dataclasses import replace
 from .common import PRIORITY_HELP, STATE_CHECKS, shared
 from .schema import Param, Schema
 
+STATE_SOURCES = ("ground_truth", "estimated")  # the floating base the controller reads (estimation/)
 MODES = ("none", "decoupled", "passivity")  # integral-term modes (controller/integral.py)
 GAINS = ("mass", "identity")  # the passivity term's K
 ANTI_WINDUPS = ("none", "vector", "per_joint")  # how |L s| is bounded (controller/integral.py)
@@ -80,6 +81,43 @@ CONTROLLER_PARAMS = Schema(
             "QP failures in a row answered with the previous feasible solution shifted to the tick, "
             "then the safe command",
             low=0,
+        ),
+        Param(
+            "state_source",
+            "ground_truth",
+            "the floating base the controller reads: ground_truth (the simulator's, /floating_base/odom) | "
+            "estimated (IMU and leg kinematics, estimation/kinematic_inertial.py; docs/estimation.md)",
+            choices=STATE_SOURCES,
+        ),
+        Param(
+            "estimator.velocity_gain",
+            10.0,
+            "alpha: the base velocity's correction towards the legs' (eq. E2)",
+            "1/s",
+            positive=True,
+        ),
+        Param(
+            "estimator.tilt_gain",
+            25.0,
+            "beta: the tilt's correction from the velocity error (eq. E3); alpha = 2 sqrt(beta): critically damped",
+            "1/s^2",
+            positive=True,
+        ),
+        Param(
+            "estimator.attitude_gain",
+            10.0,
+            "the orientation's up axis pulled to the estimated tilt (eq. E5)",
+            "1/s",
+            positive=True,
+        ),
+        Param("estimator.yaw_gain", 1.0, "the heading pulled to the soles' in contact (eq. E5)", "1/s", low=0.0),
+        Param("estimator.gyro_bias_gain", 0.1, "the gyro bias's integral correction (eq. E6)", "1/s", low=0.0),
+        Param(
+            "estimator.position_gain",
+            20.0,
+            "the base position's correction towards the legs' (eq. E7)",
+            "1/s",
+            positive=True,
         ),
         Param(
             "qp.regularization",
