@@ -3,12 +3,14 @@ against the simulator's truth: a free fall integrates gravity, a constant gyro b
 zero-noise IMU gives the simulated base back, and a noisy one stays within a few mrad and mm while
 the robot bows (where the accelerometer alone would mistake the motion for tilt)."""
 
-from dataclasses import replace
+import json
+from dataclasses import asdict, replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
+from hrp_qp_control.cli import main as hrpqp
 from hrp_qp_control.controller.config import ControllerConfig
 from hrp_qp_control.controller.controller import WholeBodyController
 from hrp_qp_control.estimation.errors import estimation_errors
@@ -94,7 +96,8 @@ def _run(desc, scenario, duration, imu: ImuParams, mass_error=0.0):
     sim = Simulator(desc, replace(load_sim_params(), imu=imu))
     loop = ClosedLoop(sim, ctrl)
     est = KinematicInertialEstimator(desc, model, cfg.estimator)
-    est.reset(0.0, sim.imu_reading().orientation, start_configuration(desc, model)[:3])
+    first = sim.imu_reading()
+    est.reset(0.0, first.orientation, start_configuration(desc, model)[:3], first.linear_acceleration)
     inner = ScenarioHook(loop, scenario) if scenario != "stand" else None
     rows: list = []
 
@@ -142,3 +145,46 @@ def test_settings_are_the_parameters():
     assert cfg.estimator == replace(EstimatorSettings(), yaw_gain=0.5)
     with pytest.raises(Exception, match="state_source"):
         ControllerConfig.from_dict({"state_source": "odometry"})
+
+
+def test_reset_takes_the_tilt_from_the_accelerometer_and_the_heading_from_the_orientation(desc, model):
+    est = KinematicInertialEstimator(desc, model)
+    R_true = pin.utils.rpyToMatrix(0.05, -0.02, 0.7)
+    R_imu = R_true @ pin.exp3(np.array([0.01, -0.008, 0.0]))  # its orientation output tilted off
+    est.reset(0.0, pin.Quaternion(R_imu).coeffs(), [0, 0, 0.8], R_true.T @ [0.0, 0.0, 9.81])
+    assert est.R.T @ [0, 0, 1] == pytest.approx(R_true.T @ [0, 0, 1], abs=1e-12)
+    assert np.arctan2(est.R[1, 0], est.R[0, 0]) == pytest.approx(0.7, abs=2e-3)
+
+
+def test_the_closed_loop_on_the_estimate_feeds_it_and_logs_the_truth(desc):
+    cfg = ControllerConfig.load()
+    cfg.state_source = "estimated"
+    model = build_controller_model(desc, 0.10, 0)
+    ctrl = WholeBodyController(desc, cfg, model)
+    sim = Simulator(desc, load_sim_params())  # the default IMU noise
+    loop = ClosedLoop(sim, ctrl)
+    fed: list = []
+    step = ctrl.step
+    ctrl.step = lambda state, t: (fed.append((state.q.copy(), sim.state().q.copy())), step(state, t))[1]
+    summary = loop.run(1.0)
+    assert summary["completed"] and summary["state_source"] == "estimated"
+    read, truth = (np.array(x) for x in zip(*fed))
+    assert np.array_equal(read[:, :7], loop.log.base_estimate[:, :7])  # the controller read the estimate
+    assert np.abs(read[:, :7] - truth[:, :7]).max() > 1e-4  # which is not the truth
+    assert np.array_equal(loop.log.q, truth)  # the log keeps the true configuration
+    err = summary["estimation_error"]
+    assert set(err) >= {"tilt_rad", "height_m", "linear_velocity_m_s"}
+    assert 0 < err["tilt_rad"]["rms"] < 5e-3 and 0 < err["height_m"]["max"] < 2e-3
+    assert summary["imu"] == asdict(sim.params.imu)
+    with pytest.raises(ValueError, match="state source"):
+        ClosedLoop(sim, ctrl, state_source="odometry")
+
+
+def test_simulate_runs_on_the_estimate(tmp_path, capsys):
+    out = tmp_path / "stand.json"
+    args = ["simulate", "stand", "--duration", "0.5", "--state-source", "estimated", "--no-progress"]
+    assert hrpqp([*args, "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["state_source"] == "estimated" and summary["completed"]
+    assert summary["estimation_error"]["height_m"]["rms"] > 0
+    assert "estimated base: tilt RMS" in capsys.readouterr().err

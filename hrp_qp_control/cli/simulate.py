@@ -50,6 +50,13 @@ def add_arguments(parser):
         default=None,
         help="bowing: the paper's chest gain set, a (kp 50, kv 15) or b (kp 100, kv 20)",
     )
+    parser.add_argument(
+        "--state-source",
+        choices=["ground_truth", "estimated"],
+        default=None,
+        help="the floating base the controller reads: the simulator's, or estimated from its IMU and the legs "
+        "(default: the config's state_source; docs/estimation.md)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the summary there ('-' for stdout)")
     add_robot_argument(parser)
     parser.add_argument("--config", default="controller.yaml", help="controller params file")
@@ -90,6 +97,8 @@ def run(args) -> int:
     try:
         cfg = ControllerConfig.load(args.config)
         cfg.integral.mode = args.mode
+        if args.state_source is not None:
+            cfg.state_source = args.state_source
         robot = args.robot or cfg.robot
         desc = RobotDescription.load(robot)
         ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, args.mass_error, args.seed))
@@ -118,6 +127,14 @@ def run(args) -> int:
     summary["robot"] = desc.identity()
     write_json(summary, args.json)
     failed = failed_ticks_note(summary)
+    if "estimation_error" in summary:
+        e = summary["estimation_error"]
+        print(
+            f"estimated base: tilt RMS {e['tilt_rad']['rms'] * 1e3:.2f} mrad (max {e['tilt_rad']['max'] * 1e3:.2f}), "
+            f"height RMS {e['height_m']['rms'] * 1e3:.2f} mm (max {e['height_m']['max'] * 1e3:.2f}), linear velocity "
+            f"RMS {e['linear_velocity_m_s']['rms'] * 1e3:.1f} mm/s (max {e['linear_velocity_m_s']['max'] * 1e3:.1f})",
+            file=sys.stderr,
+        )
     print(
         f"{args.scenario} [{args.mode}, {desc.name}]: {'FELL' if summary['fell'] else 'stood'} "
         f"{summary['duration_s']:.2f} s, {failed + ', ' if failed else ''}"

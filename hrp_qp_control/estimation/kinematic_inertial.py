@@ -34,8 +34,8 @@ from the estimate when each touched down; b_g integrates the correction. The pos
 integrates the velocity and is pulled to the one the anchored soles give. Without a sole in
 contact the legs' terms drop out (the accelerometer alone: a drift, not a failure).
 
-The world frame is the start's: `reset` takes the base position (the robot's start pose) and the
-IMU's orientation.
+The world frame is the start's: `reset` takes the base position (the robot's start pose), the
+IMU's orientation for the heading and, at rest, the accelerometer for the tilt.
 """
 
 from __future__ import annotations
@@ -118,9 +118,25 @@ class KinematicInertialEstimator:
         self.g0 = float(np.linalg.norm(model.gravity.linear))
         self.reset(0.0, np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3))
 
-    def reset(self, t: float, orientation_xyzw, position) -> None:
-        """Start from a base at rest: orientation (x, y, z, w: the IMU's), position (world)."""
-        self.R = pin.Quaternion(np.asarray(orientation_xyzw, dtype=float)).normalized().toRotationMatrix()
+    def reset(self, t: float, orientation_xyzw, position, specific_force=None) -> None:
+        """Start from a base at rest.
+
+        Args:
+            t: the time of the start.
+            orientation_xyzw: the IMU's orientation (x, y, z, w), world <- base.
+            position: the base's position (world).
+            specific_force: the accelerometer's reading at rest, if given: the tilt is taken from it
+                (the orientation turned by the least rotation that makes its up axis f / |f|), the
+                heading from the orientation.
+        """
+        R = pin.Quaternion(np.asarray(orientation_xyzw, dtype=float)).normalized().toRotationMatrix()
+        if specific_force is not None and np.linalg.norm(specific_force) > 0:
+            f = np.asarray(specific_force, dtype=float) / np.linalg.norm(specific_force)
+            u = R.T @ _UP
+            axis = np.cross(f, u)
+            angle = np.arctan2(np.linalg.norm(axis), f @ u)
+            R = R @ pin.exp3(axis / np.linalg.norm(axis) * angle) if angle > 0 else R
+        self.R = R
         self.p = np.array(position, dtype=float)
         self.x1 = np.zeros(3)
         self.x2 = self.R.T @ _UP

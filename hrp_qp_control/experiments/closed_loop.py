@@ -17,6 +17,8 @@ from hrp_qp_control.controller.controller import WholeBodyController
 from hrp_qp_control.robot.state import RobotState
 from hrp_qp_control.robot.velocity import velocity_source
 
+from .estimated_state import TRUE_BASE, EstimatedState, check_state_source
+
 # A run with more than this share of its ticks failed by the QP is not completed: it ran on the
 # fallbacks (the held solution, the safe command), not on the controller. A held tick is a failed one.
 FAILED_TICK_SHARE = 0.01
@@ -52,12 +54,13 @@ class TickLog:
     ok: np.ndarray
     qp_iterations: np.ndarray  # the solve's inner (Newton) iterations, proxsuite's count; 0 when refused
     qp_outer_iterations: np.ndarray
+    base_estimate: np.ndarray  # (n, 13) the estimated base's q[:7], v[:6]; (0, 13) on the ground truth
     sole_names: tuple
     task_names: tuple
     n: int = 0
 
     @classmethod
-    def allocate(cls, ticks, nq, nv, nj, sole_names, task_names):
+    def allocate(cls, ticks, nq, nv, nj, sole_names, task_names, estimated: bool = False):
         z = np.zeros
         return cls(
             t=z(ticks),
@@ -75,6 +78,7 @@ class TickLog:
             ok=np.zeros(ticks, dtype=bool),
             qp_iterations=np.zeros(ticks, dtype=int),
             qp_outer_iterations=np.zeros(ticks, dtype=int),
+            base_estimate=z((ticks if estimated else 0, 13)),
             sole_names=tuple(sole_names),
             task_names=tuple(task_names),
         )
@@ -99,6 +103,7 @@ class TickLog:
                 "ok",
                 "qp_iterations",
                 "qp_outer_iterations",
+                "base_estimate",
             )
         }
         return TickLog(**cut, sole_names=self.sole_names, task_names=self.task_names, n=n)
@@ -106,10 +111,17 @@ class TickLog:
 
 class ClosedLoop:
     """`velocity`: the controller's alpha, the simulator's `measured` one or `finite_difference`
-    of the measured configuration (robot/velocity.py)."""
+    of the measured configuration (robot/velocity.py). `state_source` (default: the controller
+    config's): the floating base the controller reads, the simulator's `ground_truth` or
+    `estimated` from its IMU and the legs (experiments/estimated_state.py); the log's q and v keep
+    the true base either way. The joints are the simulator's encoders' reading."""
 
-    def __init__(self, sim, controller: WholeBodyController, velocity: str = "measured"):
+    def __init__(
+        self, sim, controller: WholeBodyController, velocity: str = "measured", state_source: str | None = None
+    ):
         self.sim, self.ctrl = sim, controller
+        self.state_source = check_state_source(state_source or controller.config.state_source)
+        self.estimated = EstimatedState(sim, controller) if self.state_source == "estimated" else None
         self.velocity_name = velocity
         self.velocity = velocity_source(velocity, controller.dyn.model)
         ratio = controller.period / sim.physics_dt
@@ -126,9 +138,12 @@ class ClosedLoop:
     def robot_state(self) -> RobotState:
         """The simulator's state as the controller reads it (stamp: its sim time in nanoseconds)."""
         s = self.sim.state()
-        st = RobotState(t=s.t, q=s.q, v=s.v, tau_measured=s.tau_applied, stamp=round(s.t * 1e9))
+        q = s.q if self.sim.encoders.exact else np.concatenate([s.q[:7], self.sim.measured_joint_positions(s.q[7:])])
+        st = RobotState(t=s.t, q=q, v=s.v, tau_measured=s.tau_applied, stamp=round(s.t * 1e9))
         st.extras["sole_wrenches"] = s.sole_wrenches
-        return self.velocity(st)
+        st.extras[TRUE_BASE] = (s.q[:7], s.v[:6])
+        st = self.velocity(st)
+        return st if self.estimated is None else self.estimated(st)
 
     def start(self) -> None:
         """Controller holds the simulator's current state (call after any simulator reset). `run`
@@ -136,6 +151,8 @@ class ClosedLoop:
         self._started = True
         self.tick = 0
         self.velocity = velocity_source(self.velocity_name, self.ctrl.dyn.model)
+        if self.estimated is not None:
+            self.estimated.reset()
         state = self.robot_state()
         self._t0 = state.t  # controller time counts from here, across successive runs
         self.ctrl.reset(state)
@@ -158,7 +175,7 @@ class ClosedLoop:
             self.start()
         ticks = int(round(duration / ctrl.period))
         soles, tasks = tuple(ctrl.soles), tuple(ctrl.tasks)
-        log = TickLog.allocate(ticks, len(sim.state().q), ctrl.nv, ctrl.nj, soles, tasks)
+        log = TickLog.allocate(ticks, len(sim.state().q), ctrl.nv, ctrl.nj, soles, tasks, self.estimated is not None)
         task_col = {name: i for i, name in enumerate(tasks)}
         fell = False
         limits = ctrl.torque_limits
@@ -177,6 +194,8 @@ class ClosedLoop:
             violations += bool(np.any(np.abs(cmd.tau_unclipped) > limits))
             log.t[k] = t
             log.q[k], log.v[k] = state.q, state.v
+            if self.estimated is not None:
+                self.estimated.record(k, log.q[k], log.v[k], log.base_estimate[k], state)
             log.tau[k], log.tau_unclipped[k] = cmd.tau, cmd.tau_unclipped
             log.integral_term[k] = cmd.integral_term[ctrl.act_v]
             log.windup[k] = ctrl.integral.saturated
@@ -203,7 +222,9 @@ class ClosedLoop:
         """The run's outcome: fell, completed (every tick run, no fall, at most FAILED_TICK_SHARE of the
         ticks failed), QP failures and their share, cycle times, final task errors, contact force
         gaps, the anti-windup's share of ticks and the integral torque, QP iteration statistics
-        (`over_bound`: the run's ticks with some |(L s)_j| beyond the anti-windup's bound)."""
+        (`over_bound`: the run's ticks with some |(L s)_j| beyond the anti-windup's bound); the state
+        source and, estimated, the estimation errors against the truth with the sensor models they
+        ran with."""
         log, ctrl = self.log, self.ctrl
         if log is None:
             raise RuntimeError("no run to summarise")
@@ -215,6 +236,8 @@ class ClosedLoop:
         normal_gap = np.abs(log.wrench_expected[:, :, 2] - log.wrench_measured[:, :, 2])
         failures = int(np.count_nonzero(~log.ok))
         share = failures / log.n if log.n else 0.0
+        estimated = self.estimated is not None and log.n
+        estimation = self.estimated.summary(log.q, log.v, log.base_estimate) if estimated else {}  # type: ignore[union-attr]
         return {
             "fell": bool(fell),
             "completed": bool(log.n == ticks and not fell and share <= FAILED_TICK_SHARE),
@@ -242,6 +265,8 @@ class ClosedLoop:
             **integral_torque_stats(log.integral_term, ctrl.period),
             "qp_status_last": ctrl.qp.status,
             "qp_iterations": qp_iteration_stats(log, ctrl.qp),
+            "state_source": self.state_source,
+            **estimation,
         }
 
 
