@@ -1,7 +1,8 @@
 """`sim_bridge` node: the MuJoCo simulator core on the topics of the contract (docs/architecture.md section 3).
 
 Every control period it publishes the state (ros/state_topics.py StateOutput: /joint_states,
-/floating_base/odom, /foot_wrenches/<sole>, /tf, /clock, one stamp: the state's sim time) and it
+/floating_base/odom, /imu/data, /foot_wrenches/<sole>, /tf, /clock, one stamp: the state's sim time;
+/joint_states carries the encoders' positions, sim_bridge/sensors.py) and it
 applies /joint_commands (efforts by joint name) through the actuator model.
 
 mode `lockstep` (default): publish the state of tick k, then advance `control_period` only once
@@ -103,7 +104,8 @@ class SimBridge:
 
     def publish_state(self, stamp: int) -> None:
         s = self.sim.state()
-        self.output.publish(stamp, s.q, s.v, s.tau_applied, s.sole_wrenches)
+        positions, imu = self.sim.measured_joint_positions(s.q[7:]), self.sim.imu_reading()
+        self.output.publish(stamp, s.q, s.v, s.tau_applied, s.sole_wrenches, positions, imu)
         self.commands.sent(stamp, time.perf_counter())
 
     # -- running ------------------------------------------------------------------------------

@@ -137,3 +137,41 @@ def test_encoders_quantise_and_add_noise():
     assert np.array_equal(noisy.read(0.0, truth) - truth, err)  # the same tick: the same reading
     exact = Encoders(EncoderParams(noise=0.0, resolution=0.0, seed=0))
     assert np.array_equal(exact.read(0.0, truth), truth)
+
+
+def test_imu_message_round_trip_pairs_with_the_joints_and_bad_samples_are_refused():
+    from types import SimpleNamespace as NS
+
+    from hrp_qp_control.estimation.imu import ImuReading
+    from hrp_qp_control.ros import state_topics as st
+    from hrp_qp_control.ros.middleware import dds_messages
+    from hrp_qp_control.ros.state_input import IMU_EXTRA, StateInput
+
+    get = dds_messages.get
+    wire = lambda m: type(m).deserialize(m.serialize())
+    desc = NS(joint_names=("j0", "j1"), position_limits=np.full((2, 2), [-np.inf, np.inf]), summary=lambda: "test")
+    states = StateInput(desc, joint_range_tolerance=0.2, max_joint_speed=50.0, base="imu")
+    quat = np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9])
+    sent = ImuReading(0.21, quat, np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.0, 9.8]))
+    stamp = 210_000_000
+    imu_msg = st.fill_imu(get("sensor_msgs/msg/Imu")(), stamp, sent)
+    assert states.imu(wire(imu_msg)).state is None  # half a tick
+    js = st.fill_joint_state(get("sensor_msgs/msg/JointState")(), stamp, ("j1", "j0"), [0.2, 0.1], [2.0, 1.0], [])
+    state = states.joint_state(wire(js)).state
+    got = state.extras[IMU_EXTRA]
+    assert got.t == pytest.approx(0.21)
+    for field in ("orientation", "angular_velocity", "linear_acceleration"):
+        np.testing.assert_allclose(getattr(got, field), getattr(sent, field), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(state.q, [0, 0, 0, 0, 0, 0, 1, 0.1, 0.2])  # the base left to the estimator
+    np.testing.assert_array_equal(state.v[6:], [1.0, 2.0])
+    bad = wire(imu_msg)
+    bad.header.frame_id = "world"
+    assert "frame 'world'" in states.imu(bad).rejected
+    bad = wire(imu_msg)
+    bad.orientation.w = 2.0
+    assert "not a unit quaternion" in states.imu(bad).rejected
+    bad = wire(imu_msg)
+    bad.linear_acceleration.z = float("nan")
+    assert "non-finite" in states.imu(bad).rejected
+    with pytest.raises(ValueError, match="base must be one of"):
+        StateInput(desc, 0.2, 50.0, base="gps")

@@ -353,6 +353,10 @@ class WholeBodyController:
         """'active', 'releasing' (its force bound ramping to zero) or 'released'."""
         return self.soles[sole].state
 
+    def soles_in_contact(self) -> list[str]:
+        """The soles on the floor: active, or releasing (their force ramping down, not yet lifted)."""
+        return [name for name, sole in self.soles.items() if sole.state != "released"]
+
     def set_mode(self, mode: str) -> None:
         """The integral term's mode: none (L = 0, eq. 2), decoupled (lambda diag(M) on the joints)
         or passivity (L = C + K, section II-B); alpha_r restarts from alpha.

@@ -29,11 +29,6 @@ def check_state_source(name: str) -> str:
     return name
 
 
-def in_contact(ctrl: WholeBodyController) -> list[str]:
-    """The soles the controller has in contact (active, or releasing: still on the floor)."""
-    return [name for name, sole in ctrl.soles.items() if sole.state != "released"]
-
-
 class EstimatedState:
     """state -> the same state, its base the estimate's (`__call__`), for one closed loop."""
 
@@ -47,7 +42,7 @@ class EstimatedState:
         self.estimator.reset(s.t, imu.orientation, s.q[:3], imu.linear_acceleration)
 
     def __call__(self, state: RobotState) -> RobotState:
-        return self.estimator.update(state, self.sim.imu_reading(), in_contact(self.ctrl))
+        return self.estimator.update(state, self.sim.imu_reading(), self.ctrl.soles_in_contact())
 
     @staticmethod
     def record(k: int, q: np.ndarray, v: np.ndarray, estimate: np.ndarray, state: RobotState) -> None:

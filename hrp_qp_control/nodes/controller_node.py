@@ -1,7 +1,8 @@
 """`controller` node: the whole-body QP with integral gains (controller/controller.py) on the contract topics.
 
-Reads the state (ros/state_input.py) and the task manager's references and settings, applied at
-their stamps (ros/reference_input.py); publishes the commands, /diagnostics every `diagnostics_period`
+Reads the state (ros/state_input.py; with state_source `estimated` the joints and the IMU, the
+base estimated by nodes/base_estimate.py, never /floating_base/odom) and the task manager's
+references and settings, applied at their stamps (ros/reference_input.py); publishes the commands, /diagnostics every `diagnostics_period`
 of sim time (ros/controller_output.py) and /controller/markers every `markers_period` (ros/view/
 markers.py). The safety supervisor (controller/safety.py) picks the QP's command or the safe one; in
 lockstep a rejected state gets the safe command under its stamp (the simulator advances, no timeout).
@@ -55,6 +56,8 @@ class ControllerNode:
         from hrp_qp_control.ros.state_input import StateInput
         from hrp_qp_control.ros.view.markers import MarkerOutput
 
+        from .base_estimate import BaseEstimate
+
         self.ros, self.node, self.log = ros, node, node.get_logger()
         own = CONTROLLER_NODE_PARAMS.read({k: values[k] for k in NODE_PARAMS})  # checked (ConfigError)
         self.mode = own["mode"]
@@ -73,13 +76,16 @@ class ControllerNode:
         self.thread_priority = checked_priority(own["thread_priority"])
         self.use_sim_time = bool(node.get_parameter("use_sim_time").value)
         realtime = self.mode == "realtime"
-        self.states = StateInput(desc, own["joint_range_tolerance"], own["max_joint_speed"])
+        estimated = cfg.state_source == "estimated"
+        base = "imu" if estimated else "odometry"
+        self.states = StateInput(desc, own["joint_range_tolerance"], own["max_joint_speed"], base)
         self.refs = ReferenceInput(self.ctrl, self.states.joints, self.period_ns, own["task_manager_timeout"], self.log)
         settings = build(SafetySettings, own)
         self.safety = SafetySupervisor(self.ctrl, desc, settings, self.period_ns, realtime, self.log)
         self.delays = DelayDerating(self.period_ns)
         self.lambda_config = cfg.integral.lambda_for(cfg.integral.mode)
 
+        self.base = BaseEstimate(ros, node, self.ctrl) if estimated else None
         self.commands = CommandOutput(ros, node, desc.joint_names)
         self.diagnostics = DiagnosticsOutput(ros, node, int(round(own["diagnostics_period"] * 1e9)))
         self.markers = MarkerOutput(ros, node, self.ctrl, own["markers_period"], self.log)
@@ -148,7 +154,10 @@ class ControllerNode:
         if stamp == self.last_stamp and self._answer is not None:
             return self.commands.publish(self._answer)
         state = self.velocity(state)
-        if self.last_stamp is None or stamp < self.last_stamp:
+        restart = self.last_stamp is None or stamp < self.last_stamp
+        if self.base is not None:
+            state = self.base(state, restart)
+        if restart:
             if self.last_stamp is not None:
                 self.log.warn(f"state stamp went back to {stamp / 1e9:.3f} s: holding the new state")
             self.ctrl.reset(state)
@@ -185,6 +194,7 @@ class ControllerNode:
         values = {
             **tick_values(self.ctrl, cmd),
             "velocity": self.velocity_name,
+            "state_source": self.ctrl.config.state_source,
             "solve_time_ms_median": f"{np.median(self.solve_ms):.3f}",
             "late_references": self.refs.late,
             "task_manager_sync_expired": self.refs.sync_expired,

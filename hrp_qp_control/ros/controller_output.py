@@ -31,6 +31,7 @@ DIAGNOSTIC_KEYS = (
     # the tick (controller/controller.py's Command and counters)
     "integral_mode",
     "velocity",
+    "state_source",
     "qp_status",
     "qp_iterations",
     "solve_time_ms",

@@ -1,5 +1,7 @@
 """The state input every node that follows the robot shares: /joint_states + /floating_base/odom
-(ros/state_topics.py) in, `RobotState` out.
+(ros/state_topics.py) in, `RobotState` out; or, for a controller on an estimated base,
+/joint_states + /imu/data, the IMU sample in the state's extras (`IMU_EXTRA`) and its base left
+for the estimator (`StateInput(base="imu")`).
 
 Each message is checked once, and what the check parsed (a `JointReading`, an `OdometryReading`)
 is what travels on: the two halves of a tick are paired by stamp (`StatePairing`), made a
@@ -16,7 +18,8 @@ same on both backends; the commands' in ros/controller_output.py share the first
 - arrays: the length of the name list, finite;
 - joint positions within their range +- `joint_range_tolerance`, joint speeds below
   `max_joint_speed`, odometry in the contract frames (`world` -> `base_link`), a unit quaternion
-  (+- `quaternion_tolerance`), base speeds below `max_base_speed`.
+  (+- `quaternion_tolerance`), base speeds below `max_base_speed`; IMU samples in `base_link`, a unit
+  quaternion, angular velocities below `max_base_speed`, specific forces below `max_specific_force`.
 """
 
 from __future__ import annotations
@@ -26,11 +29,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hrp_qp_control.estimation.imu import ImuReading
 from hrp_qp_control.robot.state import RobotState
 from . import state_topics as st
 from .conversions import time_to_ns
 
 MISMATCH_STATES = 3
+IMU_EXTRA = "imu"  # a state's extras key: its ImuReading (base="imu")
+BASE_INPUTS = ("odometry", "imu")
 
 
 _NS = 1_000_000_000
@@ -133,6 +139,7 @@ class StateLimits:
     max_joint_speed: float  # rad/s
     max_base_speed: float = 50.0  # m/s and rad/s
     quaternion_tolerance: float = 0.01
+    max_specific_force: float = 1000.0  # m/s^2
 
 
 @dataclass(frozen=True)
@@ -186,18 +193,44 @@ def odometry(msg, limits: StateLimits) -> OdometryReading:
         )
     pose, twist = msg.pose.pose, msg.twist.twist
     p = _vec(pose.position, "base position")
-    o = pose.orientation
-    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-    with np.errstate(over="ignore"):
-        norm = np.linalg.norm(quat)  # inf for huge components: rejected below
-    if not np.all(np.isfinite(quat)) or abs(norm - 1.0) > limits.quaternion_tolerance:
-        raise Invalid("base orientation is not a unit quaternion")
+    quat = _unit_quaternion(pose.orientation, limits, "base orientation")
     lin, ang = _vec(twist.linear, "base linear velocity"), _vec(twist.angular, "base angular velocity")
     if max(np.abs(lin).max(), np.abs(ang).max()) > limits.max_base_speed:
         raise Invalid(f"base velocity above {limits.max_base_speed:g}")
     if np.abs(p).max() > 1e6:
         raise Invalid("base position beyond 1000 km")
     return OdometryReading(stamp, p, quat, lin, ang)
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """A valid /imu/data message."""
+
+    stamp: int
+    reading: ImuReading
+
+
+def _unit_quaternion(o, limits: StateLimits, what: str) -> np.ndarray:
+    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    with np.errstate(over="ignore"):
+        norm = np.linalg.norm(quat)  # inf for huge components: rejected below
+    if not np.all(np.isfinite(quat)) or abs(norm - 1.0) > limits.quaternion_tolerance:
+        raise Invalid(f"{what} is not a unit quaternion")
+    return quat
+
+
+def imu(msg, limits: StateLimits) -> ImuSample:
+    """The message's sample, or Invalid."""
+    stamp = stamp_ns(msg.header)
+    if msg.header.frame_id != st.BASE_FRAME:
+        raise Invalid(f"frame {str(msg.header.frame_id)[:40]!r}, expected {st.BASE_FRAME!r}")
+    quat = _unit_quaternion(msg.orientation, limits, "IMU orientation")
+    gyro, acc = _vec(msg.angular_velocity, "angular velocity"), _vec(msg.linear_acceleration, "linear acceleration")
+    if np.abs(gyro).max() > limits.max_base_speed:
+        raise Invalid(f"angular velocity above {limits.max_base_speed:g} rad/s")
+    if np.abs(acc).max() > limits.max_specific_force:
+        raise Invalid(f"linear acceleration above {limits.max_specific_force:g} m/s^2")
+    return ImuSample(stamp, ImuReading(stamp * 1e-9, quat, gyro, acc))
 
 
 @dataclass(frozen=True)
@@ -257,10 +290,23 @@ def robot_state(joints: JointReading, odom: OdometryReading) -> RobotState:
     return RobotState(t=joints.stamp * 1e-9, q=q, v=v, tau_measured=joints.effort, stamp=joints.stamp)
 
 
+def robot_state_with_imu(joints: JointReading, sample: ImuSample) -> RobotState:
+    """One tick's joints and IMU sample as a RobotState: the base at the origin at rest (the
+    estimator replaces it), the sample in extras[IMU_EXTRA]."""
+    q = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], joints.position])
+    v = np.concatenate([np.zeros(6), joints.velocity])
+    state = RobotState(t=joints.stamp * 1e-9, q=q, v=v, tau_measured=joints.effort, stamp=joints.stamp)
+    state.extras[IMU_EXTRA] = sample.reading
+    return state
+
+
 class StateInput:
-    def __init__(self, robot, joint_range_tolerance: float, max_joint_speed: float):
-        """`robot`: the RobotDescription the states must be of."""
-        self.robot = robot
+    def __init__(self, robot, joint_range_tolerance: float, max_joint_speed: float, base: str = "odometry"):
+        """`robot`: the RobotDescription the states must be of; `base`: where the floating base
+        comes from, /floating_base/odom (`odometry`) or /imu/data (`imu`, for an estimator)."""
+        if base not in BASE_INPUTS:
+            raise ValueError(f"base must be one of {', '.join(BASE_INPUTS)}, not {base!r}")
+        self.robot, self.base = robot, base
         self.joints = JointMap(robot.joint_names)
         position_limits = np.asarray(robot.position_limits, dtype=float)
         self.limits = StateLimits(position_limits, joint_range_tolerance, max_joint_speed)
@@ -275,10 +321,10 @@ class StateInput:
         """Subscribe both topics: each message's Arrival goes to `on_arrival`; `guard(fn, what)` makes
         each callback one that never raises (ros/startup.py guarded)."""
         msg = ros.msgs.get
-        for kind, topic, read in (
-            ("sensor_msgs/msg/JointState", st.JOINT_STATES, self.joint_state),
-            ("nav_msgs/msg/Odometry", st.ODOM, self.odometry),
-        ):
+        base = ("nav_msgs/msg/Odometry", st.ODOM, self.odometry)
+        if self.base == "imu":
+            base = ("sensor_msgs/msg/Imu", st.IMU, self.imu)
+        for kind, topic, read in (("sensor_msgs/msg/JointState", st.JOINT_STATES, self.joint_state), base):
             node.create_subscription(msg(kind), topic, guard(lambda m, read=read: on_arrival(read(m)), topic), qos)
 
     def joint_state(self, msg) -> Arrival:
@@ -296,10 +342,17 @@ class StateInput:
             return self._rejected(st.ODOM, msg, e)
         return self._paired(self.pairing.add(reading, odometry=True))
 
+    def imu(self, msg) -> Arrival:
+        try:
+            sample = imu(msg, self.limits)
+        except Invalid as e:
+            return self._rejected(st.IMU, msg, e)
+        return self._paired(self.pairing.add(sample, odometry=True))
+
     def _paired(self, pair) -> Arrival:
         if pair is None:
             return HALF_TICK
-        state = robot_state(*pair)
+        state = robot_state_with_imu(*pair) if self.base == "imu" else robot_state(*pair)
         new = self.last_stamp is not None and state.stamp < self.last_stamp
         self.last_stamp = state.stamp
         return Arrival(state=state, new_simulation=new)

@@ -3,11 +3,14 @@
 sim_bridge -> controller, task_manager:
   /joint_states           sensor_msgs/JointState   name, position, velocity, effort (applied torque)
   /floating_base/odom     nav_msgs/Odometry        frame `world`, child `base_link`; twist in the child frame
+  /imu/data               sensor_msgs/Imu          frame `base_link`: orientation, angular velocity, specific force
   /foot_wrenches/<sole>   geometry_msgs/WrenchStamped  wrench on the sole at its centre, frame = sole site
   /tf                     tf2_msgs/TFMessage       world -> base_link from the odometry, and every link of
                                                    the URDF (ros/view/robot_model.py; for RViz, Foxglove)
 controller -> sim_bridge:
   /joint_commands         sensor_msgs/JointState   name + effort; header.stamp = the answered state's stamp
+controller (state_source estimated), for comparison with /floating_base/odom:
+  /controller/base_estimate  nav_msgs/Odometry     the estimated base, as the odometry
 
 Every state message of one tick carries the same header.stamp (sim time), which pairs them.
 Joint order on the wire is the robot description's; a receiver maps names once per name list.
@@ -26,6 +29,8 @@ from .middleware.profiles import QosSpec
 
 JOINT_STATES = "/joint_states"
 ODOM = "/floating_base/odom"
+IMU = "/imu/data"
+BASE_ESTIMATE = "/controller/base_estimate"
 JOINT_COMMANDS = "/joint_commands"
 EFFORT_COMMANDS = "/effort_controller/commands"
 COM = "/controller/com"
@@ -66,6 +71,17 @@ def fill_odometry(msg, stamp_ns: int, base_pos, base_quat_xyzw, lin_vel_body, an
     return msg
 
 
+def fill_imu(msg, stamp_ns: int, reading):
+    """sensor_msgs/Imu from an ImuReading (estimation/imu.py), in the base link's frame; the
+    covariances are left unknown (zeros: ROS's "not given")."""
+    set_time_ns(msg.header.stamp, stamp_ns)
+    msg.header.frame_id = BASE_FRAME
+    set_quat_xyzw(msg.orientation, reading.orientation)
+    set_xyz(msg.angular_velocity, reading.angular_velocity)
+    set_xyz(msg.linear_acceleration, reading.linear_acceleration)
+    return msg
+
+
 def fill_tf_from_odometry(tf_msg, transform_cls, odom):
     """/tf as odometry sources publish it: one transform header.frame_id -> child_frame_id, the pose."""
     if not tf_msg.transforms:
@@ -93,7 +109,7 @@ def wrench_of(msg) -> np.ndarray:
 
 class StateOutput:
     """The simulator's state publishers (the state stream's QoS; /clock best effort): every tick
-    /joint_states, /floating_base/odom, /foot_wrenches/<sole>, /tf and /clock under one stamp, each
+    /joint_states, /floating_base/odom, /imu/data, /foot_wrenches/<sole>, /tf and /clock under one stamp, each
     message built once and refilled. With `robot_model` also the robot for ROS tools (ros/view/
     robot_model.py): its URDF on /robot_description and the fixed joints on /tf_static, latched once,
     and every link on /tf while /tf has a reader (the tree costs ~0.2 ms a tick to fill and send);
@@ -109,6 +125,8 @@ class StateOutput:
         self.sole_frames = {n: sole.center_site for n, sole in desc.soles.items()}
         self.joints = node.create_publisher(JointState, JOINT_STATES, stream)
         self.odom = node.create_publisher(Odometry, ODOM, stream)
+        Imu = msg("sensor_msgs/msg/Imu")
+        self.imu, self._imu_msg = node.create_publisher(Imu, IMU, stream), Imu()
         self._wrenches = {
             s: (node.create_publisher(Wrench, foot_wrench_topic(s), stream), Wrench()) for s in self.sole_frames
         }
@@ -138,15 +156,19 @@ class StateOutput:
             self._static = node.create_publisher(TFMessage, rm.TF_STATIC, ros.qos_of(rm.TF_STATIC_QOS))
             self._static.publish(self.tree.fill_static(0))
 
-    def publish(self, stamp_ns: int, q, v, tau, wrenches: dict) -> None:
+    def publish(self, stamp_ns: int, q, v, tau, wrenches: dict, joint_positions=None, imu=None) -> None:
         """One tick's state: `q`, `v` in pinocchio's convention (robot joint order), `tau` the applied
-        joint torques, `wrenches` sole -> (6,) in its frame."""
-        fill_joint_state(self._joints_msg, stamp_ns, self.joint_names, q[7:], v[6:], tau)
+        joint torques, `wrenches` sole -> (6,) in its frame; `joint_positions` what /joint_states
+        carries (the encoders'; default q[7:]), `imu` the IMU sample (estimation/imu.py ImuReading)."""
+        positions = q[7:] if joint_positions is None else joint_positions
+        fill_joint_state(self._joints_msg, stamp_ns, self.joint_names, positions, v[6:], tau)
         fill_odometry(self._odom_msg, stamp_ns, q[:3], q[3:7], v[:3], v[3:6])
         for sole, (pub, msg) in self._wrenches.items():
             pub.publish(fill_wrench(msg, stamp_ns, self.sole_frames[sole], wrenches[sole]))
         self.joints.publish(self._joints_msg)
         self.odom.publish(self._odom_msg)
+        if imu is not None:
+            self.imu.publish(fill_imu(self._imu_msg, stamp_ns, imu))
         if self._tf is not None:
             if self.tree is not None and self._tf.get_subscription_count():  # the tree only while read
                 self._tf.publish(self.tree.fill(stamp_ns, q[:3], q[3:7], q[7:]))
@@ -156,5 +178,7 @@ class StateOutput:
         self._clock.publish(self._clock_msg)
 
     def readers(self) -> int:
-        """State subscribers matched on both /joint_states and /floating_base/odom."""
-        return min(self.joints.get_subscription_count(), self.odom.get_subscription_count())
+        """State subscribers matched on /joint_states and on the base's topic: each takes the base
+        from /floating_base/odom or (a controller on the estimated base) from /imu/data."""
+        base = self.odom.get_subscription_count() + self.imu.get_subscription_count()
+        return min(self.joints.get_subscription_count(), base)
