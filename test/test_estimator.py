@@ -188,3 +188,30 @@ def test_simulate_runs_on_the_estimate(tmp_path, capsys):
     assert summary["state_source"] == "estimated" and summary["completed"]
     assert summary["estimation_error"]["height_m"]["rms"] > 0
     assert "estimated base: tilt RMS" in capsys.readouterr().err
+
+
+def test_the_estimated_set_up_is_table2_fd_on_the_estimate(tmp_path):
+    from hrp_qp_control.experiments.setups import SETUPS
+
+    fd, est = SETUPS["table2_fd"], SETUPS["table2_fd_estimated"]
+    assert (est.contact_model, est.physics_dt, est.velocity) == (fd.contact_model, fd.physics_dt, fd.velocity)
+    assert (fd.state_source, est.state_source) == ("ground_truth", "estimated")
+    out = tmp_path / "s.json"
+    assert (
+        hrpqp(
+            [
+                "simulate",
+                "stand",
+                "--duration",
+                "0.3",
+                "--setup",
+                "table2_fd_estimated",
+                "--no-progress",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    summary = json.loads(out.read_text())
+    assert summary["setup"] == "table2_fd_estimated" and summary["state_source"] == "estimated"

@@ -51,11 +51,18 @@ def add_arguments(parser):
         help="bowing: the paper's chest gain set, a (kp 50, kv 15) or b (kp 100, kv 20)",
     )
     parser.add_argument(
+        "--setup",
+        choices=_setup_names(),
+        default=None,
+        help="a named simulation set-up (contact model, physics step, velocity, state source: "
+        "docs/reproducing.md); default sim_bridge.yaml's with the simulator's velocity",
+    )
+    parser.add_argument(
         "--state-source",
         choices=["ground_truth", "estimated"],
         default=None,
         help="the floating base the controller reads: the simulator's, or estimated from its IMU and the legs "
-        "(default: the config's state_source; docs/estimation.md)",
+        "(default: the set-up's, else the config's state_source; docs/estimation.md)",
     )
     parser.add_argument("--json", metavar="FILE", help="write the summary there ('-' for stdout)")
     add_robot_argument(parser)
@@ -63,6 +70,12 @@ def add_arguments(parser):
     parser.add_argument("--mass-error", type=float, default=0.10, help="controller link-mass error (default 0.10)")
     parser.add_argument("--seed", type=int, default=0, help="mass-error seed (default 0)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _setup_names() -> list[str]:
+    from hrp_qp_control.experiments.setups import SETUPS
+
+    return list(SETUPS)
 
 
 def progress_bar(stream=sys.stderr, width=40):
@@ -89,6 +102,7 @@ def run(args) -> int:
     from sim_bridge.simulator import Simulator
 
     from hrp_qp_control.experiments.closed_loop import ClosedLoop, failed_ticks_note
+    from hrp_qp_control.experiments.setups import SETUPS
     from hrp_qp_control.controller.controller import WholeBodyController
     from hrp_qp_control.controller.config import ControllerConfig
     from hrp_qp_control.robot.model import build_controller_model
@@ -97,16 +111,20 @@ def run(args) -> int:
     try:
         cfg = ControllerConfig.load(args.config)
         cfg.integral.mode = args.mode
+        setup = SETUPS[args.setup] if args.setup else None
+        if setup is not None:
+            cfg.state_source = setup.state_source
         if args.state_source is not None:
             cfg.state_source = args.state_source
         robot = args.robot or cfg.robot
         desc = RobotDescription.load(robot)
         ctrl = WholeBodyController(desc, cfg, build_controller_model(desc, args.mass_error, args.seed))
-        sim = Simulator(desc, replace(load_sim_params(), robot=robot))
+        params = load_sim_params() if setup is None else setup.sim_params(load_sim_params())
+        sim = Simulator(desc, replace(params, robot=robot))
     except ConfigError as e:
         print(f"hrpqp simulate: {e}", file=sys.stderr)
         return 2
-    loop = ClosedLoop(sim, ctrl)
+    loop = ClosedLoop(sim, ctrl, velocity=setup.velocity if setup is not None else "measured")
     try:
         hook = SCENARIOS[args.scenario](loop, args)
     except ConfigError as e:
@@ -124,6 +142,7 @@ def run(args) -> int:
     if bar is not None and not summary["completed"]:
         sys.stderr.write("\n")
     summary["scenario"] = args.scenario
+    summary["setup"] = args.setup
     summary["robot"] = desc.identity()
     write_json(summary, args.json)
     failed = failed_ticks_note(summary)

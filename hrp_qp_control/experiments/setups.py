@@ -8,6 +8,9 @@ contact's explicit spring and stick-slip friction chatter: standing, the total n
 was 367 N at 1 ms, 1.2 N at 0.5 ms.) `current`: MuJoCo's soft contact (sim_bridge.yaml as
 shipped) at a 1 ms physics step, the exact velocity. `table2_fd_nofriction`: `table2_fd` without
 the actuators' joint friction, the plant the margin's prediction linearises (experiments/stability.py).
+`table2_fd_estimated`: `table2_fd` with the controller on the floating base it estimates from the
+simulator's IMU (sim_bridge.yaml's noise model) and the legs, not on the simulator's
+(docs/estimation.md), the paper's future work.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ class SimSetup:
     velocity: str  # robot/velocity.py VELOCITY_SOURCES
     summary: str
     joint_friction: bool = True  # Table I's friction in the actuators
+    state_source: str = "ground_truth"  # params/controller.py STATE_SOURCES
 
     def sim_params(self, params):
         """`params` (SimParams) changed to this set-up's contact model, physics step and friction."""
@@ -60,6 +64,14 @@ SETUPS = {  # the paper's first: every table lists them in this order
             "finite_difference",
             "table2_fd without Table I's joint friction: the plant of the margin's prediction (a check, not the paper's)",
             joint_friction=False,
+        ),
+        SimSetup(
+            "table2_fd_estimated",
+            "table2",
+            0.0005,
+            "finite_difference",
+            "table2_fd, the floating base estimated from the IMU (sim_bridge.yaml's noise) and the legs",
+            state_source="estimated",
         ),
     )
 }

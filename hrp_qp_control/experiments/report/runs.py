@@ -303,7 +303,7 @@ def execute(spec: RunSpec, out_dir: str | None = None, record: bool = True, prog
     sim = Simulator(
         desc, replace(params, robot=robot, actuator=replace(params.actuator, torque_scale=spec.torque_scale))
     )
-    loop = ClosedLoop(sim, ctrl, velocity=setup.velocity)
+    loop = ClosedLoop(sim, ctrl, velocity=setup.velocity, state_source=setup.state_source)
     scenario = ScenarioHook(loop, spec.scenario, spec.gains)
     duration = spec.duration if spec.duration is not None else scenario.duration
     ticks = int(round(duration / ctrl.period))
