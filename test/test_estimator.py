@@ -215,3 +215,14 @@ def test_the_estimated_set_up_is_table2_fd_on_the_estimate(tmp_path):
     )
     summary = json.loads(out.read_text())
     assert summary["setup"] == "table2_fd_estimated" and summary["state_source"] == "estimated"
+
+
+def test_the_reports_estimation_section():
+    from hrp_qp_control.experiments.report.estimation_table import estimation_section
+
+    assert estimation_section([{"name": "a"}]) == []
+    e = {k: {"rms": 0.001, "max": 0.002} for k in ("tilt_rad", "height_m", "linear_velocity_m_s", "yaw_rad")}
+    lines = estimation_section([{"name": "a"}, {"name": "b", "estimation_error": e, "imu": asdict(ImuParams())}])
+    assert "| b | 1.00 / 2.00 | 1.00 / 2.00 | 1.0 / 2.0 | 1.00 / 2.00 |" in lines
+    assert not any(line.startswith("| a |") for line in lines)
+    assert any(line.startswith("IMU: gyro 0.00017 rad/s/sqrt(Hz)") for line in lines)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from .estimation_table import estimation_section
+
 # "Zero" steady-state chest error: the mean |desired - actual| pitch over the last 0.5 s of the
 # 5 s hold at 60 deg, below this (the paper's Fig. 3 curves reach the set point to the eye).
 ZERO_ERROR_DEG = 0.5
@@ -427,6 +429,7 @@ def write_report(out_dir, quick: bool = False) -> Path:
         "quantity of the paper's Fig. 9. anti-windup active: the share of ticks the clamp acted on "
         "L s (the paper has none).",
         "",
+        *estimation_section(runs),
         "## The paper's claims",
         "",
         claims_table(runs, summary.get("margin"), setup),
