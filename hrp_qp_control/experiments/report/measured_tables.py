@@ -19,6 +19,7 @@ from pathlib import Path
 
 from hrp_qp_control.experiments.report import margin as mg
 from hrp_qp_control.experiments.report import report_md
+from hrp_qp_control.experiments.report.estimation_table import estimation_section
 
 REPO = Path(__file__).resolve().parents[3]
 DOCS = REPO / "docs"
@@ -206,6 +207,8 @@ def reproduce_tables(datas: list[dict]) -> str:
             report_md.runs_table(s["runs"]),
             "",
             report_md.claims_table(s["runs"], s.get("margin"), settings["setup"]),
+            "",
+            *estimation_section(s["runs"])[2:],  # its rows without the heading: the page has its own
         ]
     )
 
@@ -434,6 +437,7 @@ TABLES = {
     "reproduce-table2_fd": Table(("docs/data/reproduce_table2_fd.json",), reproduce_tables),
     "reproduce-table2": Table(("docs/data/reproduce_table2.json",), reproduce_tables),
     "reproduce-current": Table(("docs/data/reproduce_current.json",), reproduce_tables),
+    "reproduce-table2_fd_estimated": Table(("docs/data/reproduce_table2_fd_estimated.json",), reproduce_tables),
     "talos": Table(
         (
             "docs/data/talos_reproduce_current.json",
@@ -465,5 +469,7 @@ TABLES = {
     "margin-verdicts": Table(("docs/margin.json",), margin_verdicts),
     "margin-predictions": Table(("docs/margin.json",), margin_predictions),
     "transfer-gap": Table(("docs/data/reproduce_table2_fd.json",), transfer_gap),
+    "margin-estimated": Table(("docs/data/margin_estimated.json",), margin_summary),
+    "margin-estimated-rates": Table(("docs/data/margin_estimated.json",), margin_rates),
     "solvers": Table(("docs/data/solvers.json",), solver_tables),
 }
