@@ -2,9 +2,9 @@
 
 Reads the state (ros/state_input.py; with state_source `estimated` the joints and the IMU, the
 base estimated by nodes/base_estimate.py, never /floating_base/odom) and the task manager's
-references and settings, applied at their stamps (ros/reference_input.py); publishes the commands, /diagnostics every `diagnostics_period`
-of sim time (ros/controller_output.py) and /controller/markers every `markers_period` (ros/view/
-markers.py). The safety supervisor (controller/safety.py) picks the QP's command or the safe one; in
+references and settings, applied at their stamps (ros/reference_input.py); publishes the commands,
+/diagnostics every `diagnostics_period` of sim time (ros/controller_output.py) and
+/controller/markers every `markers_period` (ros/view/markers.py). The safety supervisor (controller/safety.py) picks the QP's command or the safe one; in
 lockstep a rejected state gets the safe command under its stamp (the simulator advances, no timeout).
 
 mode `lockstep`: one controller step per received state; a repeated state (the simulator re-sends
