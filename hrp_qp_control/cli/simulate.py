@@ -147,11 +147,12 @@ def run(args) -> int:
     write_json(summary, args.json)
     failed = failed_ticks_note(summary)
     if "estimation_error" in summary:
-        e = summary["estimation_error"]
+        err = summary["estimation_error"]
+        tilt, height, vel = err["tilt_rad"], err["height_m"], err["linear_velocity_m_s"]
         print(
-            f"estimated base: tilt RMS {e['tilt_rad']['rms'] * 1e3:.2f} mrad (max {e['tilt_rad']['max'] * 1e3:.2f}), "
-            f"height RMS {e['height_m']['rms'] * 1e3:.2f} mm (max {e['height_m']['max'] * 1e3:.2f}), linear velocity "
-            f"RMS {e['linear_velocity_m_s']['rms'] * 1e3:.1f} mm/s (max {e['linear_velocity_m_s']['max'] * 1e3:.1f})",
+            f"estimated base: tilt RMS {tilt['rms'] * 1e3:.2f} mrad (max {tilt['max'] * 1e3:.2f}), "
+            f"height RMS {height['rms'] * 1e3:.2f} mm (max {height['max'] * 1e3:.2f}), linear velocity "
+            f"RMS {vel['rms'] * 1e3:.1f} mm/s (max {vel['max'] * 1e3:.1f})",
             file=sys.stderr,
         )
     print(

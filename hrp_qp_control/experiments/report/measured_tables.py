@@ -437,6 +437,8 @@ TABLES = {
     "reproduce-table2_fd": Table(("docs/data/reproduce_table2_fd.json",), reproduce_tables),
     "reproduce-table2": Table(("docs/data/reproduce_table2.json",), reproduce_tables),
     "reproduce-current": Table(("docs/data/reproduce_current.json",), reproduce_tables),
+    # the controller on the truth and on the estimate, the same commit and settings (docs/estimation.md)
+    "reproduce-table2_fd-paired": Table(("docs/data/reproduce_table2_fd_paired.json",), reproduce_tables),
     "reproduce-table2_fd_estimated": Table(("docs/data/reproduce_table2_fd_estimated.json",), reproduce_tables),
     "talos": Table(
         (
