@@ -472,6 +472,5 @@ TABLES = {
     "margin-predictions": Table(("docs/margin.json",), margin_predictions),
     "transfer-gap": Table(("docs/data/reproduce_table2_fd.json",), transfer_gap),
     "margin-estimated": Table(("docs/data/margin_estimated.json",), margin_summary),
-    "margin-estimated-rates": Table(("docs/data/margin_estimated.json",), margin_rates),
     "solvers": Table(("docs/data/solvers.json",), solver_tables),
 }
