@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>hrp_qp_control</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>
     Whole-body QP torque control with integral gains for humanoids (Cisneros et al., IROS 2018):
     a MuJoCo simulator bridge, a 200 Hz QP controller and a task manager.
