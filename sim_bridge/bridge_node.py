@@ -141,7 +141,7 @@ class SimBridge:
         while not self.done():
             stamp = self.stamp_ns()
             self.publish_state(stamp)
-            if not self.ros.spin_until(self.node, lambda: self.commands.stamp == stamp, timeout):
+            if not self.ros.spin_until(self.node, lambda stamp=stamp: self.commands.stamp == stamp, timeout):
                 if not self.ros.ok():
                     break
                 self.timeouts += 1

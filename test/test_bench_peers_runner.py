@@ -203,7 +203,7 @@ def test_references_start_at_rest_at_the_initial_pose(scenario):
 @pytest.mark.parametrize("t", [0.013, 0.4, sc.ONSET - 1e-3, sc.ONSET + 1e-3, sc.ONSET + 0.37, 3.21])
 def test_reference_derivatives_match_central_differences(scenario, t):
     h = 1e-5
-    for (p, v, a), (pp, vp, _), (pm, vm, _) in zip(
+    for (_p, v, a), (pp, vp, _), (pm, vm, _) in zip(
         _signals(scenario.references, t), _signals(scenario.references, t + h), _signals(scenario.references, t - h)
     ):
         np.testing.assert_allclose(v, (pp - pm) / (2 * h), atol=1e-7)

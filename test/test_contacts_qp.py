@@ -78,7 +78,7 @@ def test_qp_forces_stay_in_the_cone_when_tasks_ask_for_more(desc, config):
     assert ctrl.qp_failures == 0
     cmd = ctrl.step(loop.robot_state(), 0.3)
     assert cmd.ok
-    for name, cols in ctrl.formulation.rho_cols.items():
+    for cols in ctrl.formulation.rho_cols.values():
         rho = cmd.rho[cols.start - ctrl.nv : cols.stop - ctrl.nv]
         assert np.all(rho >= -1e-6)
         assert in_cone(vertex_forces(rho, mu), mu, 1e-4)

@@ -133,7 +133,7 @@ def test_bad_goals_rejected_robot_up_good_goal_after(bringup, robot):
     com_before = b.com_at_latest()
     for i, (label, (kind, value, reason)) in enumerate(BAD_GOALS.items(), start=1):
         _send_bad(b, kind, value, robot.joint_names[0])
-        status = b.wait_status(lambda s: int(s.get("rejections", 0)) >= i, 30.0, f"rejection of the {label} goal")
+        status = b.wait_status(lambda s, i=i: int(s.get("rejections", 0)) >= i, 30.0, f"rejection of the {label} goal")
         assert reason in status["last_rejection"], (label, status["last_rejection"])
     t_after = b.seen.latest_time()
     b.wait_sim_time(t_after + 0.5, 30.0)

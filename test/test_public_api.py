@@ -21,7 +21,7 @@ def test_every_exported_name_resolves_and_the_import_stays_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr  # names load on first use
     with pytest.raises(AttributeError, match="no attribute 'Nope'"):
-        hqc.Nope
+        _ = hqc.Nope
 
 
 def test_a_config_built_in_code_equals_the_params_files():
@@ -128,3 +128,21 @@ def test_the_example_runs_headless(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert "fell: False, QP failures: 0" in done.stdout
+
+
+def test_every_exported_name_and_its_public_methods_have_a_docstring():
+    """The public API's reference (`make docs`) is its docstrings: none may be missing."""
+    import inspect
+
+    missing = []
+    for name in hqc.__all__:
+        obj = getattr(hqc, name)
+        if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            continue
+        if not (obj.__doc__ or "").strip():
+            missing.append(name)
+        for attr, value in vars(obj).items() if inspect.isclass(obj) else ():
+            f = value.fget if isinstance(value, property) else getattr(value, "__func__", value)
+            if not attr.startswith("_") and inspect.isfunction(f) and not (f.__doc__ or "").strip():
+                missing.append(f"{name}.{attr}")
+    assert not missing, missing

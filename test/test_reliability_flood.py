@@ -52,7 +52,7 @@ def test_goal_flood_realtime(robot):
                     m.point.x, m.point.y, m.point.z = (float(v) for v in last_goal)
                     valid += 1
                 pub.publish(m)
-            counted = lambda: (
+            counted = lambda valid=valid, bad=bad: (
                 b.last_status().get("accepted_goals") == str(valid) and b.last_status().get("rejections") == str(bad)
             )
             b.wait_until(counted, HUNG_S, f"{valid} accepted and {bad} rejected goals (last status {b.last_status()})")

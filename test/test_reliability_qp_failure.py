@@ -30,7 +30,7 @@ def test_qp_failure_holds_the_previous_solution_then_the_safe_command(harness, c
     before = loop.run(0.005)[0]
     failing["on"] = True
     held = []
-    for k in range(FAILING):
+    for _ in range(FAILING):
         s = loop.sim.state()
         tau = loop.tick()
         held.append((tau, node.safety.last_cmd, s))

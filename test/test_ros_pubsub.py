@@ -87,7 +87,7 @@ def driver(argv):
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(k * TICK_NS, 1_000_000_000)
             clock.publish(msg)
-            if ros.spin_until(node, lambda: ticks and ticks[-1] >= k * TICK_NS, 0.2):
+            if ros.spin_until(node, lambda k=k: ticks and ticks[-1] >= k * TICK_NS, 0.2):
                 break
     ros.spin_until(node, lambda: len(got) >= N_MESSAGES and params and "/robot/talker" in graph.node_names(), 20.0)
     report.update(

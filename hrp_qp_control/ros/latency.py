@@ -125,7 +125,7 @@ def measure(samples: int) -> dict:
             od.header.stamp = js.header.stamp
             odom.publish(od)
             state.publish(js)
-            if ros.spin_until(node, lambda: answered and answered[-1] == t0, 1.0):
+            if ros.spin_until(node, lambda t0=t0: answered and answered[-1] == t0, 1.0):
                 round_trip.append(time.time_ns() - t0)
         ros.shutdown()
     finally:

@@ -88,7 +88,9 @@ def goal_flood(goals: int) -> dict:
                 m.header.frame_id = "world"
                 m.point.x, m.point.y, m.point.z = com0[0], com0[1] + RAMP * k / max(1, goals - 1), com0[2]
                 pub.publish(m)
-            if not ros.spin_until(node, lambda: status and status[-1].get("accepted_goals") == str(n), BURST_TIMEOUT_S):
+            if not ros.spin_until(
+                node, lambda n=n: status and status[-1].get("accepted_goals") == str(n), BURST_TIMEOUT_S
+            ):
                 last = status[-1] if status else {}
                 return {
                     "goals_per_s": None,

@@ -51,7 +51,7 @@ def plot_bench(report: dict, path) -> Path:
     rows = _rows(report)
     fig, ax = plt.subplots(figsize=(8.5, 0.55 * len(rows) + 1.6))
     seen = set()
-    for y, (label, s, parts) in enumerate(rows):
+    for y, (_label, s, parts) in enumerate(rows):
         left = 0.0
         for name, us, color in parts:
             ax.barh(y, us, left=left, color=color, height=0.6, label=None if name in seen else name)

@@ -53,9 +53,10 @@ def measure_worst_tick(mode: str, contact_model: str, steps: int) -> dict:
     out: dict[str, dict] = {}
     for name in EPISODES:
         episode = Episode(bench, name, steps // 2)
-        iters, outer = [], []
+        iters: list[int] = []
+        outer: list[int] = []
 
-        def on_tick(k, state, episode=episode):
+        def on_tick(k, state, episode=episode, iters=iters, outer=outer):
             iters.append(bench.ctrl.qp.iterations)
             outer.append(bench.ctrl.qp.outer_iterations)
             episode(k, state)
