@@ -139,3 +139,12 @@ def test_the_goal_flood_loses_nothing_and_stops_cleanly(report):
     assert flood["goals"] == 500 and flood["alive"]
     assert flood["exit_codes"] == {"task_manager": 0, "controller": 0, "sim_bridge": 0}
     assert flood["during"]["diagnostics"] > 0 and flood["before"]["diagnostics"] > 0
+
+
+def test_the_floods_diagnostics_run_through_the_first_one_after_it():
+    from hrp_qp_control.experiments.bench.goal_flood import _through_first_after
+
+    diags = [(t, {"i": t}) for t in (1.0, 2.0, 3.0, 4.0, 5.0)]
+    assert [d["i"] for d in _through_first_after(diags, 2.0, 3.5)] == [2.0, 3.0, 4.0]
+    assert [d["i"] for d in _through_first_after(diags, 2.5, 2.6)] == [3.0]  # a flood shorter than a period
+    assert _through_first_after(diags, 6.0, 7.0) == []

@@ -22,6 +22,17 @@ START_TIMEOUT_S = 90.0
 BURST_TIMEOUT_S = 120.0  # a burst not counted within this: the run is reported as failed
 
 
+def _through_first_after(diags: list[tuple[float, dict]], t0: float, t1: float) -> list[dict]:
+    """The messages received from t0 on, up to and with the first one received at or after t1."""
+    out = []
+    for t, d in diags:
+        if t >= t0:
+            out.append(d)
+            if t >= t1:
+                break
+    return out
+
+
 def _loop_numbers(diags: list[dict]) -> dict:
     skipped = [int(d["skipped_ticks"]) for d in diags if "skipped_ticks" in d]
     cycles = [float(d["cycle_time_ms_max"]) for d in diags if "cycle_time_ms_max" in d]
@@ -98,6 +109,9 @@ def goal_flood(goals: int) -> dict:
                     f"{last.get('accepted_goals')} accepted, {last.get('rejections')} rejected)",
                 }
         t_end = time.monotonic()
+        # a /diagnostics message reports the period before it: the first one after the flood covers
+        # its end, however short the flood was on this machine
+        ros.spin_until(node, lambda: any(t >= t_end for t, _ in diags), START_TIMEOUT_S)
         alive = all(p.poll() is None for p in procs.values())
     finally:
         ros.shutdown()
@@ -113,7 +127,7 @@ def goal_flood(goals: int) -> dict:
         "counted_s": t_end - t_flood,
         "goals_per_s": goals / (t_end - t_flood),
         "before": _loop_numbers([d for t, d in diags if t_base <= t < t_flood]),
-        "during": _loop_numbers([d for t, d in diags if t_flood <= t < t_end]),
+        "during": _loop_numbers(_through_first_after(diags, t_flood, t_end)),
         "alive": alive,
         "exit_codes": codes,
     }
