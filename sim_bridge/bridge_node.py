@@ -20,7 +20,9 @@ after it arrives. sim_bridge/realtime.py decides the pace (more than a period be
 clock: the lag is dropped, an overrun) and the stale-command watchdog: a command answering a state
 older than `stale_periods` periods (or none) gives way to the safe hold of this posture
 (`safe_full_torque_error`, `safe_damping_time`) on top of the last fresh command, logged once per
-stale episode, counted.
+stale episode, counted. The steps before the first command are held the same way and logged once,
+but are not a stale episode (no command had arrived to go stale): the summary gives the sim time
+of the first command instead.
 
 Commands are used whole or not at all (ros/controller_output.py joint_command): a stamp out of
 range, names that are not exactly the robot's joints, an effort array of another length, a non-finite effort or one beyond
@@ -161,7 +163,11 @@ class SimBridge:
             for i in range(self.steps):
                 now_ns = stamp + i * self.physics_ns
                 tau, event = self.watchdog.torque(now_ns, self.commands.stamp, self.commands.tau, self._joints)
-                if event == "stale":
+                if event == "waiting":
+                    self.log.info(
+                        f"realtime: no command yet at t = {now_ns / 1e9:.3f} s; safe hold of this posture until the first"
+                    )
+                elif event == "stale":
                     self.log.warn(
                         f"realtime: command stale at t = {now_ns / 1e9:.3f} s (older than "
                         f"{int(self.cfg['stale_periods'])} periods; episode {self.watchdog.episodes}, "
@@ -170,8 +176,11 @@ class SimBridge:
                         throttle_duration_sec=1.0,
                     )
                 elif event == "fresh":
+                    first = self.watchdog.first_command_ns == now_ns
                     self.log.info(
-                        f"realtime: fresh command again at t = {now_ns / 1e9:.3f} s", throttle_duration_sec=1.0
+                        f"realtime: {'first' if first else 'fresh'} command {'' if first else 'again '}at t = "
+                        f"{now_ns / 1e9:.3f} s",
+                        throttle_duration_sec=1.0,
                     )
                 self.sim.step(tau, 1)
                 lag = self.pacer.advance(time.perf_counter())
@@ -197,6 +206,14 @@ class SimBridge:
             self.fell = True
             self.log.error(f"the robot fell at t = {self.sim.mj_data.time:.3f} s")
 
+    def _first_command(self) -> str:
+        if self.mode != "realtime":
+            return ""
+        first = self.watchdog.first_command_ns
+        if first is None:
+            return " (no command arrived)"
+        return f" (first command at t = {first / 1e9:.3f} s, {self.watchdog.waiting_steps} steps held before it)"
+
     def summary(self) -> str:
         wall = time.perf_counter() - self.wall0
         sim_s = self.sim.mj_data.time - self.sim0
@@ -204,7 +221,7 @@ class SimBridge:
         return (
             f"stopped at t = {self.sim.mj_data.time:.3f} s after {self.tick} ticks ({self.mode}), "
             f"wall {wall:.2f} s, real-time factor {sim_s / wall if wall > 0 else 0.0:.3f}, "
-            f"command timeouts {self.timeouts}, stale episodes {self.watchdog.episodes}, "
+            f"command timeouts {self.timeouts}, stale episodes {self.watchdog.episodes}{self._first_command()}, "
             f"overruns {self.pacer.overruns}, bad commands {self.commands.rejects.total}, fell {self.fell}; {trip}"
         )
 

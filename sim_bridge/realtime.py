@@ -8,7 +8,9 @@ schedule at now (an overrun) rather than running a burst of steps the controller
 `StaleWatchdog`: the torque of each physics step. The latest command while it answers a state at
 most `stale_periods` control periods old; else (or before any command) the safe hold of
 controller/safety.py, engaged once per stale episode at the posture where the command went stale,
-on top of that last command (never a silent hold of a stale torque).
+on top of that last command (never a silent hold of a stale torque). The steps before the first
+command are held the same way but are not a stale episode: no command stream existed to go stale
+(they are counted apart, `waiting_steps`, and end at `first_command_ns`).
 """
 
 from __future__ import annotations
@@ -52,7 +54,9 @@ class StaleWatchdog:
         self.stale_ns = int(stale_ns)
         self.hold = hold
         self.stale = False
-        self.episodes = 0
+        self.episodes = 0  # a command stream that went stale, each time
+        self.waiting_steps = 0  # steps held before the first command
+        self.first_command_ns: int | None = None  # the sim time the first command took effect
 
     def torque(
         self,
@@ -61,8 +65,9 @@ class StaleWatchdog:
         command_tau: np.ndarray,
         joints: Callable[[], tuple[np.ndarray, np.ndarray]],
     ) -> tuple[np.ndarray, str | None]:
-        """The torque of the physics step at sim time `now_ns`, and what changed: "stale" (an episode
-        starts: the hold engaged), "fresh" (it ends) or None.
+        """The torque of the physics step at sim time `now_ns`, and what changed: "waiting" (the
+        first step, no command yet: the hold engaged), "stale" (an episode starts: the hold engaged),
+        "fresh" (a command after either) or None.
 
         Args:
             now_ns: the step's sim time.
@@ -74,13 +79,17 @@ class StaleWatchdog:
         event = None
         if fresh:
             event = "fresh" if self.stale else None
+            if self.first_command_ns is None:
+                self.first_command_ns = int(now_ns)
             tau = command_tau
         else:
             q, qdot = joints()
+            waiting = self.first_command_ns is None
+            self.waiting_steps += waiting
             if not self.stale:
-                self.episodes += 1
+                self.episodes += not waiting
                 self.hold.engage(q, command_tau)
-                event = "stale"
+                event = "waiting" if waiting else "stale"
             tau = self.hold(q, qdot)
         self.stale = not fresh
         return tau, event

@@ -81,12 +81,15 @@ class InProcess:
 
 def callbacks(node_obj) -> dict:
     """topic -> the subscription callback the node registered (its guard included), taking a
-    message; an rclpy subscription of serialised bytes (the package's codec topics) gets it
-    serialised, as rclpy would hand it over."""
+    message; a subscription of serialised bytes (rclpy's raw ones, the DDS backend's wire classes:
+    the package's codec and wire topics) gets it serialised, as the middleware would hand it over."""
     return {s.topic_name: _taking_messages(s) for s in node_obj.node._subscriptions if s.topic_name != "/clock"}
 
 
 def _taking_messages(sub):
+    wire_class = getattr(sub, "msg_type", None)
+    if getattr(wire_class, "__wire__", False):
+        return lambda msg: sub.callback(wire_class.deserialize(msg.serialize()))
     if not getattr(sub, "raw", False):
         return sub.callback
     from rclpy.serialization import serialize_message

@@ -43,28 +43,30 @@ def test_the_watchdog_holds_the_posture_once_per_stale_episode_on_the_last_comma
     hold = SafeHold([100.0, 100.0], full_torque_error=0.1, damping_time=0.01)  # kp 1000, kd 10
     w = StaleWatchdog(stale_ns=20 * MS, hold=hold)
     joints = _Joints([0.2, -0.1], [1.0, 0.0])
-    # no command yet: held from the first step, with zero feed-forward
+    # no command yet: held from the first step, with zero feed-forward; not a stale episode
     tau, event = w.torque(0, None, np.zeros(2), joints)
-    assert event == "stale" and w.episodes == 1 and np.allclose(tau, [-10.0, 0.0])
+    assert event == "waiting" and w.episodes == 0 and np.allclose(tau, [-10.0, 0.0])
+    tau, event = w.torque(1 * MS, None, np.zeros(2), joints)
+    assert event is None and w.episodes == 0 and w.waiting_steps == 2 and w.first_command_ns is None
     # a command: applied as it is, the joints not read
     command = np.array([5.0, -7.0])
     reads = joints.reads
     for now in (5 * MS, 25 * MS):  # 20 ms old at 25 ms: still fresh
         tau, event = w.torque(now, 5 * MS, command, joints)
         assert tau is command and event == ("fresh" if now == 5 * MS else None)
-    assert joints.reads == reads
+    assert joints.reads == reads and w.first_command_ns == 5 * MS and w.waiting_steps == 2
     # older than 20 ms: the hold engages where the joints are now, on the last command
     joints.q, joints.qdot = np.array([0.25, -0.1]), np.zeros(2)
     tau, event = w.torque(25 * MS + 1, 5 * MS, command, joints)
-    assert event == "stale" and w.episodes == 2 and np.allclose(hold.q_hold, [0.25, -0.1])
+    assert event == "stale" and w.episodes == 1 and np.allclose(hold.q_hold, [0.25, -0.1])
     assert np.allclose(tau, command)  # at the held posture, at rest: the last command
     joints.q = np.array([0.26, -0.1])  # it sags 10 mrad: the impedance pushes back, torque-limited
     tau, event = w.torque(26 * MS, 5 * MS, command, joints)
-    assert event is None and w.episodes == 2 and np.allclose(tau, [5.0 - 10.0, -7.0])
+    assert event is None and w.episodes == 1 and np.allclose(tau, [5.0 - 10.0, -7.0])
     joints.q = np.array([0.5, -0.1])
     assert w.torque(27 * MS, 5 * MS, command, joints)[0][0] == -100.0
     tau, event = w.torque(30 * MS, 28 * MS, command, joints)
-    assert event == "fresh" and tau is command and not w.stale
+    assert event == "fresh" and tau is command and not w.stale and w.waiting_steps == 2
 
 
 def _command(names, efforts, stamp_ns):

@@ -54,7 +54,7 @@ def test_pose_reference_round_trip_matches_the_trajectory_on_the_grid():
         wmax=4.0,
         dwmax=20.0,
     )
-    task, got = rt.decode_cartesian_reference(wire(rt.cartesian_reference_msg(MULTI, "chest", ref, t0_ns, T_NS)), T_NS)
+    task, got = rt.decode_cartesian_reference(rt.cartesian_reference_bytes("chest", ref, t0_ns, T_NS), T_NS)
     assert task == "chest" and len(got) == 201
     for k in range(0, 201, 7):
         t = (t0_ns + k * T_NS) * 1e-9
@@ -72,18 +72,19 @@ def test_pose_reference_round_trip_matches_the_trajectory_on_the_grid():
 
 
 def test_constant_reference_is_one_sample_held():
-    msg = rt.cartesian_reference_msg(MULTI, "com", Constant(pos=[0.01, 0.02, 0.8]), 7 * T_NS, T_NS)
-    assert len(msg.points) == 1
-    _, got = rt.decode_cartesian_reference(wire(msg), T_NS)
+    data = rt.cartesian_reference_bytes("com", Constant(pos=[0.01, 0.02, 0.8]), 7 * T_NS, T_NS)
+    assert len(MULTI[0].deserialize(data).points) == 1
+    _, got = rt.decode_cartesian_reference(data, T_NS)
+    assert len(got) == 1
     np.testing.assert_array_equal(got.sample(100.0).pos, [0.01, 0.02, 0.8])
 
 
 def test_posture_reference_round_trip_in_description_order():
     names = ["a", "b", "c"]
     ref = LSPB([0.0, 0.1, -0.2], [0.5, 0.1, 0.3], 0.5, t0=0.0)
-    msg = rt.posture_reference_msg(JT, names, ref, 0, T_NS)
+    data = rt.posture_reference_bytes(names, ref, 0, T_NS)
     # the receiver's description lists the joints in another order
-    got = rt.decode_posture_reference(wire(msg), JointMap(["c", "a", "b"]), T_NS)
+    got = rt.decode_posture_reference(data, JointMap(["c", "a", "b"]), T_NS)
     s = got.sample(0.25)
     want = ref.sample(0.25)
     np.testing.assert_allclose(s.pos, want.pos[[2, 0, 1]], atol=1e-12)
@@ -93,14 +94,14 @@ def test_posture_reference_round_trip_in_description_order():
 def test_reference_on_another_grid_or_malformed_is_refused():
     ref = LSPB([0.0, 0.0, 0.0], [0.1, 0.0, 0.0], 0.1)
     with pytest.raises(ValueError, match="controller runs every"):
-        rt.decode_cartesian_reference(rt.cartesian_reference_msg(MULTI, "com", ref, 0, 2 * T_NS), T_NS)
-    msg = rt.cartesian_reference_msg(MULTI, "com", ref, 0, T_NS)
+        rt.decode_cartesian_reference(rt.cartesian_reference_bytes("com", ref, 0, 2 * T_NS), T_NS)
+    msg = MULTI[0].deserialize(rt.cartesian_reference_bytes("com", ref, 0, T_NS))
     msg.points[3].transforms[0].translation.x = float("nan")
     with pytest.raises(ValueError, match="non-finite"):
-        rt.decode_cartesian_reference(msg, T_NS)
+        rt.decode_cartesian_reference(msg.serialize(), T_NS)
     msg.joint_names = ["com", "chest"]
     with pytest.raises(ValueError, match="one task name"):
-        rt.decode_cartesian_reference(msg, T_NS)
+        rt.decode_cartesian_reference(msg.serialize(), T_NS)
 
 
 def test_settings_round_trip_and_bad_settings():

@@ -73,6 +73,8 @@ _FROM_BACKEND = (
     "create_codec_publisher",
     "create_codec_subscription",
     "codec_message",
+    "create_wire_publisher",
+    "create_wire_subscription",
     "remove_ros_args",
     "QOS_STATE",
     "QOS_CLOCK",

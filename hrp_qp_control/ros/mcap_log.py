@@ -114,11 +114,14 @@ class McapLog:
         self.counts[topic] = 0
 
     def write(self, topic: str, msg, t_ns: int) -> None:
-        channel, serialize = self._channels[topic]
         out = bytearray(cdr.HEADER)
-        serialize(msg, out)
+        self._channels[topic][1](msg, out)
+        self.write_bytes(topic, bytes(out), t_ns)
+
+    def write_bytes(self, topic: str, data: bytes, t_ns: int) -> None:
+        """A message already in CDR bytes (its encapsulation header included)."""
         self._writer.add_message(
-            channel, log_time=t_ns, data=bytes(out), publish_time=t_ns, sequence=self.counts[topic]
+            self._channels[topic][0], log_time=t_ns, data=data, publish_time=t_ns, sequence=self.counts[topic]
         )
         self.counts[topic] += 1
 
@@ -275,18 +278,6 @@ def write_closed_loop(
     t_ns = np.round(np.asarray(log.t[:n]) * 1e9).astype(np.int64)
     clipped = np.count_nonzero(np.abs(log.tau_unclipped[:n]) > np.abs(log.tau[:n]) + 1e-12, axis=1)
     desired = {task: v for task, v in (desired or {}).items() if task != "posture"}
-    multi_types = tuple(
-        _factory(t)
-        for t in (
-            "trajectory_msgs/msg/MultiDOFJointTrajectory",
-            "trajectory_msgs/msg/MultiDOFJointTrajectoryPoint",
-            "geometry_msgs/msg/Transform",
-            "geometry_msgs/msg/Twist",
-        )
-    )
-    jt_types = tuple(
-        _factory(t) for t in ("trajectory_msgs/msg/JointTrajectory", "trajectory_msgs/msg/JointTrajectoryPoint")
-    )
     changes: dict[int, list] = {}
     for k, task, ref in reference_changes:
         changes.setdefault(k, []).append((task, ref))
@@ -359,11 +350,9 @@ def write_closed_loop(
                 )
             for task, ref in changes.get(k, ()):
                 if task == "posture":
-                    out.write(rt.POSTURE_REFERENCE, rt.posture_reference_msg(jt_types, names, ref, ns, period_ns), ns)
+                    out.write_bytes(rt.POSTURE_REFERENCE, rt.posture_reference_bytes(names, ref, ns, period_ns), ns)
                 else:
-                    out.write(
-                        rt.CARTESIAN_REFERENCE, rt.cartesian_reference_msg(multi_types, task, ref, ns, period_ns), ns
-                    )
+                    out.write_bytes(rt.CARTESIAN_REFERENCE, rt.cartesian_reference_bytes(task, ref, ns, period_ns), ns)
             clock = new("rosgraph_msgs/msg/Clock")
             set_time_ns(clock.clock, ns)
             out.write(st.CLOCK, clock, ns)

@@ -69,14 +69,17 @@ class ReferenceInput:
         """Subscribe the three topics; `guard(fn, what)` makes each callback one that never raises
         (ros/startup.py guarded); `then` runs after each message (the node's lockstep gate)."""
         refs, latched = ros.qos_of(rt.REFERENCE_QOS), ros.qos_of(rt.SETTINGS_QOS)
-        for kind, topic, take, qos in (
-            ("trajectory_msgs/msg/MultiDOFJointTrajectory", rt.CARTESIAN_REFERENCE, self.cartesian, refs),
-            ("trajectory_msgs/msg/JointTrajectory", rt.POSTURE_REFERENCE, self.posture, refs),
-            ("diagnostic_msgs/msg/DiagnosticArray", rt.TASK_SETTINGS, self.settings, latched),
+        # a reference is hundreds of points: its bytes are decoded straight into arrays
+        # (ros/middleware/trajectory_wire.py), the settings by the package's codec
+        for kind, topic, take in (
+            ("trajectory_msgs/msg/MultiDOFJointTrajectory", rt.CARTESIAN_REFERENCE, self.cartesian),
+            ("trajectory_msgs/msg/JointTrajectory", rt.POSTURE_REFERENCE, self.posture),
         ):
-            # the package's codec: a reference is hundreds of points (ros/middleware/rclpy_backend.py)
-            callback = guard(_then(take, then), topic)
-            sub = ros.create_codec_subscription(node, kind, topic, callback, qos)
+            ros.create_wire_subscription(node, kind, topic, guard(_then(take, then), topic), refs)
+        settings = guard(_then(self.settings, then), rt.TASK_SETTINGS)
+        sub = ros.create_codec_subscription(
+            node, "diagnostic_msgs/msg/DiagnosticArray", rt.TASK_SETTINGS, settings, latched
+        )
         self._settings_sub = sub
 
     @property
@@ -139,20 +142,20 @@ class ReferenceInput:
         self.log.error(f"{what} rejected: {reason}")
 
     # -- the three topics -----------------------------------------------------------------------
-    def cartesian(self, msg) -> None:
+    def cartesian(self, data: bytes) -> None:
         self.received_cartesian += 1
         try:
-            task, ref = rt.decode_cartesian_reference(msg, self.period_ns)
+            task, ref = rt.decode_cartesian_reference(data, self.period_ns)
         except ValueError as e:
             return self._reject("cartesian reference", e)
         if task not in self.ctrl.tasks or task == "posture":
             return self._reject("cartesian reference", f"unknown task '{task}'")
         self.pending.push(ref.t0_ns, f"{task} reference", lambda: self.ctrl.set_reference(task, ref))
 
-    def posture(self, msg) -> None:
+    def posture(self, data: bytes) -> None:
         self.received_posture += 1
         try:
-            ref = rt.decode_posture_reference(msg, self.joints, self.period_ns)
+            ref = rt.decode_posture_reference(data, self.joints, self.period_ns)
         except ValueError as e:
             return self._reject("posture reference", e)
         self.pending.push(ref.t0_ns, "posture reference", lambda: self.ctrl.set_reference("posture", ref))

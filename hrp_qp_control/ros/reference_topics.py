@@ -32,7 +32,8 @@ import numpy as np
 
 from hrp_qp_control.controller.reference import Sample
 from hrp_qp_control.robot.state import rotation_to_quaternion
-from .conversions import set_time_ns, time_to_ns
+from .conversions import set_time_ns
+from .middleware import trajectory_wire as wire
 from .middleware.profiles import QosSpec
 
 CARTESIAN_REFERENCE = "/controller/reference/cartesian"
@@ -112,74 +113,44 @@ def _stack(values, n: int, width: int) -> np.ndarray:
     return out
 
 
-def cartesian_reference_msg(msg_types, task: str, ref, t0_ns: int, period_ns: int):
-    """MultiDOFJointTrajectory of `ref` sampled from t0 (see module doc)."""
-    Traj, Point, Transform, Twist = msg_types
-    Vector3, Quaternion = type(Twist().linear), type(Transform().rotation)
-    Duration = type(Point().time_from_start)
-    msg = Traj()
-    set_time_ns(msg.header.stamp, t0_ns)
-    msg.header.frame_id = "world"
-    msg.joint_names = [task]
-    grid = grid_samples(ref, t0_ns, period_ns)
-    samples = [s for _, s in grid]
+def _table(samples) -> np.ndarray:
+    """(n, 19) plain floats of pose samples: translation, rotation (x, y, z, w), velocity, acceleration."""
     n = len(samples)
     identity = rotation_to_quaternion(_I3)
-    # one (n, 19) table of plain floats: translation, rotation (x, y, z, w), velocity, acceleration
-    table = np.hstack(
+    return np.hstack(
         [
             _stack((s.pos for s in samples), n, 3),
             np.array([identity if s.rot is None else rotation_to_quaternion(s.rot) for s in samples], float),
             *(_stack((getattr(s, f) for s in samples), n, 3) for f in ("vel", "omega", "acc", "domega")),
         ]
     )
-    points = []
-    for (dt_ns, _), r in zip(grid, table.tolist()):
-        sec, nanosec = divmod(int(dt_ns), 1_000_000_000)
-        points.append(
-            Point(
-                transforms=[
-                    Transform(
-                        translation=Vector3(x=r[0], y=r[1], z=r[2]), rotation=Quaternion(x=r[3], y=r[4], z=r[5], w=r[6])
-                    )
-                ],
-                velocities=[Twist(linear=Vector3(x=r[7], y=r[8], z=r[9]), angular=Vector3(x=r[10], y=r[11], z=r[12]))],
-                accelerations=[
-                    Twist(linear=Vector3(x=r[13], y=r[14], z=r[15]), angular=Vector3(x=r[16], y=r[17], z=r[18]))
-                ],
-                time_from_start=Duration(sec=sec, nanosec=nanosec),
-            )
-        )
-    msg.points = points
-    return msg
 
 
-def _grid_period(points, default_ns: int) -> int:
-    if len(points) < 2:
-        return default_ns
-    return time_to_ns(points[1].time_from_start) - time_to_ns(points[0].time_from_start)
+def cartesian_reference_bytes(task: str, ref, t0_ns: int, period_ns: int) -> bytes:
+    """The CDR bytes of the MultiDOFJointTrajectory of `ref` sampled from t0 (see module doc)."""
+    grid = grid_samples(ref, t0_ns, period_ns)
+    times = np.array([dt for dt, _ in grid], dtype=np.int64)
+    return wire.encode_multi_dof(t0_ns, "world", [task], _table([s for _, s in grid]), times)
 
 
-def _cartesian_row(p) -> tuple:
-    """The 19 numbers of one point (as `_stack` orders them); ValueError unless one of each."""
-    if len(p.transforms) != 1 or len(p.velocities) != 1 or len(p.accelerations) != 1:
-        raise ValueError("every point needs one transform, one velocity and one acceleration")
-    tf, v, a = p.transforms[0], p.velocities[0], p.accelerations[0]
-    t, q, vl, va, al, aa = tf.translation, tf.rotation, v.linear, v.angular, a.linear, a.angular
-    return (t.x, t.y, t.z, q.x, q.y, q.z, q.w, vl.x, vl.y, vl.z, va.x, va.y, va.z, al.x, al.y, al.z, aa.x, aa.y, aa.z)
-
-
-def decode_cartesian_reference(msg, period_ns: int) -> tuple[str, SampledReference]:
-    """(task, reference) of a /controller/reference/cartesian message; ValueError if malformed."""
-    if len(msg.joint_names) != 1:
-        raise ValueError(f"expected one task name, got {list(msg.joint_names)}")
-    pts = msg.points
-    if not pts:
-        raise ValueError("every point needs one transform, one velocity and one acceleration")
-    table = np.array([_cartesian_row(p) for p in pts], dtype=float)
-    step = _grid_period(pts, period_ns)
+def _check_grid(times: np.ndarray, period_ns: int) -> None:
+    """Point k must be at k periods from the stamp (the controller's grid)."""
+    step = int(times[1] - times[0]) if len(times) > 1 else period_ns
     if step != period_ns:
         raise ValueError(f"samples every {step} ns, the controller runs every {period_ns} ns")
+    if (times != np.arange(len(times)) * period_ns).any():
+        raise ValueError(f"point k must be k * {period_ns} ns from the stamp (the controller's grid)")
+
+
+def decode_cartesian_reference(data: bytes, period_ns: int) -> tuple[str, SampledReference]:
+    """(task, reference) of a /controller/reference/cartesian message's bytes; ValueError if malformed."""
+    traj = wire.decode_multi_dof(data)
+    if len(traj.names) != 1:
+        raise ValueError(f"expected one task name, got {list(traj.names)}")
+    if not len(traj.values):
+        raise ValueError(wire.MULTI_DOF_SHAPE)
+    _check_grid(traj.time_from_start_ns, period_ns)
+    table = traj.values
     if not np.all(np.isfinite(table)):
         raise ValueError("non-finite sample")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -187,9 +158,7 @@ def decode_cartesian_reference(msg, period_ns: int) -> tuple[str, SampledReferen
     if not np.all(np.isfinite(rot)):
         raise ValueError("non-finite sample")
     pos, vel, omega, acc, domega = (table[:, i : i + 3] for i in (0, 7, 10, 13, 16))
-    return msg.joint_names[0], SampledReference(
-        time_to_ns(msg.header.stamp), period_ns, pos, vel, acc, rot, omega, domega
-    )
+    return traj.names[0], SampledReference(traj.stamp_ns, period_ns, pos, vel, acc, rot, omega, domega)
 
 
 def _rotations(q_xyzw: np.ndarray) -> np.ndarray:
@@ -211,48 +180,28 @@ def _rotations(q_xyzw: np.ndarray) -> np.ndarray:
     ).reshape(-1, 3, 3)
 
 
-def posture_reference_msg(msg_types, joint_names, ref, t0_ns: int, period_ns: int):
-    Traj, Point = msg_types
-    Duration = type(Point().time_from_start)
-    msg = Traj()
-    set_time_ns(msg.header.stamp, t0_ns)
-    msg.joint_names = list(joint_names)
-    points = []
-    for dt_ns, s in grid_samples(ref, t0_ns, period_ns):
-        assert s.pos is not None  # a posture reference's samples carry positions
-        n = len(s.pos)
-        sec, nanosec = divmod(int(dt_ns), 1_000_000_000)
-        points.append(
-            Point(
-                positions=np.asarray(s.pos, float).tolist(),
-                velocities=_vec(s.vel, n).tolist(),
-                accelerations=_vec(s.acc, n).tolist(),
-                time_from_start=Duration(sec=sec, nanosec=nanosec),
-            )
-        )
-    msg.points = points
-    return msg
+def posture_reference_bytes(joint_names, ref, t0_ns: int, period_ns: int) -> bytes:
+    """The CDR bytes of the JointTrajectory of the posture reference `ref` sampled from t0."""
+    grid = grid_samples(ref, t0_ns, period_ns)
+    m = len(joint_names)
+    pos = np.array([np.asarray(s.pos, float) for _, s in grid]).reshape(len(grid), m)
+    vel, acc = (np.array([_vec(getattr(s, f), m) for _, s in grid]).reshape(len(grid), m) for f in ("vel", "acc"))
+    times = np.array([dt for dt, _ in grid], dtype=np.int64)
+    return wire.encode_joint_trajectory(t0_ns, "", joint_names, pos, vel, acc, times)
 
 
-def decode_posture_reference(msg, joint_order, period_ns: int) -> SampledReference:
+def decode_posture_reference(data: bytes, joint_order, period_ns: int) -> SampledReference:
     """The posture reference in description joint order (`joint_order`: state_input.JointMap)."""
-    pts = msg.points
-    if not pts:
+    traj = wire.decode_joint_trajectory(data)
+    if not len(traj.values):
         raise ValueError("no points")
-    step = _grid_period(pts, period_ns)
-    if step != period_ns:
-        raise ValueError(f"samples every {step} ns, the controller runs every {period_ns} ns")
-    perm = joint_order.permutation(msg.joint_names)
-    n = len(msg.joint_names)
-    if any(len(p.positions) != n or len(p.velocities) != n or len(p.accelerations) != n for p in pts):
-        raise ValueError("every point needs positions, velocities and accelerations for every joint")
-    pos, vel, acc = (
-        np.array([getattr(p, f) for p in pts], dtype=float).reshape(len(pts), n)[:, perm]
-        for f in ("positions", "velocities", "accelerations")
-    )
-    if not all(np.all(np.isfinite(a)) for a in (pos, vel, acc)):
+    _check_grid(traj.time_from_start_ns, period_ns)
+    perm = joint_order.permutation(list(traj.names))
+    n = len(traj.names)
+    pos, vel, acc = (traj.values[:, i * n : (i + 1) * n][:, perm] for i in range(3))
+    if not np.all(np.isfinite(traj.values)):
         raise ValueError("non-finite sample")
-    return SampledReference(time_to_ns(msg.header.stamp), period_ns, pos, vel, acc)
+    return SampledReference(traj.stamp_ns, period_ns, pos, vel, acc)
 
 
 # --- settings ---------------------------------------------------------------------------------

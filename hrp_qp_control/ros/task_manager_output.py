@@ -6,8 +6,8 @@ recorded, stamped `now_ns` (the update's state + reference_lead), and `flush` pu
 references, then the full set of settings with the sync heartbeat (everything taking effect before
 the next update's stamps is out). A task's newest reference replaces an unsent older one, and a task
 gets at most one reference per `min_reference_interval`: a flood of goals would otherwise become a
-flood of long reference messages (a 2 s one: ~4 ms to build, ~2 ms for the controller to take and
-decode). A deferred reference still arrives before its stamp (interval <= lead - update period).
+flood of long reference messages. A deferred reference still arrives before its stamp
+(interval <= lead - update period).
 
   /task_manager/status    diagnostic_msgs/DiagnosticStatus  latched, on change: message = phase
 """
@@ -19,13 +19,8 @@ from .middleware.profiles import QosSpec
 
 STATUS = "/task_manager/status"
 STATUS_QOS = QosSpec(reliable=True, depth=1, transient_local=True)
-MULTI_TYPES = (
-    "trajectory_msgs/msg/MultiDOFJointTrajectory",
-    "trajectory_msgs/msg/MultiDOFJointTrajectoryPoint",
-    "geometry_msgs/msg/Transform",
-    "geometry_msgs/msg/Twist",
-)
-POSTURE_TYPES = ("trajectory_msgs/msg/JointTrajectory", "trajectory_msgs/msg/JointTrajectoryPoint")
+CARTESIAN_TYPE = "trajectory_msgs/msg/MultiDOFJointTrajectory"
+POSTURE_TYPE = "trajectory_msgs/msg/JointTrajectory"
 SETTINGS_TYPES = (
     "diagnostic_msgs/msg/DiagnosticArray",
     "diagnostic_msgs/msg/DiagnosticStatus",
@@ -61,14 +56,12 @@ class ReferenceOutput:
     """The three publishers of the task manager -> controller contract, and what `relay` recorded."""
 
     def __init__(self, ros, node, joint_names, period_ns: int, update_ns: int, min_interval_ns: int):
-        # the package's codec: a reference is hundreds of points (ros/middleware/rclpy_backend.py)
-        msg = ros.codec_message
-        self.multi_types = tuple(msg(t) for t in MULTI_TYPES)
-        self.posture_types = tuple(msg(t) for t in POSTURE_TYPES)
-        self.settings_types = tuple(msg(t) for t in SETTINGS_TYPES)
+        # a reference is hundreds of points: its bytes are written straight from the sample arrays
+        # (ros/middleware/trajectory_wire.py); the settings go through the package's codec
+        self.settings_types = tuple(ros.codec_message(t) for t in SETTINGS_TYPES)
         refs = ros.qos_of(rt.REFERENCE_QOS)
-        self.pub_cartesian = ros.create_codec_publisher(node, MULTI_TYPES[0], rt.CARTESIAN_REFERENCE, refs)
-        self.pub_posture = ros.create_codec_publisher(node, POSTURE_TYPES[0], rt.POSTURE_REFERENCE, refs)
+        self.pub_cartesian = ros.create_wire_publisher(node, CARTESIAN_TYPE, rt.CARTESIAN_REFERENCE, refs)
+        self.pub_posture = ros.create_wire_publisher(node, POSTURE_TYPE, rt.POSTURE_REFERENCE, refs)
         self.pub_settings = ros.create_codec_publisher(
             node, SETTINGS_TYPES[0], rt.TASK_SETTINGS, ros.qos_of(rt.SETTINGS_QOS)
         )
@@ -103,12 +96,10 @@ class ReferenceOutput:
             t0, ref = self._unsent.pop(task)
             self._sent_at[task] = relay.now_ns
             if task == "posture":
-                self.pub_posture.publish(
-                    rt.posture_reference_msg(self.posture_types, self.joint_names, ref, t0, self.period_ns)
-                )
+                self.pub_posture.publish(rt.posture_reference_bytes(self.joint_names, ref, t0, self.period_ns))
                 self.sent_posture += 1
             else:
-                self.pub_cartesian.publish(rt.cartesian_reference_msg(self.multi_types, task, ref, t0, self.period_ns))
+                self.pub_cartesian.publish(rt.cartesian_reference_bytes(task, ref, t0, self.period_ns))
                 self.sent_cartesian += 1
         relay.references.clear()
         sync = rt.Sync(relay.now_ns + self.update_ns - 1, self.sent_cartesian, self.sent_posture)

@@ -74,7 +74,8 @@ def inprocess_rtf(
 _RTF = re.compile(r"real-time factor ([0-9.]+)")
 _ROUND_TRIP = re.compile(r"round trip state -> command median ([0-9.]+) ms p99 ([0-9.]+) ms max ([0-9.]+) ms")
 _FELL = re.compile(r"fell (True|False)")
-_STALE = re.compile(r"stale episodes (\d+)")
+_STALE = re.compile(r"stale episodes (\d+)")  # a command stream gone stale (not the wait for the first)
+_FIRST = re.compile(r"first command at t = ([0-9.]+) s")
 _SKIPPED = re.compile(r"skipped ticks (\d+)")
 _LATE = re.compile(r"late references (\d+)")
 BACKENDS = ("dds", "rclpy")
@@ -155,6 +156,7 @@ def nodes_run(
         "roundtrip_p99_us": float(trip.group(2)) * 1e3,
         "roundtrip_max_us": float(trip.group(3)) * 1e3,
         "stale_episodes": int(stale.group(1)),
+        "first_command_s": float(first.group(1)) if (first := _FIRST.search(summary)) else None,
         "skipped_ticks": int(skipped.group(1)),
         "late_references": int(late.group(1)),
         "fell": fell is not None and fell.group(1) == "True",
@@ -187,6 +189,7 @@ def ros_path(lockstep_s: float, realtime_s: float, robot: str | None = None, pro
             "nodes_lockstep_rtf": lock["rtf"],
             "realtime_skipped_ticks": real.get("skipped_ticks"),
             "realtime_stale_episodes": real.get("stale_episodes"),
+            "realtime_first_command_s": real.get("first_command_s"),
             "realtime_late_references": real.get("late_references"),
             **{f"realtime_roundtrip_{q}_us": real[f"roundtrip_{k}_us"] if measured else None for q, k in _QUANTILES},
             "lockstep": lock,

@@ -740,5 +740,30 @@ def create_codec_subscription(node, ros_type: str, topic: str, callback, qos) ->
     return node.create_subscription(message(ros_type), topic, callback, qos)
 
 
+class WirePublisher:
+    """A publisher of CDR bytes as they are (trajectory_wire encodes them)."""
+
+    def __init__(self, node, ros_type: str, topic: str, qos):
+        self._cls = dds_messages.wire_class(ros_type)
+        self._pub = node.create_publisher(self._cls, topic, qos)
+
+    def publish(self, data: bytes) -> None:
+        sample = self._cls()
+        sample.wire = data  # type: ignore[attr-defined]  # the wire class's one field
+        self._pub.publish(sample)
+
+    def get_subscription_count(self) -> int:
+        return self._pub.get_subscription_count()
+
+
+def create_wire_publisher(node, ros_type: str, topic: str, qos) -> WirePublisher:
+    return WirePublisher(node, ros_type, topic, qos)
+
+
+def create_wire_subscription(node, ros_type: str, topic: str, callback, qos) -> Subscription:
+    """A subscription whose callback gets each message's CDR bytes, undecoded."""
+    return node.create_subscription(dds_messages.wire_class(ros_type), topic, lambda m: callback(m.wire), qos)
+
+
 def remove_ros_args(argv: list[str]) -> list[str]:
     return split_ros_args(argv)[1]

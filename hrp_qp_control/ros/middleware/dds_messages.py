@@ -137,8 +137,16 @@ def get(ros_type: str) -> type[IdlStruct]:
         return _build(ros_type)
 
 
+def wire_class(ros_type: str) -> type[IdlStruct]:
+    """`ros_type`'s DDS type (the same name and type information as `get`'s class) whose instances
+    only carry their CDR bytes, `wire`: published as they are and taken without decoding, for the
+    topics whose messages the package encodes and decodes itself (trajectory_wire)."""
+    with _lock:
+        return _build(ros_type, wire=True)
+
+
 @functools.cache
-def _build(ros_type: str) -> type[IdlStruct]:
+def _build(ros_type: str, wire: bool = False) -> type[IdlStruct]:
     try:
         consts, fields = typestore().fielddefs[ros_type]
     except KeyError:
@@ -150,9 +158,10 @@ def _build(ros_type: str) -> type[IdlStruct]:
     for name, desc in fields:
         namespace["__annotations__"][name] = _field_type(desc)
         namespace[name] = _default(desc)
-    namespace["serialize"] = _fast_serialize
-    namespace["deserialize"] = classmethod(_fast_deserialize)
+    namespace["serialize"] = _wire_serialize if wire else _fast_serialize
+    namespace["deserialize"] = classmethod(_wire_deserialize if wire else _fast_deserialize)
     namespace["__ros_type__"] = ros_type
+    namespace["__wire__"] = wire
     namespace["__ros_fields__"] = tuple(name for name, _ in fields)
     struct = cast(type[IdlStruct], IdlMeta(class_name, (IdlStruct,), namespace))
     cls = dataclasses.dataclass(cdrv0(struct))
@@ -177,3 +186,13 @@ def _fast_deserialize(cls, data, has_header: bool = True, use_version_2=None):
     if has_header and data[:2] == cdr.HEADER[:2]:
         return cdr.deserializer(cls.__ros_type__, typestore().fielddefs, get)(data, 4)[0]
     return cls.__idl__.deserialize(data, has_header=has_header, use_version_2=use_version_2)
+
+
+def _wire_serialize(self, buffer=None, endianness=None, use_version_2=None) -> bytes:
+    return self.wire
+
+
+def _wire_deserialize(cls, data, has_header: bool = True, use_version_2=None):
+    sample = cls()
+    sample.wire = bytes(data)
+    return sample

@@ -271,6 +271,28 @@ def create_codec_publisher(node, ros_type: str, topic: str, qos) -> CodecPublish
     return CodecPublisher(node, ros_type, topic, qos)
 
 
+class WirePublisher:
+    """An rclpy publisher of CDR bytes as they are (trajectory_wire encodes them)."""
+
+    def __init__(self, node, ros_type: str, topic: str, qos):
+        self._pub = node.create_publisher(message(ros_type), topic, qos)
+
+    def publish(self, data: bytes) -> None:
+        self._pub.publish(data)
+
+    def get_subscription_count(self) -> int:
+        return self._pub.get_subscription_count()
+
+
+def create_wire_publisher(node, ros_type: str, topic: str, qos) -> WirePublisher:
+    return WirePublisher(node, ros_type, topic, qos)
+
+
+def create_wire_subscription(node, ros_type: str, topic: str, callback, qos):
+    """A subscription whose callback gets each message's CDR bytes, undecoded."""
+    return node.create_subscription(message(ros_type), topic, callback, qos, raw=True)
+
+
 def create_codec_subscription(node, ros_type: str, topic: str, callback, qos):
     """A subscription whose callback gets `codec_message` instances, deserialised by the codec.
 
