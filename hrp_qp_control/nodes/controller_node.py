@@ -14,7 +14,9 @@ everything taking effect by t is published and those messages have arrived (at m
 `task_manager_timeout` wall seconds, then logged and counted): two lockstep runs are then
 identical whatever the machine load.
 mode `realtime`: a 200 Hz timer on ROS time (sim time under use_sim_time) steps on the latest
-state. The state -> command delay is measured and, with `derate_lambda`, lambda is lowered to what
+state. A tick that finds no state newer than the last one stepped (the clock's message came in
+before the state of its stamp) is owed: the next state to arrive is stepped on arrival, not
+left for the next tick (which would skip it). The state -> command delay is measured and, with `derate_lambda`, lambda is lowered to what
 that delay tolerates (controller/integral.py DelayDerating); the diagnostics say when and why.
 
 A state stamp that goes back is a new simulation: what the task manager sent for the old one is
@@ -98,6 +100,7 @@ class ControllerNode:
         self.last_stamp: int | None = None  # of the last stepped state
         self._answer: tuple | None = None  # its command messages
         self.latest_state = None  # realtime: the newest state
+        self.tick_owed = False  # realtime: the last tick found no new state to step
         self.waiting = None  # lockstep: the state held until the task manager's references are in
         self.callback_errors, self.last_error = 0, ""
         self.solve_ms: deque[float] = deque(maxlen=200)
@@ -121,6 +124,9 @@ class ControllerNode:
             self._step_when_synced()
         else:
             self.latest_state = arrival.state
+            if self.tick_owed:
+                self.tick_owed = False
+                self.step(arrival.state)
 
     def _rejected(self, arrival) -> None:
         if arrival.robot_mismatch:  # the node stops (exit 2)
@@ -147,6 +153,8 @@ class ControllerNode:
                 self._answer_safe(self.safety.last_valid.stamp)
         elif latest is not None and latest.stamp != self.last_stamp:
             self.step(latest)
+        else:
+            self.tick_owed = latest is not None
 
     # -- the step and its outputs -----------------------------------------------------------------
     def step(self, state) -> None:
