@@ -63,7 +63,8 @@ def per_point_cartesian_msg(task, ref, t0_ns, types=MULTI):
     msg.header.frame_id = "world"
     msg.joint_names = [task]
     zero = np.zeros(3)
-    for dt_ns, s in rt.grid_samples(ref, t0_ns, T_NS):
+    for dt_ns in rt.grid_times(ref, t0_ns, T_NS).tolist():
+        s = ref.sample((t0_ns + dt_ns) * 1e-9)
         tf, vel, acc = Transform(), Twist(), Twist()
         set_xyz(tf.translation, s.pos)
         set_quat_xyzw(tf.rotation, rotation_to_quaternion(np.eye(3) if s.rot is None else s.rot))
@@ -97,7 +98,8 @@ def per_point_posture_msg(names, ref, t0_ns, types=JT):
     msg = Traj()
     set_time_ns(msg.header.stamp, t0_ns)
     msg.joint_names = list(names)
-    for dt_ns, s in rt.grid_samples(ref, t0_ns, T_NS):
+    for dt_ns in rt.grid_times(ref, t0_ns, T_NS).tolist():
+        s = ref.sample((t0_ns + dt_ns) * 1e-9)
         p = Point(positions=list(s.pos), velocities=list(s.vel), accelerations=list(s.acc))
         p.time_from_start.sec, p.time_from_start.nanosec = divmod(dt_ns, 1_000_000_000)
         msg.points.append(p)
@@ -118,7 +120,16 @@ def test_cartesian_round_trip_and_same_bytes_as_per_point(seed, n, oriented, nam
     """The task name's length moves the points to either alignment (mod 8)."""
     ref = random_table(seed, n, oriented)
     data = rt.cartesian_reference_bytes(name, ref, ref.t0_ns, T_NS)
-    assert data == per_point_cartesian_msg(name, ref, ref.t0_ns).serialize()
+    msg = MULTI[0].deserialize(data)  # the generic codec reads the bytes and writes them back as they are
+    assert msg.serialize() == data
+    want = per_point_cartesian_msg(name, ref, ref.t0_ns)
+    assert (msg.joint_names, msg.header) == (want.joint_names, want.header) and len(msg.points) == n
+    # quaternions to the last bit (normalised another way), the rest exactly
+    got_q = np.array([quat_xyzw(p.transforms[0].rotation) for p in msg.points])
+    want_q = np.array([quat_xyzw(p.transforms[0].rotation) for p in want.points])
+    np.testing.assert_allclose(got_q, want_q, rtol=0, atol=4e-16)
+    rest = lambda m: [(p.transforms[0].translation, p.velocities, p.accelerations, p.time_from_start) for p in m.points]
+    assert rest(msg) == rest(want)
     task, got = rt.decode_cartesian_reference(data, T_NS)
     assert task == name and len(got) == n and got.t0_ns == ref.t0_ns
     pos, vel, acc, rot, omega, domega = ref.arrays
@@ -250,10 +261,15 @@ def test_the_reference_bytes_are_rclpys_both_ways(seed, n, oriented):
 
     ref = random_table(seed, n, oriented)
     ours = rt.cartesian_reference_bytes("chest", ref, ref.t0_ns, T_NS)
-    theirs = per_point_cartesian_msg("chest", ref, ref.t0_ns, rclpy_types[:4])
-    assert ours == serialize_message(theirs)
-    back = deserialize_message(ours, rclpy_types[0])
+    back = deserialize_message(ours, rclpy_types[0])  # rclpy reads ours and writes the same bytes
+    assert serialize_message(back) == ours
     assert [p.transforms[0].translation.x for p in back.points] == list(ref.arrays[0][:, 0])
+    theirs = serialize_message(per_point_cartesian_msg("chest", ref, ref.t0_ns, rclpy_types[:4]))
+    _, from_theirs = rt.decode_cartesian_reference(theirs, T_NS)
+    _, from_ours = rt.decode_cartesian_reference(ours, T_NS)
+    for field in ("pos", "vel", "acc", "omega", "domega"):
+        np.testing.assert_array_equal(getattr(from_theirs, field), getattr(from_ours, field))
+    np.testing.assert_allclose(from_theirs.rot, from_ours.rot, rtol=0, atol=1e-15)
     names = [f"joint_{i}" for i in range(7)]
     posture = random_table(seed, n, False, width=7)
     ours = rt.posture_reference_bytes(names, posture, posture.t0_ns, T_NS)

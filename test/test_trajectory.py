@@ -236,3 +236,63 @@ def test_waypoint_segment_within_rounding_of_its_minimum_time_keeps_its_duration
     ts = np.linspace(first.t_start, first.t_end, 2001)
     pos = np.array([first.sample(t).pos[0] for t in ts])
     assert np.all(np.diff(pos) >= -1e-15)  # monotone, no overshoot
+
+
+# --- many samples at once (what the task manager sends): equal to one sample at a time ----------
+
+
+def _per_sample(traj, ts):
+    from hrp_qp_control.controller.reference import stack_samples
+
+    return stack_samples([traj.sample(float(t)) for t in ts])
+
+
+def _assert_same_samples(many, one, atol=1e-14):
+    for field in ("pos", "vel", "acc", "rot", "omega", "domega"):
+        a, b = getattr(many, field), getattr(one, field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            assert a.shape == b.shape, field
+            np.testing.assert_allclose(a, b, rtol=0, atol=atol, err_msg=field)
+
+
+@settings(max_examples=40, deadline=None)
+@given(p0=vec3, p1=vec3, w=vec3, duration=positive, t0=st.floats(-1.0, 1.0))
+def test_sample_many_equals_sample_at_each_time(p0, p1, w, duration, t0):
+    from hrp_qp_control.controller.reference import Constant, sample_many
+
+    R0, R1 = pin.exp3(w), pin.exp3(w[::-1] * 0.7)
+    trajectories = [
+        LSPB(p0, p1, duration, t0=t0),
+        LSPB(float(p0[0]), float(p1[0]), duration, t0=t0),  # a scalar
+        OrientationLSPB(R0, R1, duration, t0=t0),
+        PoseLSPB((p0, R0), (p1, R1), duration, t0=t0),
+        through_waypoints(lambda a, b, d, t: LSPB(a, b, d, t0=t), p0, [duration, 2 * duration], [p1, p0], t0=t0),
+        Constant(pos=p0, rot=R0),
+    ]
+    for traj in trajectories:
+        start, end = getattr(traj, "t_start", t0), getattr(traj, "t_end", t0 + duration)
+        # before, on and after each blend boundary and the ends, and a dense grid
+        ts = np.concatenate([np.linspace(start - 0.1, end + 0.1, 157), [start, end, (start + end) / 2]])
+        _assert_same_samples(traj.sample_many(ts), _per_sample(traj, ts))
+        _assert_same_samples(sample_many(traj, ts), _per_sample(traj, ts))
+
+
+def test_sample_many_falls_back_to_sample_for_a_users_reference():
+    from hrp_qp_control.controller.reference import Sample, sample_many
+
+    class Wave:  # a user's reference: sample() only
+        def sample(self, t):
+            return Sample(pos=np.array([math.sin(t), t]), vel=np.array([math.cos(t), 1.0]))
+
+    got = sample_many(Wave(), [0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(got.pos[:, 1], [0.0, 0.5, 1.0])
+    np.testing.assert_array_equal(got.acc, np.zeros((3, 2)))  # no acceleration given: zero
+    assert got.rot is None and got.omega is None
+
+    class Broken:
+        def sample(self, t):
+            return Sample(pos=np.zeros(2)) if t < 0.5 else Sample()
+
+    with pytest.raises(ValueError, match="'pos' at some times only"):
+        sample_many(Broken(), [0.0, 1.0])

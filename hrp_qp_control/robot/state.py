@@ -21,6 +21,39 @@ def rotation_to_quaternion(R: np.ndarray) -> tuple:
     return tuple(pin.Quaternion(R).normalized().coeffs())
 
 
+def rotations_to_quaternions(R: np.ndarray) -> np.ndarray:
+    """(n, 4) unit quaternions (x, y, z, w) of n rotation matrices (n, 3, 3): `rotation_to_quaternion`
+    at each, by the same method (Eigen's, from the trace or the largest diagonal element)."""
+    R = np.asarray(R, dtype=float)
+    q = np.empty((len(R), 4))  # x, y, z, w
+    trace = np.einsum("nii->n", R)
+    pos = trace > 0
+    s = np.sqrt(np.where(pos, trace, 0.0) + 1.0)
+    q[:, 3] = 0.5 * s
+    f = 0.5 / s
+    q[:, 0] = (R[:, 2, 1] - R[:, 1, 2]) * f
+    q[:, 1] = (R[:, 0, 2] - R[:, 2, 0]) * f
+    q[:, 2] = (R[:, 1, 0] - R[:, 0, 1]) * f
+    diag = np.einsum("nii->ni", R)
+    first = np.where(diag[:, 1] > diag[:, 0], 1, 0)
+    first = np.where(diag[:, 2] > diag[np.arange(len(R)), first], 2, first)
+    for i in range(3):
+        at = ~pos & (first == i)
+        if not at.any():
+            continue
+        j, k = (i + 1) % 3, (i + 2) % 3
+        Ri = R[at]
+        s = np.sqrt(Ri[:, i, i] - Ri[:, j, j] - Ri[:, k, k] + 1.0)
+        f = 0.5 / s
+        rows = np.empty((len(Ri), 4))
+        rows[:, i] = 0.5 * s
+        rows[:, 3] = (Ri[:, k, j] - Ri[:, j, k]) * f
+        rows[:, j] = (Ri[:, j, i] + Ri[:, i, j]) * f
+        rows[:, k] = (Ri[:, k, i] + Ri[:, i, k]) * f
+        q[at] = rows
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
 def mujoco_to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A MuJoCo free-joint state (qpos, qvel) as pinocchio's (q, v): quaternion wxyz -> xyzw, the
     base's world velocity rotated into its own axes (the module docstring has both conventions).

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hrp_qp_control.controller.reference import Sample
-from hrp_qp_control.robot.state import rotation_to_quaternion
+from hrp_qp_control.controller.reference import Sample, Samples, sample_many
+from hrp_qp_control.robot.state import rotation_to_quaternion, rotations_to_quaternions
 from .conversions import set_time_ns
 from .middleware import trajectory_wire as wire
 from .middleware.profiles import QosSpec
@@ -91,46 +91,37 @@ class SampledReference:
         )
 
 
-def grid_samples(ref, t0_ns: int, period_ns: int, max_samples: int = 100_000) -> list[tuple[float, Sample]]:
-    """(t, ref.sample(t)) on t0 + k period up to the reference's end (`t_end`; one sample without)."""
+def grid_times(ref, t0_ns: int, period_ns: int, max_samples: int = 100_000) -> np.ndarray:
+    """Offsets k period (ns, int64) from t0 up to the reference's end (`t_end`; one sample without)."""
     t_end = getattr(ref, "t_end", None)
     n = 1 if t_end is None else int(np.ceil(max(0.0, t_end * 1e9 - t0_ns) / period_ns - 1e-9)) + 1
     if n > max_samples:
         raise ValueError(f"reference of {n} samples exceeds {max_samples}")
-    return [(k * period_ns, ref.sample((t0_ns + k * period_ns) * 1e-9)) for k in range(n)]
+    return np.arange(n, dtype=np.int64) * period_ns
 
 
-def _vec(v, n=3) -> np.ndarray:
-    return np.zeros(n) if v is None else np.asarray(v, dtype=float)
+def _grid(ref, t0_ns: int, period_ns: int) -> tuple[np.ndarray, Samples]:
+    offsets = grid_times(ref, t0_ns, period_ns)
+    return offsets, sample_many(ref, (t0_ns + offsets) * 1e-9)
 
 
-def _stack(values, n: int, width: int) -> np.ndarray:
-    """(n, width) float array of per-sample vectors, zeros where a sample has none (None)."""
-    out = np.zeros((n, width))
-    for k, v in enumerate(values):
-        if v is not None:
-            out[k] = v
-    return out
+def _rows(values, n: int, width: int) -> np.ndarray:
+    """(n, width) floats: `values`, or zeros where the reference has none (a rate's None)."""
+    return np.zeros((n, width)) if values is None else np.asarray(values, dtype=float).reshape(n, width)
 
 
-def _table(samples) -> np.ndarray:
+def _table(samples: Samples, n: int) -> np.ndarray:
     """(n, 19) plain floats of pose samples: translation, rotation (x, y, z, w), velocity, acceleration."""
-    n = len(samples)
-    identity = rotation_to_quaternion(_I3)
-    return np.hstack(
-        [
-            _stack((s.pos for s in samples), n, 3),
-            np.array([identity if s.rot is None else rotation_to_quaternion(s.rot) for s in samples], float),
-            *(_stack((getattr(s, f) for s in samples), n, 3) for f in ("vel", "omega", "acc", "domega")),
-        ]
-    )
+    rot = samples.rot
+    quat = np.tile(rotation_to_quaternion(_I3), (n, 1)) if rot is None else rotations_to_quaternions(rot)
+    rows = (_rows(getattr(samples, f), n, 3) for f in ("vel", "omega", "acc", "domega"))
+    return np.hstack([_rows(samples.pos, n, 3), quat, *rows])
 
 
 def cartesian_reference_bytes(task: str, ref, t0_ns: int, period_ns: int) -> bytes:
     """The CDR bytes of the MultiDOFJointTrajectory of `ref` sampled from t0 (see module doc)."""
-    grid = grid_samples(ref, t0_ns, period_ns)
-    times = np.array([dt for dt, _ in grid], dtype=np.int64)
-    return wire.encode_multi_dof(t0_ns, "world", [task], _table([s for _, s in grid]), times)
+    offsets, samples = _grid(ref, t0_ns, period_ns)
+    return wire.encode_multi_dof(t0_ns, "world", [task], _table(samples, len(offsets)), offsets)
 
 
 def _check_grid(times: np.ndarray, period_ns: int) -> None:
@@ -182,12 +173,12 @@ def _rotations(q_xyzw: np.ndarray) -> np.ndarray:
 
 def posture_reference_bytes(joint_names, ref, t0_ns: int, period_ns: int) -> bytes:
     """The CDR bytes of the JointTrajectory of the posture reference `ref` sampled from t0."""
-    grid = grid_samples(ref, t0_ns, period_ns)
-    m = len(joint_names)
-    pos = np.array([np.asarray(s.pos, float) for _, s in grid]).reshape(len(grid), m)
-    vel, acc = (np.array([_vec(getattr(s, f), m) for _, s in grid]).reshape(len(grid), m) for f in ("vel", "acc"))
-    times = np.array([dt for dt, _ in grid], dtype=np.int64)
-    return wire.encode_joint_trajectory(t0_ns, "", joint_names, pos, vel, acc, times)
+    offsets, samples = _grid(ref, t0_ns, period_ns)
+    if samples.pos is None:
+        raise ValueError("a posture reference's samples need joint positions")
+    n, m = len(offsets), len(joint_names)
+    pos, vel, acc = (_rows(getattr(samples, f), n, m) for f in ("pos", "vel", "acc"))
+    return wire.encode_joint_trajectory(t0_ns, "", joint_names, pos, vel, acc, offsets)
 
 
 def decode_posture_reference(data: bytes, joint_order, period_ns: int) -> SampledReference:

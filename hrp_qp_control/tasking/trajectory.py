@@ -24,7 +24,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from hrp_qp_control.controller.reference import Reference, Sample
+from hrp_qp_control.controller.reference import Reference, Sample, Samples, sample_many
 
 _REL_TOL = 1e-9
 
@@ -108,6 +108,19 @@ class LSPBProfile:
             v = v_hi
         return cls(h, tf, v, v * v / (v * tf - h))
 
+    def many(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`self(tau)` at each of the times `tau`: (sigma, sigma', sigma'') arrays."""
+        h, tf, tb, a, v = self.length, self.duration, self.blend_time, self.blend_acceleration, self.cruise_velocity
+        tau = np.asarray(tau, dtype=float)
+        if h == 0:
+            return np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
+        r = tf - tau
+        phases = [tau <= 0, tau >= tf, tau < tb, tau <= tf - tb]  # np.select: the first true one
+        s = np.select(phases, [0.0, h, 0.5 * a * tau * tau, v * (tau - 0.5 * tb)], h - 0.5 * a * r * r)
+        ds = np.select(phases, [0.0, 0.0, a * tau, v], a * r)
+        dds = np.select(phases, [0.0, 0.0, a, 0.0], -a)
+        return s, ds, dds
+
     def __call__(self, tau: float) -> tuple[float, float, float]:
         h, tf, tb, a = self.length, self.duration, self.blend_time, self.blend_acceleration
         if h == 0 or tau <= 0:
@@ -146,6 +159,14 @@ class LSPB:
         u = self._direction
         return Sample(pos=self.start + u * s, vel=u * ds, acc=u * dds)
 
+    def sample_many(self, ts: np.ndarray) -> Samples:
+        """`sample` at each of the times `ts`, one row per time."""
+        s, ds, dds = self.profile.many(ts - self.t_start)
+        u = self._direction
+        return Samples(
+            pos=self.start + np.multiply.outer(s, u), vel=np.multiply.outer(ds, u), acc=np.multiply.outer(dds, u)
+        )
+
 
 def _check_rotation(R, name) -> np.ndarray:
     R = np.array(R, dtype=float)
@@ -178,6 +199,16 @@ class OrientationLSPB:
         s, ds, dds = self.profile(t - self.t_start)
         rot = self.goal.copy() if t >= self.t_end else self.start @ pin.exp3(self._axis * s)
         return Sample(rot=rot, omega=self._axis_world * ds, domega=self._axis_world * dds)
+
+    def sample_many(self, ts: np.ndarray) -> Samples:
+        """`sample` at each of the times `ts` (exp3 of the unit axis by Rodrigues' formula)."""
+        s, ds, dds = self.profile.many(ts - self.t_start)
+        K = pin.skew(self._axis)
+        R0K = self.start @ K
+        rot = self.start + np.multiply.outer(np.sin(s), R0K) + np.multiply.outer(1 - np.cos(s), R0K @ K)
+        rot[ts >= self.t_end] = self.goal
+        w = self._axis_world
+        return Samples(rot=rot, omega=np.multiply.outer(ds, w), domega=np.multiply.outer(dds, w))
 
 
 class PoseLSPB:
@@ -214,6 +245,11 @@ class PoseLSPB:
         p, r = self.position.sample(t), self.orientation.sample(t)
         return Sample(pos=p.pos, vel=p.vel, acc=p.acc, rot=r.rot, omega=r.omega, domega=r.domega)
 
+    def sample_many(self, ts: np.ndarray) -> Samples:
+        """`sample` at each of the times `ts`, one row per time."""
+        p, r = self.position.sample_many(ts), self.orientation.sample_many(ts)
+        return Samples(pos=p.pos, vel=p.vel, acc=p.acc, rot=r.rot, omega=r.omega, domega=r.domega)
+
 
 class Piecewise:
     """Consecutive trajectories (each segment's t_start is the previous one's t_end)."""
@@ -233,6 +269,23 @@ class Piecewise:
         """The trajectory's value, rate and acceleration at time t (held at its ends outside)."""
         i = min(bisect.bisect_left(self._ends, t), len(self.segments) - 1)
         return self.segments[i].sample(t)
+
+    def sample_many(self, ts: np.ndarray) -> Samples:
+        """`sample` at each of the times `ts`: each segment samples its own times."""
+        ts = np.asarray(ts, dtype=float)
+        which = np.minimum(np.searchsorted(self._ends, ts, side="left"), len(self.segments) - 1)
+        out = Samples()
+        for i in np.unique(which):
+            at = which == i
+            part = sample_many(self.segments[i], ts[at])
+            for field in ("pos", "vel", "acc", "rot", "omega", "domega"):
+                rows = getattr(part, field)
+                if rows is None:
+                    continue
+                if getattr(out, field) is None:
+                    setattr(out, field, np.zeros((len(ts),) + rows.shape[1:]))
+                getattr(out, field)[at] = rows
+        return out
 
 
 def check_waypoint_times(times) -> np.ndarray:
