@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -148,3 +149,24 @@ def test_the_floods_diagnostics_run_through_the_first_one_after_it():
     assert [d["i"] for d in _through_first_after(diags, 2.0, 3.5)] == [2.0, 3.0, 4.0]
     assert [d["i"] for d in _through_first_after(diags, 2.5, 2.6)] == [3.0]  # a flood shorter than a period
     assert _through_first_after(diags, 6.0, 7.0) == []
+
+
+def test_nodes_ab_alternates_the_trees_and_names_their_commits(tmp_path, monkeypatch):
+    """The paired harness: A B B A over two trees, each run's commit and the command without paths."""
+    from hrp_qp_control.experiments.bench import nodes_ab
+
+    calls = []
+
+    def fake_run(tree, backend, realtime, seconds):  # a node run is minutes: the order is what is tested
+        calls.append(tree)
+        return {"rtf": 1.0}
+
+    monkeypatch.setattr(nodes_ab, "run_in", fake_run)
+    repo = str(Path(__file__).resolve().parents[1])
+    out = tmp_path / "ab.json"
+    assert nodes_ab.main([repo, str(tmp_path), "--pairs", "2", "--mode", "lockstep", "--json", str(out)]) == 0
+    assert calls == [repo, str(tmp_path), str(tmp_path), repo]
+    report = json.loads(out.read_text())
+    assert [r["label"] for r in report["runs"]] == ["A", "B", "B", "A"]
+    assert len(report["commits"]["A"]) == 40 and report["commits"]["B"] == "unknown"  # tmp_path: no git
+    assert "--seconds 10 " in report["command"] and str(tmp_path) not in report["command"]
