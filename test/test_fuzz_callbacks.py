@@ -429,11 +429,20 @@ def test_task_manager_state_callbacks_skip_and_count_hostile_states(tm_nodes):
     @FUZZ
     @given(joint=hostile_joint_states(names))
     def run(joint):
-        before, goals = tm.states.rejects.total, _goal_counts(tm)
+        # off its update grid a state is not read (nor checked): either way it is counted
+        before, unread, goals = tm.states.rejects.total, tm.unread_states, _goal_counts(tm)
         cb[st.JOINT_STATES](_joint_state(h.ros, *joint))
-        assert tm.states.rejects.total == before + 1 and _goal_counts(tm) == goals
+        counted = (tm.states.rejects.total - before, tm.unread_states - unread)
+        assert counted in ((1, 0), (0, 1)) and _goal_counts(tm) == goals
 
     run()
+    # one on the grid is read, and a hostile one rejected
+    for k in (0, 1, 2):
+        stamp = (tm.next_update or 0) + k * tm.update_ns
+        before = tm.states.rejects.total
+        fields = {"position": [math.nan] * len(names), "velocity": [0.0] * len(names), "effort": []}
+        cb[st.JOINT_STATES](_joint_state(h.ros, names, fields, divmod(stamp, 1_000_000_000)))
+        assert tm.states.rejects.total == before + 1
 
 
 def test_task_manager_still_works_after_the_fuzzing(tm_nodes):

@@ -12,7 +12,7 @@ Status (latched, on change):
                                       simulations followed), robot (the robot file)
 
 Timing: the node reads the state (ros/state_input.py, sim time) and runs the core every
-`update_period` of sim time on the state of that stamp; what an update computes from the state at
+`update_period` of sim time on the state of that stamp (the states between are not decoded); what an update computes from the state at
 t takes effect at t + `reference_lead` (the messages' stamps), so the controller applies it at a
 known sim time whatever the transport delay.
 
@@ -67,6 +67,9 @@ class TaskManagerNode:
         self._status_wall = -GOAL_STATUS_INTERVAL
         self.started = False
         self.next_update: int | None = None  # the stamp of the next update, on the update grid
+        self._last_seen: int | None = None  # the stamp of the last state message (read or not)
+        self._decided: dict[int, bool] = {}  # the latest stamps: read or not (`_wanted`)
+        self.unread_states = 0  # state messages left undecoded (off the update grid)
         self.restarts = 0
 
         self.status_types = (
@@ -92,7 +95,8 @@ class TaskManagerNode:
         from hrp_qp_control.ros.state_topics import STATE_STREAM_QOS
 
         guard = lambda fn, what: self.guard(fn, "state")
-        self.states.subscribe(self.ros, self.node, self.ros.qos_of(STATE_STREAM_QOS), self._arrived, guard)
+        qos = self.ros.qos_of(STATE_STREAM_QOS)
+        self.states.subscribe(self.ros, self.node, qos, self._arrived, guard, wanted=self._wanted)
         self.log.info(
             f"ready: {self.robot.summary()}; goal topics for com, posture and {', '.join(self.tm.pose_tasks)}"
         )
@@ -131,6 +135,26 @@ class TaskManagerNode:
         self.publish_status()
 
     # -- the update -------------------------------------------------------------------------------
+    def _wanted(self, stamp: int | None) -> bool:
+        """Is the state of `stamp` read: one on the update grid that is due, or one stamped before the
+        message before it (a new simulation)? The others (three in four at the default rates) are
+        left undecoded. The first half of a stamp decides for both (the update grid moves between)."""
+        if stamp is None:
+            return True
+        want = self._decided.get(stamp)
+        if want is None:
+            last = self._last_seen
+            if last is None or stamp < last:
+                want = True
+            else:
+                want = stamp % self.update_ns == 0 if self.next_update is None else stamp >= self.next_update
+            self._decided[stamp] = want
+            if len(self._decided) > 8:
+                del self._decided[next(iter(self._decided))]
+        self._last_seen = stamp
+        self.unread_states += not want
+        return want
+
     def _arrived(self, arrival):
         """A state message: a rejected one is skipped and counted; a state on the update grid updates."""
         if arrival.rejected is not None:
@@ -224,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
                 manager.publish_status()
         s = manager.status()
         node.get_logger().info(
-            f"stopped: phase '{s['phase']}', rejections {s['rejections']}, accepted goals {s['accepted_goals']}"
+            f"stopped: phase '{s['phase']}', rejections {s['rejections']}, accepted goals {s['accepted_goals']}, "
+            f"state messages unread (off the update grid) {manager.unread_states}"
         )
 
     return run_node(

@@ -24,6 +24,7 @@ same on both backends; the commands' in ros/controller_output.py share the first
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
 from dataclasses import dataclass
 
@@ -40,6 +41,7 @@ BASE_INPUTS = ("odometry", "imu")
 
 
 _NS = 1_000_000_000
+_HEADER_STAMP = struct.Struct("<iI")  # after the 4-byte encapsulation header (little-endian CDR)
 
 
 class Invalid(ValueError):
@@ -70,6 +72,14 @@ def stamp_ns(header) -> int:
     if sec < 0 or not 0 <= nanosec < _NS:
         raise Invalid(f"bad stamp ({sec} s, {nanosec} ns)")
     return time_to_ns(header.stamp)
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """The stamp of a message that starts with a std_msgs/Header, from its CDR bytes (None: too short)."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = _HEADER_STAMP.unpack_from(data, 4)
+    return sec * _NS + nanosec
 
 
 class JointMap:
@@ -317,15 +327,28 @@ class StateInput:
         self.robot_mismatch: str | None = None  # the joint states are another robot's: why
         self._mismatch: tuple[tuple | None, int] = (None, 0)  # the other joint set, states in a row
 
-    def subscribe(self, ros, node, qos, on_arrival, guard) -> None:
+    def subscribe(self, ros, node, qos, on_arrival, guard, wanted=None) -> None:
         """Subscribe both topics: each message's Arrival goes to `on_arrival`; `guard(fn, what)` makes
-        each callback one that never raises (ros/startup.py guarded)."""
-        msg = ros.msgs.get
+        each callback one that never raises (ros/startup.py guarded).
+
+        `wanted(stamp_ns) -> bool`: read only the messages of the stamps it wants (from the bytes'
+        header, before anything else is decoded; the rest are not checked either), for a node that
+        follows the state at a lower rate than it is published."""
         base = ("nav_msgs/msg/Odometry", st.ODOM, self.odometry)
         if self.base == "imu":
             base = ("sensor_msgs/msg/Imu", st.IMU, self.imu)
         for kind, topic, read in (("sensor_msgs/msg/JointState", st.JOINT_STATES, self.joint_state), base):
-            node.create_subscription(msg(kind), topic, guard(lambda m, read=read: on_arrival(read(m)), topic), qos)
+            if wanted is None:
+                take = lambda m, read=read: on_arrival(read(m))
+                node.create_subscription(ros.msgs.get(kind), topic, guard(take, topic), qos)
+                continue
+            cls = ros.codec_message(kind)
+
+            def take_if_wanted(data: bytes, read=read, cls=cls) -> None:
+                if wanted(header_stamp_ns(data)):
+                    on_arrival(read(cls.deserialize(data)))
+
+            ros.create_wire_subscription(node, kind, topic, guard(take_if_wanted, topic), qos)
 
     def joint_state(self, msg) -> Arrival:
         try:

@@ -275,7 +275,7 @@ class Context:
         self.guard = GuardCondition(self.participant)
         self.waitset.attach(self.guard)
         self.subscriptions: dict = {}  # ReadCondition -> Subscription
-        self._topics: dict[str, Topic] = {}
+        self._topics: dict[tuple[str, type], Topic] = {}
         self._shutdown = threading.Event()
         self._lock = threading.RLock()
         info_type = dds_messages.get(_DISCOVERY_TYPE)
@@ -285,13 +285,16 @@ class Context:
         self._info_type = info_type
 
     def topic(self, ros_name: str, msg_type) -> Topic:
-        """One DDS topic per name in this participant, shared by its readers and writers."""
+        """One DDS topic per name and message class in this participant, shared by its readers and
+        writers (a wire class and the decoded class of one ROS type are the same DDS type, each
+        with its own Topic entity: the entity's class decodes what its readers take)."""
         with self._lock:
-            topic = self._topics.get(ros_name)
+            same_name = [t for (name, _), t in self._topics.items() if name == ros_name]
+            if same_name and same_name[0].data_type.__ros_type__ != msg_type.__ros_type__:
+                raise TypeError(f"topic {ros_name} already used with type {same_name[0].data_type.__ros_type__}")
+            topic = self._topics.get((ros_name, msg_type))
             if topic is None:
-                topic = self._topics[ros_name] = Topic(self.participant, dds_topic_name(ros_name), msg_type)
-            elif topic.data_type is not msg_type:
-                raise TypeError(f"topic {ros_name} already used with type {topic.data_type.__ros_type__}")
+                topic = self._topics[(ros_name, msg_type)] = Topic(self.participant, dds_topic_name(ros_name), msg_type)
             return topic
 
     def ok(self) -> bool:
