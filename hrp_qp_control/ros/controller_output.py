@@ -102,9 +102,12 @@ class CommandOutput:
     """The node's command publishers (the state stream's QoS)."""
 
     def __init__(self, ros, node, joint_names):
-        self.types = tuple(ros.msgs.get(t) for t in COMMAND_TYPES)
+        # through the package's codec, as the state stream (ros/state_topics.py StateOutput)
+        self.types = tuple(ros.codec_message(t) for t in COMMAND_TYPES)
         qos = ros.qos_of(STATE_STREAM_QOS)
-        self._pubs = tuple(node.create_publisher(t, topic, qos) for t, topic in zip(self.types, COMMAND_TOPICS))
+        self._pubs = tuple(
+            ros.create_codec_publisher(node, t, topic, qos) for t, topic in zip(COMMAND_TYPES, COMMAND_TOPICS)
+        )
         self.joint_names = tuple(joint_names)
 
     def send(self, tau, com, stamp_ns: int) -> tuple:

@@ -118,20 +118,20 @@ class StateOutput:
     def __init__(self, ros, node, desc, log, robot_model: bool = True):
         """`desc`: the robot description (joint order, soles: each wrench is given in its centre site)."""
         msg = ros.msgs.get
-        JointState, Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
-        Wrench, Clock = msg("geometry_msgs/msg/WrenchStamped"), msg("rosgraph_msgs/msg/Clock")
         stream = ros.qos_of(STATE_STREAM_QOS)
         self.joint_names = tuple(desc.joint_names)
         self.sole_frames = {n: sole.center_site for n, sole in desc.soles.items()}
-        self.joints = node.create_publisher(JointState, JOINT_STATES, stream)
-        self.odom = node.create_publisher(Odometry, ODOM, stream)
-        Imu = msg("sensor_msgs/msg/Imu")
-        self.imu, self._imu_msg = node.create_publisher(Imu, IMU, stream), Imu()
-        self._wrenches = {
-            s: (node.create_publisher(Wrench, foot_wrench_topic(s), stream), Wrench()) for s in self.sole_frames
-        }
-        self._clock = node.create_publisher(Clock, CLOCK, ros.QOS_CLOCK)
-        self._joints_msg, self._odom_msg, self._clock_msg = JointState(), Odometry(), Clock()
+
+        # the per-tick topics through the package's codec (rclpy's conversion of each message
+        # costs more than serialising it: ros/middleware/rclpy_backend.py)
+        def codec(ros_type: str, topic: str, qos=stream):
+            return ros.create_codec_publisher(node, ros_type, topic, qos), ros.codec_message(ros_type)()
+
+        self.joints, self._joints_msg = codec("sensor_msgs/msg/JointState", JOINT_STATES)
+        self.odom, self._odom_msg = codec("nav_msgs/msg/Odometry", ODOM)
+        self.imu, self._imu_msg = codec("sensor_msgs/msg/Imu", IMU)
+        self._wrenches = {s: codec("geometry_msgs/msg/WrenchStamped", foot_wrench_topic(s)) for s in self.sole_frames}
+        self._clock, self._clock_msg = codec("rosgraph_msgs/msg/Clock", CLOCK, ros.QOS_CLOCK)
         self.tree, self.urdf = None, None
         if robot_model:
             from hrp_qp_control.robot.urdf import UrdfTree
