@@ -80,8 +80,9 @@ class SimBridge:
         hold = SafeHold(limits, float(self.cfg["safe_full_torque_error"]), float(self.cfg["safe_damping_time"]))
 
         self.output = st.StateOutput(ros, node, self.desc, self.log, bool(self.cfg["robot_model"]))
-        JointState = ros.msgs.get("sensor_msgs/msg/JointState")
-        self.sub_cmd = node.create_subscription(JointState, st.JOINT_COMMANDS, self._on_command, ros.QOS_STATE)
+        self.sub_cmd = ros.create_codec_subscription(  # the package's codec, as the state stream's
+            node, "sensor_msgs/msg/JointState", st.JOINT_COMMANDS, self._on_command, ros.QOS_STATE
+        )
         rate = float(self.cfg["rate_factor"])
         self.pacer = Pacer(self.physics_ns / 1e9 / rate, self.period_ns / 1e9 / rate, time.perf_counter())
         self.watchdog = StaleWatchdog(int(self.cfg["stale_periods"]) * self.period_ns, hold)

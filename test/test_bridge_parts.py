@@ -138,7 +138,15 @@ def test_the_state_output_sends_the_whole_tree_only_while_tf_is_read():
     for robot_model in (True, False):
         pubs = {}
         node = NS(create_publisher=lambda cls, topic, qos, pubs=pubs: pubs.setdefault(topic, _Publisher(topic)))
-        ros = NS(msgs=NS(get=_factory), qos_of=lambda spec: spec, QOS_CLOCK=None)
+        ros = NS(
+            msgs=NS(get=_factory),
+            codec_message=_factory,
+            create_codec_publisher=lambda node, ros_type, topic, qos: node.create_publisher(
+                _factory(ros_type), topic, qos
+            ),
+            qos_of=lambda spec: spec,
+            QOS_CLOCK=None,
+        )
         out = st.StateOutput(ros, node, desc, log=None, robot_model=robot_model)
         out.publish(0, q, v, np.zeros(desc.nj), wrenches)
         pubs[st.TF].readers = 1

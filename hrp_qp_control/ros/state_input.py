@@ -338,9 +338,9 @@ class StateInput:
         if self.base == "imu":
             base = ("sensor_msgs/msg/Imu", st.IMU, self.imu)
         for kind, topic, read in (("sensor_msgs/msg/JointState", st.JOINT_STATES, self.joint_state), base):
-            if wanted is None:
+            if wanted is None:  # the package's codec: on rclpy 0.2 ms a state against 0.3 (rclpy's classes)
                 take = lambda m, read=read: on_arrival(read(m))
-                node.create_subscription(ros.msgs.get(kind), topic, guard(take, topic), qos)
+                ros.create_codec_subscription(node, kind, topic, guard(take, topic), qos)
                 continue
             cls = ros.codec_message(kind)
 
