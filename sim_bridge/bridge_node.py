@@ -20,9 +20,10 @@ after it arrives. sim_bridge/realtime.py decides the pace (more than a period be
 clock: the lag is dropped, an overrun) and the stale-command watchdog: a command answering a state
 older than `stale_periods` periods (or none) gives way to the safe hold of this posture
 (`safe_full_torque_error`, `safe_damping_time`) on top of the last fresh command, logged once per
-stale episode, counted. The steps before the first command are held the same way and logged once,
-but are not a stale episode (no command had arrived to go stale): the summary gives the sim time
-of the first command instead.
+stale episode, counted. The run's clock starts once a command answers the first state (sent
+again every control period), or after `command_timeout` without one; steps before the first
+command are held the same way and logged once, but are not a stale episode (no command had
+arrived to go stale): the summary gives the sim time of the first command instead.
 
 Commands are used whole or not at all (ros/controller_output.py joint_command): a stamp out of
 range, names that are not exactly the robot's joints, an effort array of another length, a non-finite effort or one beyond
@@ -156,8 +157,22 @@ class SimBridge:
             self.sim.step(self.commands.tau, self.steps)
             self._after_tick()
 
+    def _await_first_command(self) -> None:
+        """Realtime starts once a command answers the first state (sent again every control period),
+        or after `command_timeout` without one (then held until one comes)."""
+        stamp, timeout = self.stamp_ns(), float(self.cfg["command_timeout"])
+        deadline = time.perf_counter() + timeout
+        while self.ros.ok() and time.perf_counter() < deadline:
+            self.publish_state(stamp)
+            answered = lambda: self.commands.stamp == stamp
+            if self.ros.spin_until(self.node, answered, min(self.period_ns * 1e-9, deadline - time.perf_counter())):
+                return
+        self.log.warn(f"realtime: no command answered the first state within {timeout:g} s; starting held")
+
     def _run_realtime(self) -> None:
-        self.pacer.restart(time.perf_counter())
+        self._await_first_command()
+        self.wall0 = time.perf_counter()
+        self.pacer.restart(self.wall0)
         while not self.done():
             stamp = self.stamp_ns()
             self.publish_state(stamp)

@@ -150,7 +150,8 @@ SIM_BRIDGE_PARAMS = Schema(
             "command_timeout",
             1.0,
             "lockstep: wall s to wait for a tick's command before logging a timeout "
-            "(the tick is held and its state published again)",
+            "(the tick is held and its state published again); realtime: for the command answering "
+            "the first state before the clock starts anyway",
             "s",
             positive=True,
             in_file=False,

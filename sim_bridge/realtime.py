@@ -67,7 +67,7 @@ class StaleWatchdog:
     ) -> tuple[np.ndarray, str | None]:
         """The torque of the physics step at sim time `now_ns`, and what changed: "waiting" (the
         first step, no command yet: the hold engaged), "stale" (an episode starts: the hold engaged),
-        "fresh" (a command after either) or None.
+        "fresh" (the first command, or one after either) or None.
 
         Args:
             now_ns: the step's sim time.
@@ -78,7 +78,7 @@ class StaleWatchdog:
         fresh = command_stamp is not None and now_ns - command_stamp <= self.stale_ns
         event = None
         if fresh:
-            event = "fresh" if self.stale else None
+            event = "fresh" if self.stale or self.first_command_ns is None else None
             if self.first_command_ns is None:
                 self.first_command_ns = int(now_ns)
             tau = command_tau

@@ -157,3 +157,13 @@ def test_the_state_output_sends_the_whole_tree_only_while_tf_is_read():
             assert sizes == [1, len(out.urdf.movable) + 1]
         else:
             assert "/robot_description" not in pubs and "/tf_static" not in pubs and sizes == [1, 1]
+
+
+def test_the_watchdog_says_the_first_command_once_when_it_is_there_from_the_start():
+    """The simulator's realtime clock starts on the first command: nothing held, the first step fresh."""
+    w = StaleWatchdog(stale_ns=20 * MS, hold=SafeHold([100.0, 100.0], full_torque_error=0.1, damping_time=0.01))
+    joints, command = _Joints([0.2, -0.1], [0.0, 0.0]), np.array([5.0, -7.0])
+    tau, event = w.torque(0, 0, command, joints)
+    assert event == "fresh" and tau is command and w.first_command_ns == 0 and w.waiting_steps == 0
+    tau, event = w.torque(1 * MS, 0, command, joints)
+    assert event is None and w.episodes == 0 and joints.reads == 0

@@ -1,7 +1,7 @@
 """sim_bridge alone over DDS, driven by a stand-in controller in this process: the documented
 lockstep timeout behaviour (logged, counted, the tick held and its state sent again, sim time never
-advancing without the command) and the realtime stale-command watchdog (the wait for a first command held, then logged once per
-stale episode)."""
+advancing without the command) and the realtime start on the first command and the stale-command watchdog (logged once per stale
+episode; without any command, held)."""
 
 import sys
 
@@ -59,9 +59,9 @@ def test_lockstep_timeout_holds_the_tick_and_sends_the_state_again():
     assert "command timeouts 1," in log and "after 10 ticks" in log
 
 
-def test_realtime_holds_before_the_first_command_and_counts_a_stale_episode_once_commands_stop():
-    # a stand-in controller answering the first states it receives, then silent: one wait for the
-    # first command (held, not an episode), commands, then a stream that goes stale (an episode)
+def test_realtime_starts_on_the_first_command_and_counts_a_stale_episode_once_commands_stop():
+    # a stand-in controller answering the first states it receives, then silent: the clock starts
+    # once the first state is answered (nothing held before), then a stream that goes stale (an episode)
     answered = []
     b = _sim("mode:=realtime", "max_sim_time:=1.0", "stale_periods:=20")  # 100 ms: latency under load is not stale
     JointState = b.ros.msgs.get("sensor_msgs/msg/JointState")
@@ -78,26 +78,26 @@ def test_realtime_holds_before_the_first_command_and_counts_a_stale_episode_once
     codes = b.run_to_end("sim_bridge", 120.0)
     assert codes == {"sim_bridge": 0}, b.log_text()
     log = b.log_lines("sim_bridge")
-    assert len(answered) == 30, (answered, log)
-    waiting = [l for l in log if "no command yet" in l]
-    first = [l for l in log if "first command at t" in l and "realtime:" in l]
+    assert len(answered) == 30 and answered[0] == 0, (answered, log)
+    first = [l for l in log if "first command at t = 0.000 s" in l and "realtime:" in l]
     stale = [l for l in log if "command stale" in l]
-    assert len(waiting) == 1 and len(first) == 1, log
-    assert log.index(waiting[0]) < log.index(first[0]) < log.index(stale[0]), log
+    assert not [l for l in log if "no command yet" in l], log
+    assert len(first) == 1 and stale and log.index(first[0]) < log.index(stale[0]), log
     summary = next(l for l in log if "real-time factor" in l)
     episodes = int(summary.split("stale episodes ")[1].split()[0])
-    assert episodes >= 1 and "steps held before it" in summary, summary
+    assert episodes >= 1 and "(first command at t = 0.000 s, 0 steps held before it)" in summary, summary
     assert b.base_heights().size > 0
 
 
-def test_realtime_without_any_command_is_held_and_counts_no_stale_episode():
-    b = _sim("mode:=realtime", "max_sim_time:=0.3", "stale_periods:=4")
+def test_realtime_without_any_command_starts_held_and_counts_no_stale_episode():
+    b = _sim("mode:=realtime", "max_sim_time:=0.3", "stale_periods:=4", "command_timeout:=0.2")
     JointState = b.ros.msgs.get("sensor_msgs/msg/JointState")
     b.node.create_publisher(JointState, st.JOINT_COMMANDS, b.ros.QOS_STATE)  # matched, never publishes
     b.node.create_subscription(JointState, st.JOINT_STATES, lambda m: None, b.ros.QOS_STATE)
     codes = b.run_to_end("sim_bridge", 120.0)
     assert codes == {"sim_bridge": 0}, b.log_text()
     log = b.log_lines("sim_bridge")
+    assert any("no command answered the first state within 0.2 s; starting held" in l for l in log), log
     assert len([l for l in log if "no command yet" in l]) == 1, log
     assert not [l for l in log if "command stale" in l], log
     assert any("stale episodes 0 (no command arrived)," in l for l in log), log
