@@ -16,8 +16,8 @@ identical whatever the machine load.
 mode `realtime`: a 200 Hz timer on ROS time (sim time under use_sim_time) steps on the latest
 state. A tick that finds no state newer than the last one stepped (the clock's message came in
 before the state of its stamp) is owed: the next state to arrive is stepped on arrival, not
-left for the next tick (which would skip it). The first state is stepped on arrival: the simulator
-starts its clock once that command is in. The state -> command delay is measured and, with `derate_lambda`, lambda is lowered to what
+left for the next tick (which would skip it). A simulation's first state is stepped on arrival:
+the simulator starts its clock once that command is in. The state -> command delay is measured and, with `derate_lambda`, lambda is lowered to what
 that delay tolerates (controller/integral.py DelayDerating); the diagnostics say when and why.
 
 A state stamp that goes back is a new simulation: what the task manager sent for the old one is
@@ -125,8 +125,8 @@ class ControllerNode:
             self._step_when_synced()
         else:
             self.latest_state = arrival.state
-            # owed, or the first (the simulator waits for it); never a state stale at this node's time
-            due = self.tick_owed or self.last_stamp is None
+            # owed, or a simulation's first (its simulator waits for it); never one stale at this node's time
+            due = self.tick_owed or self.last_stamp is None or arrival.new_simulation
             if due and not self.safety.watch.stale(arrival.state.stamp, self.node.get_clock().now().nanoseconds):
                 self.tick_owed = False
                 self.step(arrival.state)
