@@ -132,7 +132,7 @@ def test_the_nodes_run_on_each_backend_lockstep_and_realtime(report):
         assert b["realtime_skipped_ticks"] == b["realtime"]["skipped_ticks"] >= 0
         assert b["realtime_stale_episodes"] == b["realtime"]["stale_episodes"] >= 0
         # the simulator's wait for the controller's first command: held, timed, not an episode
-        assert 0 <= b["realtime_first_command_s"] == b["realtime"]["first_command_s"] < b["realtime"]["simulated_s"]
+        assert 0 <= b["realtime_first_command_at"] == b["realtime"]["first_command_at"] < b["realtime"]["simulated_s"]
         assert b["realtime_roundtrip_max_us"] == b["realtime"]["roundtrip_max_us"]
     assert report["closed_loop"]["nodes"] == ros["dds"]["lockstep"]
 

@@ -156,7 +156,8 @@ def nodes_run(
         "roundtrip_p99_us": float(trip.group(2)) * 1e3,
         "roundtrip_max_us": float(trip.group(3)) * 1e3,
         "stale_episodes": int(stale.group(1)),
-        "first_command_s": float(first.group(1)) if (first := _FIRST.search(summary)) else None,
+        # the sim time (s) of the first command: an instant, not a duration (hence not `_s`)
+        "first_command_at": float(first.group(1)) if (first := _FIRST.search(summary)) else None,
         "skipped_ticks": int(skipped.group(1)),
         "late_references": int(late.group(1)),
         "fell": fell is not None and fell.group(1) == "True",
@@ -189,7 +190,7 @@ def ros_path(lockstep_s: float, realtime_s: float, robot: str | None = None, pro
             "nodes_lockstep_rtf": lock["rtf"],
             "realtime_skipped_ticks": real.get("skipped_ticks"),
             "realtime_stale_episodes": real.get("stale_episodes"),
-            "realtime_first_command_s": real.get("first_command_s"),
+            "realtime_first_command_at": real.get("first_command_at"),
             "realtime_late_references": real.get("late_references"),
             **{f"realtime_roundtrip_{q}_us": real[f"roundtrip_{k}_us"] if measured else None for q, k in _QUANTILES},
             "lockstep": lock,

@@ -23,7 +23,7 @@ _RUN = (
     "r = nodes_run({seconds}, {backend!r}, realtime={realtime}); r.pop('exit_codes', None); "
     "print('NODES_RUN ' + json.dumps(r))"
 )
-SHOWN = ("rtf", "skipped_ticks", "stale_episodes", "first_command_s", "late_references", "roundtrip_p99_us")
+SHOWN = ("rtf", "skipped_ticks", "stale_episodes", "first_command_at", "late_references", "roundtrip_p99_us")
 
 
 def _commit(tree: str) -> str:

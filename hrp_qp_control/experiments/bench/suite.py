@@ -478,7 +478,7 @@ def ros_path_lines(ros: dict) -> list[str]:
             real_text = (
                 f"realtime ({real['simulated_s']:g} s): {real['skipped_ticks']} skipped ticks, "
                 f"{real['stale_episodes']} stale-command episodes (first command at t = "
-                f"{real.get('first_command_s')} s), {real['late_references']} late references, "
+                f"{real.get('first_command_at')} s), {real['late_references']} late references, "
                 f"round trip p50 / p99 / max {real['roundtrip_median_us'] / 1e3:.2f} / "
                 f"{real['roundtrip_p99_us'] / 1e3:.2f} / {real['roundtrip_max_us'] / 1e3:.2f} ms"
                 + (", FELL" if real["fell"] else "")
