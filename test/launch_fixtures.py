@@ -34,20 +34,46 @@ class Observed:
     status: list = field(default_factory=list)  # task manager status dicts, in arrival order
     diagnostics: list = field(default_factory=list)  # controller diagnostics dicts
 
+    # stream -> the last stamp (ns) recorded from a simulator that is gone (new_timeline)
+    horizon: dict = field(default_factory=dict)
+
     def latest_time(self) -> float:
         return max(self.odom, default=-1) * 1e-9
+
+    def new_timeline(self) -> None:
+        """A simulator is gone and a new one starts at t = 0: forget the old timeline's odometry and
+        CoM. What the readers still hold of it (stamped after the last one taken: DDS delivers each
+        writer's samples in order) is dropped on arrival, however late this process takes it; valid
+        while the new run stays short of the old one."""
+        for name in ("odom", "com"):
+            stream = getattr(self, name)
+            self.horizon[name] = max(stream, default=-1)
+            stream.clear()
+
+    def put(self, name: str, stamp: int, value) -> None:
+        if name not in self.horizon or stamp <= self.horizon[name]:
+            getattr(self, name)[stamp] = value
 
     def last_status(self) -> dict:
         return self.status[-1] if self.status else {}
 
 
 class Bringup:
-    def __init__(self, commands: dict[str, list[str]], joints: bool = False, commands_topic: bool = False):
+    def __init__(
+        self,
+        commands: dict[str, list[str]],
+        joints: bool = False,
+        commands_topic: bool = False,
+        stream_depth: int | None = None,
+    ):
         """`commands`: process name -> argv. `joints`: also record /joint_states (a third state
-        subscriber: give the sim wait_for_subscribers:=3 if the run must not start without it)."""
+        subscriber: give the sim wait_for_subscribers:=3 if the run must not start without it).
+        `stream_depth`: the observer's history on the state streams (default the nodes' own, 1 s):
+        a run's tick count, for a test that needs every tick while this process may be starved."""
         self.commands = commands
         self.record_joints = joints
         self.record_commands = commands_topic
+        self.stream_depth = stream_depth
         self.domain = unique_domain_id()
         self.env = child_env(self.domain)
         self.procs: dict[str, subprocess.Popen] = {}
@@ -57,6 +83,7 @@ class Bringup:
         self.ros = None
         self.node = None
         self._saved_env = {}
+        self._publishers: dict = {}  # (type, topic) -> (message class, publisher), kept by publish()
 
     # -- start/stop -------------------------------------------------------------------------------
     def start(self) -> "Bringup":
@@ -124,18 +151,21 @@ class Bringup:
         self.ros = ros
         node = self.node = ros.Node("test_observer")
         seen, msg = self.seen, ros.msgs.get
-        stream = ros.qos_of(st.STATE_STREAM_QOS)
+        spec = st.STATE_STREAM_QOS
+        if self.stream_depth is not None:
+            spec = ros.QosSpec(reliable=True, depth=self.stream_depth)
+        stream = ros.qos_of(spec)
         stamp = lambda m: time_to_ns(m.header.stamp)
         node.create_subscription(
             msg("nav_msgs/msg/Odometry"),
             st.ODOM,
-            lambda m: seen.odom.__setitem__(stamp(m), (xyz(m.pose.pose.position), quat_xyzw(m.pose.pose.orientation))),
+            lambda m: seen.put("odom", stamp(m), (xyz(m.pose.pose.position), quat_xyzw(m.pose.pose.orientation))),
             stream,
         )
         node.create_subscription(
             msg("geometry_msgs/msg/PointStamped"),
             st.COM,
-            lambda m: seen.com.__setitem__(stamp(m), xyz(m.point)),
+            lambda m: seen.put("com", stamp(m), xyz(m.point)),
             stream,
         )
         for sole in ("left", "right"):
@@ -175,6 +205,7 @@ class Bringup:
         )
 
     def _stop_observer(self):
+        self._publishers.clear()
         if self.ros is not None:
             self.ros.shutdown()
             self.ros = None
@@ -201,16 +232,22 @@ class Bringup:
     def wait_sim_time(self, t: float, timeout: float):
         return self.wait_until(lambda: self.seen.latest_time() >= t - 1e-9, timeout, f"sim time {t:g} s")
 
-    def publish(self, ros_type: str, topic: str, fill, timeout: float = 10.0):
-        """Publish one message (built by `fill(msg)`), waiting for the subscriber and the ack."""
-        from hrp_qp_control.ros.middleware.oneshot import publish_once
+    def publish(self, ros_type: str, topic: str, fill, timeout: float = 60.0):
+        """Publish one message (built by `fill(msg)`) as `ros2 topic pub --once -w 1` does: wait for
+        a subscriber, publish, wait for its acknowledgement. The topic's publisher is kept, matched,
+        so that a later message goes out at once rather than after a discovery of its own."""
+        from hrp_qp_control.ros.middleware.oneshot import wait_acked
 
-        cls = self.ros.msgs.get(ros_type)
+        if (ros_type, topic) not in self._publishers:
+            cls = self.ros.msgs.get(ros_type)
+            qos = self.ros.qos_of(self.ros.QosSpec(reliable=True, depth=10))
+            self._publishers[ros_type, topic] = (cls, self.node.create_publisher(cls, topic, qos))
+        cls, pub = self._publishers[ros_type, topic]
+        self.wait_until(lambda: pub.get_subscription_count() >= 1, timeout, f"a subscriber on {topic}")
         msg = cls()
         fill(msg)
-        publish_once(
-            self.ros, self.node, cls, topic, msg, self.ros.qos_of(self.ros.QosSpec(reliable=True, depth=10)), timeout
-        )
+        pub.publish(msg)
+        assert wait_acked(pub, timeout), f"the message on {topic} was not acknowledged within {timeout:g} s"
 
     def last_status(self) -> dict:
         return self.seen.last_status()

@@ -19,6 +19,7 @@ from launch_fixtures import Bringup
 pytestmark = pytest.mark.integration
 SIM_TIME = 1.5  # s: hands_up starts at 1.0 s (+ 0.2 s reference lead)
 PERIOD_NS = 5_000_000
+RUN_TICKS = int(SIM_TIME * 1e9 / PERIOD_NS)
 FLOOD_RATE = 1000.0  # goals per wall second
 
 
@@ -31,6 +32,10 @@ def _run(load=None):
     b = Bringup(
         node_commands(scenario="lifting_feet", extra={"sim_bridge": ["-p", f"max_sim_time:={SIM_TIME}"]}),
         commands_topic=True,
+        # every tick of the run held in the observer's readers: this process, busy flooding or
+        # starved by the hogs, may take them late, and a reader's history overwrites what it has not
+        # taken (the window once lacked 168 commands under a load of 9)
+        stream_depth=2 * RUN_TICKS,
     )
     # Pinned to the DDS backend: this flood is sustained, not flow-controlled, and on rclpy (the
     # minimal Jazzy, a loaded machine) the task manager rejected 84,712 of 132,570 malformed goals
@@ -65,7 +70,7 @@ def _run(load=None):
                 raise
         if load == "flood":
             counted = lambda: int(b.last_status().get("rejections", 0)) >= sent
-            assert b.ros.spin_until(b.node, counted, 30.0), (sent, b.last_status(), b.log_text(15))
+            assert b.ros.spin_until(b.node, counted, 120.0), (sent, b.last_status(), b.log_text(15))
             assert b.procs["task_manager"].poll() is None and b.procs["controller"].poll() is None
     finally:
         for h in hogs:
@@ -83,7 +88,7 @@ def _run(load=None):
 
 def test_lockstep_is_bit_identical_alone_beside_cpu_hogs_and_under_a_goal_flood():
     runs = {load: _run(load) for load in (None, "cpu", "flood")}
-    window = [k * PERIOD_NS for k in range(int(0.5e9 / PERIOD_NS), int(SIM_TIME * 1e9 / PERIOD_NS))]
+    window = [k * PERIOD_NS for k in range(int(0.5e9 / PERIOD_NS), RUN_TICKS)]
     ref = runs[None][0]
     for load, (seen, _) in runs.items():
         missing = [s for s in window if s not in seen.commands or s not in seen.odom]

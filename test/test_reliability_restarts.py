@@ -17,6 +17,7 @@ from reliability_harness import start_process
 
 pytestmark = pytest.mark.integration
 START = 90.0  # wall s for a process to start and reach its first tick
+WAIT = 120.0  # wall s for what takes a few on a quiet machine (only a failure waits it out)
 
 
 def _argv(module, params_file, *params):
@@ -60,7 +61,7 @@ def _standing(b, robot, z0):
 
 def test_controller_and_simulator_restarts():
     robot = RobotDescription.load()
-    b = Bringup({"controller": CONTROLLER, "sim_bridge": SIM})
+    b = Bringup({"controller": CONTROLLER, "sim_bridge": SIM}, commands_topic=True)
     # The restart logic is the same on both backends; the test needs a controller that answers within
     # the simulator's stale threshold (4 periods, 20 ms) so that each outage is a new stale episode.
     # On rclpy, with the 2 cores shared, its ticks took longer (executor and publish in Python), the
@@ -76,10 +77,13 @@ def test_controller_and_simulator_restarts():
         # 1. controller killed: the simulator's safe hold
         b.procs["controller"].send_signal(signal.SIGKILL)
         b.procs["controller"].wait(timeout=10)
-        killed_at = b.seen.latest_time()
         b.procs.pop("controller")
-        b.wait_until(lambda: _count(b, "sim_bridge", "command stale") > stale_before, 10.0, "the stale command")
-        b.wait_sim_time(killed_at + 1.5, 30.0)
+        b.wait_until(lambda: _count(b, "sim_bridge", "command stale") > stale_before, WAIT, "the stale command")
+        # the kill's sim time: the stamp of the killed controller's last command, taken by the
+        # observer while the simulator runs on (the observer's own lag, on a loaded machine, is not it)
+        b.wait_sim_time(max(b.seen.commands) * 1e-9 + 1.5, WAIT)
+        killed_at = max(b.seen.commands) * 1e-9
+        b.wait_sim_time(killed_at + 1.5, WAIT)
         assert _standing(b, robot, z0), b.base_heights().min()
         assert (
             "safe hold of this posture on the last command"
@@ -93,7 +97,7 @@ def test_controller_and_simulator_restarts():
         b.wait_until(lambda: _count(b, "sim_bridge", "fresh command again") > fresh_before, START, "the new controller")
         resumed_at = b.seen.latest_time()
         assert resumed_at > killed_at + 1.5
-        b.wait_sim_time(resumed_at + 1.0, 30.0)
+        b.wait_sim_time(resumed_at + 1.0, WAIT)
         assert _standing(b, robot, z0)
         # the outage (over 1.5 s, hundreds of stale physics steps) is one episode, said once: its stale
         # line at the kill, its fresh line at the takeover, none between (a loaded machine may add short
@@ -109,17 +113,17 @@ def test_controller_and_simulator_restarts():
         b.procs["sim_bridge"].wait(timeout=10)
         b.procs.pop("sim_bridge")
         b.wait_until(
-            lambda: _count(b, "controller", "state stream lost: no valid state") == 1, 10.0, "the lost stream report"
+            lambda: _count(b, "controller", "state stream lost: no valid state") == 1, WAIT, "the lost stream report"
         )
         b.wait_until(
             lambda: any(d.get("safety") == "state stream lost" for d in b.seen.diagnostics),
-            10.0,
+            WAIT,
             "an ERROR diagnostic for the lost stream",
         )
         assert b.procs["controller"].poll() is None
 
         # 4. a new simulator: the controller follows it from its first state
-        b.seen.odom.clear()
+        b.seen.new_timeline()  # the old one's odometry still in the observer's reader is dropped
         start_process(b, "sim_bridge", SIM)
         b.wait_sim_time(1.0, START)
         log = b.log_lines("controller")
@@ -127,7 +131,7 @@ def test_controller_and_simulator_restarts():
         assert _count(b, "controller", "state stream lost: no valid state") == 1
         assert _standing(b, robot, b.seen.odom[min(b.seen.odom)][0][2])
         assert b.alive()
-        b.wait_until(lambda: b.seen.diagnostics[-1].get("safety") == "ok", 10.0, "diagnostics ok again")
+        b.wait_until(lambda: b.seen.diagnostics[-1].get("safety") == "ok", WAIT, "diagnostics ok again")
     finally:
         codes = b.stop()
     assert codes == {"sim_bridge": 0, "controller": 0}, b.log_text()

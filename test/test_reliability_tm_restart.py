@@ -16,8 +16,11 @@ from reliability_harness import start_process
 
 pytestmark = pytest.mark.integration
 START = 90.0  # wall s for a process to start and reach its first tick
-OLD_GOAL = 4.0  # sim s of the old simulation's goal
-OLD_RUN = 7.0  # sim s of the old simulation
+WAIT = 120.0  # wall s for what takes a few on a quiet machine (only a failure waits it out)
+# sim s of the old simulation's goal: the new goal, sent at about 1 s of the new timeline, must be
+# reached (1.7 s later) before the old goal's time, whatever this process's delay in sending it
+OLD_GOAL = 6.0
+OLD_RUN = OLD_GOAL + 3.0  # sim s of the old simulation
 COM_TOLERANCE = 0.01
 RESTARTED = "state stamp went back"
 
@@ -44,7 +47,7 @@ def _reach(b, goal, t_from: float) -> float:
     _com_goal(b, goal)
     near = lambda s: s * 1e-9 >= t_from and np.linalg.norm(b.seen.com[s][:2] - goal[:2]) < COM_TOLERANCE
     reached = b.wait_until(
-        lambda: min((s for s in list(b.seen.com) if near(s)), default=None), 30.0, f"CoM at {goal[:2]}"
+        lambda: min((s for s in list(b.seen.com) if near(s)), default=None), WAIT, f"CoM at {goal[:2]}"
     )
     return reached * 1e-9
 
@@ -63,22 +66,23 @@ def test_task_manager_follows_a_restarted_simulator():
         b.wait_sim_time(OLD_GOAL, START)
         t_old = b.seen.latest_time()
         _reach(b, b.com_at_latest() + np.array([0.0, 0.02, 0.0]), t_old)
-        b.wait_sim_time(OLD_RUN, 30.0)
-        b.wait_status(lambda s: s.get("phase") == "idle" and s.get("restarts") == "0", 10.0, "the task manager idle")
+        b.wait_sim_time(OLD_RUN, WAIT)
+        b.wait_status(lambda s: s.get("phase") == "idle" and s.get("restarts") == "0", WAIT, "the task manager idle")
 
         b.procs["sim_bridge"].send_signal(signal.SIGKILL)
         b.procs["sim_bridge"].wait(timeout=10)
         b.procs.pop("sim_bridge")
         # meanwhile the observer takes what the old simulator sent before it died
         lost = lambda: _count(b, "controller", "state stream lost: no valid state") == 1
-        b.wait_until(lost, 10.0, "the controller's lost stream report")
-        b.seen.odom.clear()
-        b.seen.com.clear()
+        b.wait_until(lost, WAIT, "the controller's lost stream report")
+        # what the observer's readers still hold of the old timeline (this process may take it late,
+        # on a loaded machine) is not the new one's
+        b.seen.new_timeline()
         start_process(b, "sim_bridge", nodes["sim_bridge"])
         b.wait_until(lambda: _count(b, "task_manager", RESTARTED) == 1, START, "the task manager's restart")
-        status = b.wait_status(lambda s: s.get("restarts") == "1", 10.0, "a status after the restart")
+        status = b.wait_status(lambda s: s.get("restarts") == "1", WAIT, "a status after the restart")
         assert status["phase"] == "idle" and status["active_contacts"] == "left,right", status
-        b.wait_sim_time(1.0, 30.0)
+        b.wait_sim_time(1.0, WAIT)
         z0 = b.seen.odom[min(b.seen.odom)][0][2]
         assert _standing(b, robot, z0), b.base_heights().min()
 
@@ -87,10 +91,10 @@ def test_task_manager_follows_a_restarted_simulator():
         # timeline passes the old one's (after t_old + 0.2 s)
         goal = b.com_at_latest() + np.array([0.0, 0.05, 0.0])
         t_new = b.seen.latest_time()
-        assert t_new < t_old - 2.0
+        assert t_new < t_old - 2.0, (t_new, t_old)  # the test's premise: the new goal is early enough
         reached = _reach(b, goal, t_new)
         assert reached < t_old + 0.5, (t_new, reached, t_old)
-        b.wait_sim_time(reached + 1.0, 30.0)
+        b.wait_sim_time(reached + 1.0, WAIT)
         assert np.linalg.norm(b.com_at_latest()[:2] - goal[:2]) < COM_TOLERANCE
         assert _standing(b, robot, z0), b.base_heights().min()
         status = b.last_status()

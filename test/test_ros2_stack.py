@@ -10,6 +10,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -39,8 +40,25 @@ def _jazzy_missing() -> str | None:
 pytestmark = [pytest.mark.integration, pytest.mark.skipif(_jazzy_missing() is not None, reason=str(_jazzy_missing()))]
 
 
-def ros2(env, *args, timeout=60.0) -> subprocess.CompletedProcess:
+CLI_WAIT = 180.0  # wall s for one `ros2` command; its start alone takes seconds on a loaded machine
+
+
+def ros2(env, *args, timeout=CLI_WAIT) -> subprocess.CompletedProcess:
     return subprocess.run(["ros2", *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def ros2_until(env, *args, expect, timeout=2 * CLI_WAIT) -> subprocess.CompletedProcess:
+    """Run `ros2 ARGS` again until `expect(result)` holds; the last result. A parameter request can
+    reach the node before the node's reply writer has matched the CLI's reader (discovery is slower
+    under load): the reply is lost and the CLI waits for ever, so an attempt that hangs is retried."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            done = ros2(env, *args, timeout=max(1.0, min(60.0, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired as e:
+            done = subprocess.CompletedProcess(e.cmd, -1, str(e.stdout or ""), f"timed out: {e}")
+        if expect(done) or time.monotonic() > deadline:
+            return done
 
 
 _envs: list[dict] = []  # of this test: `ros2 topic echo/pub/hz` start a daemon per domain, stopped after it
@@ -68,11 +86,14 @@ def start(argv, env, **kw) -> subprocess.Popen:
 
 
 def node_list(env) -> set[str]:
-    out = ros2(env, "node", "list", "--no-daemon", "--spin-time", "2")
+    try:
+        out = ros2(env, "node", "list", "--no-daemon", "--spin-time", "2")
+    except subprocess.TimeoutExpired:  # polled: the next call may see them
+        return set()
     return set(out.stdout.split())
 
 
-def first_line_with(argv, env, text, timeout=60.0) -> str:
+def first_line_with(argv, env, text, timeout=CLI_WAIT) -> str:
     """Run a never-ending command (`ros2 topic hz`) until a line with `text`; that line."""
     proc = start(argv, env)
     try:
@@ -84,7 +105,7 @@ def first_line_with(argv, env, text, timeout=60.0) -> str:
         proc.wait()
 
 
-def clean_exit(proc, timeout=60.0) -> str:
+def clean_exit(proc, timeout=CLI_WAIT) -> str:
     """Its output after it exits (asserted 0, without a traceback or an error line)."""
     out, _ = proc.communicate(timeout=timeout)
     bad = [line for line in out.splitlines() if any(b in line for b in BAD_LINE)]
@@ -139,9 +160,9 @@ def test_a_plain_ros2_shell_sees_and_hears_the_nodes(backend, discovery_range, r
     echo = start(["ros2", "topic", "echo", "--once", "/clock", "rosgraph_msgs/msg/Clock"], env) if ros_first else None
     launch = start(HRPQP + ["launch"], dict(env, HRP_ROS_BACKEND=backend), start_new_session=True)
     try:
-        wait_for(lambda: NODES <= node_list(env), 60.0, what="ros2 node list showing the three nodes")
+        wait_for(lambda: NODES <= node_list(env), CLI_WAIT, what="ros2 node list showing the three nodes")
         if echo is not None:
-            out, _ = echo.communicate(timeout=60)
+            out, _ = echo.communicate(timeout=CLI_WAIT)
             assert echo.returncode == 0 and "clock:" in out, out
         else:
             topics = ros2(env, "topic", "list", "-t", "--no-daemon").stdout
@@ -195,7 +216,6 @@ def test_ros2_topic_echo_prints_the_robots_urdf(backend, robot, tmp_path):
             env,
             *("topic", "echo", "--once", "--full-length", "/robot_description", "std_msgs/msg/String"),
             *("--qos-durability", "transient_local", "--qos-reliability", "reliable"),
-            timeout=90,
         )
     finally:
         sim.send_signal(signal.SIGINT)
@@ -218,12 +238,17 @@ def test_hrpqp_launch_stops_cleanly_on_sigterm(backend):
             lines.append(line)
             if "running (lockstep)" in line:
                 break
-        wait_for(lambda: NODES <= node_list(env), 60.0, what="the three nodes")
+        wait_for(lambda: NODES <= node_list(env), CLI_WAIT, what="the three nodes")
     finally:
         launch.send_signal(signal.SIGTERM)
     out = "".join(lines) + clean_exit(launch)
     assert "exit codes: sim_bridge 0, controller 0, task_manager 0" in out
     assert out.count("stopped") >= 3  # every node said its last line
+
+
+def param_get(env, node: str, name: str) -> subprocess.CompletedProcess:
+    """`ros2 param get` until it answers with a value (retried while the reply is lost, ros2_until)."""
+    return ros2_until(env, "param", "get", node, name, "--no-daemon", expect=lambda r: "value is:" in r.stdout)
 
 
 def test_ros2_param_serves_the_rclpy_controller():
@@ -233,13 +258,20 @@ def test_ros2_param_serves_the_rclpy_controller():
         env,
     )
     try:
-        wait_for(lambda: "/controller" in node_list(env), 60.0, what="/controller")
-        assert "integral.mode" in ros2(env, "param", "list", "/controller", "--no-daemon").stdout.split()
-        got = ros2(env, "param", "get", "/controller", "integral.mode", "--no-daemon")
+        wait_for(lambda: "/controller" in node_list(env), CLI_WAIT, what="/controller")
+        listed = ros2_until(
+            env, "param", "list", "/controller", "--no-daemon", expect=lambda r: "integral.mode" in r.stdout
+        )
+        assert "integral.mode" in listed.stdout.split(), listed.stdout + listed.stderr
+        got = param_get(env, "/controller", "integral.mode")
         assert got.stdout.strip() == "String value is: decoupled", got.stdout + got.stderr
-        put = ros2(env, "param", "set", "/controller", "diagnostics_period", "0.2", "--no-daemon")
+        put = ros2_until(
+            env,
+            *("param", "set", "/controller", "diagnostics_period", "0.2", "--no-daemon"),
+            expect=lambda r: "Set parameter successful" in r.stdout,
+        )
         assert "Set parameter successful" in put.stdout, put.stdout + put.stderr
-        got = ros2(env, "param", "get", "/controller", "diagnostics_period", "--no-daemon")
+        got = param_get(env, "/controller", "diagnostics_period")
         assert got.stdout.strip() == "Double value is: 0.2", got.stdout + got.stderr
     finally:
         ctl.send_signal(signal.SIGINT)
@@ -315,12 +347,12 @@ def test_ros2_run_and_ros2_launch_from_the_workspace(colcon_ws):
     # Ctrl-C in the terminal of `ros2 launch`: SIGINT to the process group, each node gets it twice
     launch = start(in_ws(colcon_ws, "ros2 launch hrp_qp_control bringup.launch.py"), env, start_new_session=True)
     try:
-        wait_for(lambda: NODES <= node_list(env), 90.0, what="the launched nodes")
-        got = ros2(env, "param", "get", "/controller", "integral.mode", "--no-daemon")
+        wait_for(lambda: NODES <= node_list(env), CLI_WAIT, what="the launched nodes")
+        got = param_get(env, "/controller", "integral.mode")
         assert got.stdout.strip() == "String value is: passivity", got.stdout + got.stderr
     finally:
         os.killpg(launch.pid, signal.SIGINT)
-    out, _ = launch.communicate(timeout=60)
+    out, _ = launch.communicate(timeout=CLI_WAIT)
     assert launch.returncode == 0, out[-3000:]
     bad = [line for line in out.splitlines() if any(b in line for b in BAD_LINE)]
     assert not bad, bad
@@ -410,8 +442,8 @@ def test_a_users_cyclone_config_naming_lo_is_merged_not_doubled():
     env = dict(ros_env(), CYCLONEDDS_URI=LO)
     launch = start(HRPQP + ["launch"], dict(env, HRP_ROS_BACKEND="dds"), start_new_session=True)
     try:
-        wait_for(lambda: NODES <= node_list(env), 90.0, what="ros2 node list showing the three nodes")
-        com = ros2(env, "topic", "echo", "--once", "/controller/com", "geometry_msgs/msg/PointStamped", timeout=90)
+        wait_for(lambda: NODES <= node_list(env), CLI_WAIT, what="ros2 node list showing the three nodes")
+        com = ros2(env, "topic", "echo", "--once", "/controller/com", "geometry_msgs/msg/PointStamped")
         z = float(com.stdout.split("z:")[1].split()[0])
         assert 0.6 < z < 1.0, com.stdout  # the CoM at standing height
     finally:
