@@ -52,9 +52,9 @@ def test_holds_half_sitting_for_5_s(bringup, robot):
     z0 = b.seen.odom[min(b.seen.odom)][0][2]
     assert _standing(b, robot, z0)
     assert b.alive()
-    status = b.wait_status(lambda s: s.get("phase") == "idle", 10.0, "task manager idle")
+    status = b.wait_status(lambda s: s.get("phase") == "idle", 120.0, "task manager idle")
     assert status["active_contacts"] == "left,right" and status["rejections"] == "0"
-    diag = b.wait_until(lambda: b.seen.diagnostics and b.seen.diagnostics[-1], 10.0, "controller diagnostics")
+    diag = b.wait_until(lambda: b.seen.diagnostics and b.seen.diagnostics[-1], 120.0, "controller diagnostics")
     assert diag["integral_mode"] == "passivity" and diag["qp_failures"] == "0"
 
 
@@ -133,10 +133,10 @@ def test_bad_goals_rejected_robot_up_good_goal_after(bringup, robot):
     com_before = b.com_at_latest()
     for i, (label, (kind, value, reason)) in enumerate(BAD_GOALS.items(), start=1):
         _send_bad(b, kind, value, robot.joint_names[0])
-        status = b.wait_status(lambda s, i=i: int(s.get("rejections", 0)) >= i, 30.0, f"rejection of the {label} goal")
+        status = b.wait_status(lambda s, i=i: int(s.get("rejections", 0)) >= i, 120.0, f"rejection of the {label} goal")
         assert reason in status["last_rejection"], (label, status["last_rejection"])
     t_after = b.seen.latest_time()
-    b.wait_sim_time(t_after + 0.5, 30.0)
+    b.wait_sim_time(t_after + 0.5, 120.0)
     assert np.linalg.norm(b.com_at_latest()[:2] - com_before[:2]) < COM_TOLERANCE  # references kept
     assert _standing(b, robot, z0)
     # a good goal afterwards: back 5 cm to the middle

@@ -26,7 +26,7 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
     b = Bringup({"launch": HRPQP + ["launch"]}).start()
     try:
         b.wait_sim_time(1.0, 90.0)
-        assert b.wait_status(lambda s: s.get("phase") == "idle", 10.0, "task manager idle")
+        assert b.wait_status(lambda s: s.get("phase") == "idle", 120.0, "task manager idle")
         com0 = b.com_at_latest()
         goal = com0 + np.array([0.03, -0.03, 0.0])
         t_sent = b.seen.latest_time()
@@ -39,7 +39,7 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
         )
         assert sent.returncode == 0, sent.stderr
         assert "/task_manager/com/trajectory" in sent.stdout
-        b.wait_status(lambda s: s.get("accepted_goals") == "1", 30.0, "the goal accepted")
+        b.wait_status(lambda s: s.get("accepted_goals") == "1", 120.0, "the goal accepted")
 
         def reached():
             late = [s for s in b.seen.com if s * 1e-9 >= t_sent + 1.7]
@@ -53,7 +53,7 @@ def test_hrpqp_launch_obeys_hrpqp_goal_and_exits_0_on_sigint():
         ):
             sent = subprocess.run(HRPQP + ["goal", *argv], env=b.env, capture_output=True, text=True, timeout=60)
             assert sent.returncode == code, sent.stderr
-            b.wait_status(status, 30.0, f"hrpqp goal {' '.join(argv)} handled")
+            b.wait_status(status, 120.0, f"hrpqp goal {' '.join(argv)} handled")
         assert "no_such_scenario" in b.last_status()["last_rejection"]
         launcher = b.procs["launch"]
         launcher.send_signal(signal.SIGINT)

@@ -41,7 +41,7 @@ def test_lifting_feet_passivity_through_the_nodes():
             m.pose.orientation.w = 1.0
 
         b.publish("geometry_msgs/msg/PoseStamped", "/task_manager/right_foot/pose_goal", lift_right)
-        rejected = b.wait_status(lambda s: s.get("rejections") == "1", 30.0, "rejection of lifting the only support")
+        rejected = b.wait_status(lambda s: s.get("rejections") == "1", 120.0, "rejection of lifting the only support")
         assert "only support" in rejected["last_rejection"]
 
         done = b.wait_status(

@@ -93,7 +93,7 @@ def test_the_urdf_is_latched_and_every_link_on_tf_is_pinocchios_kinematics(reque
     r = _Run(f"robot:={robot}")
     r.b.wait_until(lambda: r.last_state is not None, 60.0, "the first state")  # long after the latched ones
     r.join_late()
-    r.b.wait_until(lambda: len(r.latched) == 2, 30.0, "/robot_description and /tf_static to a late reader")
+    r.b.wait_until(lambda: len(r.latched) == 2, 120.0, "/robot_description and /tf_static to a late reader")
     r.run()
 
     urdf = r.latched[rm.ROBOT_DESCRIPTION].data

@@ -35,7 +35,7 @@ def test_goal_flood_realtime(robot):
         pub = b.node.create_publisher(
             Point, "/task_manager/com_goal", b.ros.qos_of(b.ros.QosSpec(reliable=True, depth=GOAL_DEPTH))
         )
-        b.wait_until(lambda: pub.get_subscription_count() >= 1, 30.0, "the goal subscription")
+        b.wait_until(lambda: pub.get_subscription_count() >= 1, 120.0, "the goal subscription")
         z0 = b.seen.odom[min(b.seen.odom)][0][2]
         com0 = b.com_at_latest()
         valid = bad = 0

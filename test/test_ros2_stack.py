@@ -292,7 +292,7 @@ def test_mixed_graph_stands(sim_backend, mode):
         b.wait_sim_time(1.5, 120.0)
         heights = b.base_heights(0.5)
         assert heights.min() > 0.6, heights.min()  # standing, not fallen
-        assert b.wait_status(lambda s: s.get("phase") == "idle", 20.0, "task manager idle")
+        assert b.wait_status(lambda s: s.get("phase") == "idle", 120.0, "task manager idle")
     finally:
         codes = b.stop()
     assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()

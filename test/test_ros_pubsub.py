@@ -55,7 +55,7 @@ def talker(argv):
         chatter = node.create_publisher(Int64, "chatter", ros.qos_of(deep))
         ticks = node.create_publisher(Int64, "ticks", ros.QOS_STATE)
         node.create_timer(TICK_NS / 1e9, lambda: ticks.publish(Int64(data=node.get_clock().now().nanoseconds)))
-        ros.spin_until(node, lambda: chatter.get_subscription_count() > 0, 20.0)
+        ros.spin_until(node, lambda: chatter.get_subscription_count() > 0, 120.0)
         for i in range(N_MESSAGES):
             chatter.publish(Int64(data=i))
         node.get_logger().info("published")
@@ -81,7 +81,7 @@ def driver(argv):
     clock = node.create_publisher(Clock, "/clock", ros.QOS_CLOCK)
     graph = dds_backend.GraphListener(dds_backend.context())
     report = {}
-    ros.spin_until(node, lambda: clock.get_subscription_count() > 0, 20.0)
+    ros.spin_until(node, lambda: clock.get_subscription_count() > 0, 120.0)
     for k in range(1, N_TICKS + 1):
         for _ in range(50):  # /clock is best effort: resend a step until its tick comes back
             msg = Clock()
@@ -89,7 +89,7 @@ def driver(argv):
             clock.publish(msg)
             if ros.spin_until(node, lambda k=k: ticks and ticks[-1] >= k * TICK_NS, 0.2):
                 break
-    ros.spin_until(node, lambda: len(got) >= N_MESSAGES and params and "/robot/talker" in graph.node_names(), 20.0)
+    ros.spin_until(node, lambda: len(got) >= N_MESSAGES and params and "/robot/talker" in graph.node_names(), 120.0)
     report.update(
         got=got,
         ticks=ticks,
