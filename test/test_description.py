@@ -7,6 +7,8 @@ from hrp_qp_control.robot.description import ConfigError, RobotDescription
 from hrp_qp_control.runtime.resources import config_path
 from sim_bridge.params import load_sim_params, sim_params_from_dict
 
+from config_edits import set_at
+
 
 SOURCE = config_path("robots/hrp5p_like.yaml")  # its model path is relative to this file's folder
 
@@ -53,17 +55,6 @@ def test_sole_site_the_model_lacks(raw):
         RobotDescription.from_dict(raw, source=SOURCE)
 
 
-def _set(raw, path, value):
-    node = raw
-    for k in path[:-1]:
-        node = node[k]
-    if value is KeyError:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return raw
-
-
 @pytest.mark.parametrize(
     "path,value,problem",
     [
@@ -86,7 +77,7 @@ def _set(raw, path, value):
 )
 def test_robot_file_errors_are_one_line_naming_the_key(raw, path, value, problem):
     with pytest.raises(ConfigError) as e:
-        RobotDescription.from_dict(_set(raw, path, value), source=SOURCE)
+        RobotDescription.from_dict(set_at(raw, path, value), source=SOURCE)
     assert str(e.value).startswith(f"robot file {SOURCE}: {problem}") and "\n" not in str(e.value), str(e.value)
 
 

@@ -22,6 +22,8 @@ from hrp_qp_control.robot.state import rotation_to_quaternion
 from hrp_qp_control.tasking.task_manager import TaskManager, TaskManagerParams, measure
 from hrp_qp_control.runtime.resources import config_path
 
+from config_edits import edit_at
+
 DT = 0.01
 
 
@@ -279,35 +281,21 @@ def bowing_raw():
         return yaml.safe_load(f)
 
 
-def mutate(path, value):
-    def apply(raw):
-        node = raw
-        for k in path[:-1]:
-            node = node[k]
-        if value is KeyError:
-            del node[path[-1]]
-        else:
-            node[path[-1]] = value
-        return raw
-
-    return apply
-
-
 @pytest.mark.parametrize(
     "change, words",
     [
-        (mutate(["phases", 1, "targets", "chest", "rpy"], [0, 60, 0]), "phases[1].targets.chest.rpy"),
-        (mutate(["phases", 1, "durration"], 2.0), "phases[1].durration"),
-        (mutate(["phases", 0, "duration"], KeyError), "phases[0].duration"),
-        (mutate(["phases", 0, "duration"], -1), "phases[0].duration"),
-        (mutate(["phases", 1, "targets", "elbow"], {"offset": [0, 0, 0]}), "phases[1].targets.elbow"),
-        (mutate(["phases", 0, "targets", "posture", "keyframe"], "squat"), "phases[0].targets.posture.keyframe"),
-        (mutate(["phases", 1, "targets", "chest", "over_sole"], "left"), "phases[1].targets.chest.over_sole"),
-        (mutate(["phases", 1, "contacts"], {"middle": "release"}), "phases[1].contacts.middle"),
-        (mutate(["gains", "default"], KeyError), "gains.default"),
-        (mutate(["gain_sets", "b", "chest"], {"kp": 100}), "gain_sets.b.chest"),
-        (mutate(["default_gain_set"], "c"), "default_gain_set"),
-        (mutate(["speed"], 2), "speed"),
+        (edit_at(["phases", 1, "targets", "chest", "rpy"], [0, 60, 0]), "phases[1].targets.chest.rpy"),
+        (edit_at(["phases", 1, "durration"], 2.0), "phases[1].durration"),
+        (edit_at(["phases", 0, "duration"], KeyError), "phases[0].duration"),
+        (edit_at(["phases", 0, "duration"], -1), "phases[0].duration"),
+        (edit_at(["phases", 1, "targets", "elbow"], {"offset": [0, 0, 0]}), "phases[1].targets.elbow"),
+        (edit_at(["phases", 0, "targets", "posture", "keyframe"], "squat"), "phases[0].targets.posture.keyframe"),
+        (edit_at(["phases", 1, "targets", "chest", "over_sole"], "left"), "phases[1].targets.chest.over_sole"),
+        (edit_at(["phases", 1, "contacts"], {"middle": "release"}), "phases[1].contacts.middle"),
+        (edit_at(["gains", "default"], KeyError), "gains.default"),
+        (edit_at(["gain_sets", "b", "chest"], {"kp": 100}), "gain_sets.b.chest"),
+        (edit_at(["default_gain_set"], "c"), "default_gain_set"),
+        (edit_at(["speed"], 2), "speed"),
     ],
 )
 def test_bad_scenario_keys_fail_naming_the_key(robot, change, words):
@@ -320,20 +308,20 @@ def test_bad_scenario_keys_fail_naming_the_key(robot, change, words):
 @pytest.mark.parametrize(
     "change, problem",
     [
-        (mutate(["phases", 0, "duration"], -1), "phases[0].duration: must be > 0, got -1.0"),
-        (mutate(["phases", 0, "duration"], KeyError), "phases[0].duration: missing"),
+        (edit_at(["phases", 0, "duration"], -1), "phases[0].duration: must be > 0, got -1.0"),
+        (edit_at(["phases", 0, "duration"], KeyError), "phases[0].duration: missing"),
         (
-            mutate(["phases", 1, "targets", "chest", "rpy"], [0, 60, 0]),
+            edit_at(["phases", 1, "targets", "chest", "rpy"], [0, 60, 0]),
             "phases[1].targets.chest.rpy: unknown key (known: [",
         ),
         (
-            mutate(["phases", 1, "targets", "chest", "rpy_deg"], [0, 60]),
+            edit_at(["phases", 1, "targets", "chest", "rpy_deg"], [0, 60]),
             "phases[1].targets.chest.rpy_deg: needs a list of 3 numbers",
         ),
-        (mutate(["gain_sets", "b", "chest"], {"kp": 100}), "gain_sets.b.chest.kv: missing"),
-        (mutate(["speed"], 2), "speed: unknown key (known: ["),
-        (mutate(["phases"], []), "phases: must be a non-empty list"),
-        (mutate(["weights"], {"com": 0}), "weights.com: must be > 0, got 0.0"),
+        (edit_at(["gain_sets", "b", "chest"], {"kp": 100}), "gain_sets.b.chest.kv: missing"),
+        (edit_at(["speed"], 2), "speed: unknown key (known: ["),
+        (edit_at(["phases"], []), "phases: must be a non-empty list"),
+        (edit_at(["weights"], {"com": 0}), "weights.com: must be > 0, got 0.0"),
     ],
 )
 def test_scenario_errors_are_one_line_naming_the_key(robot, change, problem):
