@@ -257,7 +257,17 @@ class Bringup:
             lambda: next((s for s in reversed(self.seen.status) if predicate(s)), None), timeout, what
         )
 
+    def scenario_end(self, timeout: float) -> dict:
+        """The task manager's status once its scenario has ended, completed or aborted."""
+        ended = lambda s: s.get("phase") == "completed" or s.get("phase", "").startswith("aborted")
+        return self.wait_status(ended, timeout, "the scenario's end")
+
     # -- measurements -------------------------------------------------------------------------------
+    def assert_stood(self, robot) -> None:
+        """The base never sank below the robot's fall height nor 10 cm below where it started."""
+        z = self.base_heights()
+        assert z.min() > robot.min_base_height and z.min() > z[0] - 0.1, "the robot fell"
+
     def base_heights(self, t_from: float = 0.0) -> np.ndarray:
         return np.array([p[2] for s, (p, _) in sorted(self.seen.odom.items()) if s * 1e-9 >= t_from])
 
@@ -265,6 +275,7 @@ class Bringup:
         return self.seen.com[max(self.seen.com)]
 
 
+ALL_EXITED_CLEANLY = {"task_manager": 0, "controller": 0, "sim_bridge": 0}  # Bringup.stop() of the three nodes
 VIEWER_MESSAGES = ("visualization_msgs", "tf2_msgs")
 
 

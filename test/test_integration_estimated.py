@@ -11,7 +11,7 @@ from hrp_qp_control.ros import state_topics as st
 from hrp_qp_control.ros.conversions import quat_xyzw, time_to_ns, xyz
 from hrp_qp_control.ros.middleware.graph_probe import discover
 
-from launch_fixtures import Bringup
+from launch_fixtures import ALL_EXITED_CLEANLY, Bringup
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -57,18 +57,12 @@ def test_lifting_feet_on_the_estimated_base_through_the_nodes():
         assert st.IMU in reads and st.ODOM not in reads, reads
         diag = b.wait_until(lambda: b.seen.diagnostics and b.seen.diagnostics[-1], 120.0, "controller diagnostics")
         assert diag["state_source"] == "estimated"
-        done = b.wait_status(
-            lambda s: s.get("phase") == "completed" or s.get("phase", "").startswith("aborted"),
-            400.0,
-            "the scenario's end",
-        )
+        done = b.scenario_end(400.0)
         assert done["phase"] == "completed", done
-        codes = b.stop()
     finally:
-        b.stop()
-    assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()
-    z = b.base_heights()
-    assert z.min() > robot.min_base_height and z.min() > z[0] - 0.1, "the robot fell"
+        codes = b.stop()
+    assert codes == ALL_EXITED_CLEANLY, b.log_text()
+    b.assert_stood(robot)
     # the estimate the controller used, against the truth of the same ticks
     common = sorted(set(estimates) & set(b.seen.odom))
     assert len(common) > 1000

@@ -12,7 +12,7 @@ from hrp_qp_control.tasking.task_manager import ConfigurationMeasure
 from hrp_qp_control.runtime.resources import config_path
 from hrp_qp_control.ros.state_input import JointMap
 
-from launch_fixtures import Bringup
+from launch_fixtures import ALL_EXITED_CLEANLY, Bringup
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -44,20 +44,13 @@ def test_lifting_feet_passivity_through_the_nodes():
         rejected = b.wait_status(lambda s: s.get("rejections") == "1", 120.0, "rejection of lifting the only support")
         assert "only support" in rejected["last_rejection"]
 
-        done = b.wait_status(
-            lambda s: s.get("phase") in ("completed",) or s.get("phase", "").startswith("aborted"),
-            300.0,
-            "the scenario's end",
-        )
+        done = b.scenario_end(300.0)
         assert done["phase"] == "completed", done
         assert done["active_contacts"] == "left,right"
-        codes = b.stop()
     finally:
-        b.stop()
-    assert codes == {"task_manager": 0, "controller": 0, "sim_bridge": 0}, b.log_text()
-
-    z = b.base_heights()
-    assert z.min() > robot.min_base_height and z.min() > z[0] - 0.1, "the robot fell"
+        codes = b.stop()
+    assert codes == ALL_EXITED_CLEANLY, b.log_text()
+    b.assert_stood(robot)
 
     # left foot height from the recorded joint states and odometry (the exact model's kinematics)
     measure, order = ConfigurationMeasure(robot), JointMap(robot.joint_names)
