@@ -46,3 +46,12 @@ def harness(request):
     h = InProcess(*getattr(request.module, "HARNESS_ROS_ARGS", ()))
     yield h
     h.close()
+
+
+@pytest.fixture(scope="session")
+def lockstep_reference():
+    """What the observer recorded of one lockstep run of the three nodes on DDS alone
+    (lockstep_runs.py), the run the determinism and lockstep-under-load tests compare theirs with."""
+    from lockstep_runs import lockstep_run
+
+    return lockstep_run("dds")[0]

@@ -279,19 +279,33 @@ ALL_EXITED_CLEANLY = {"task_manager": 0, "controller": 0, "sim_bridge": 0}  # Br
 VIEWER_MESSAGES = ("visualization_msgs", "tf2_msgs")
 
 
+_ON_DDS: dict[str, tuple[dict[str, str], str]] = {}  # test file -> (nodeid -> outcome, output) of its child
+
+
 def here_or_on_dds(request, packages=VIEWER_MESSAGES) -> bool:
     """True when this test runs in this process. When this process is on rclpy and the sourced
     ROS 2 lacks `packages` (a minimal Jazzy without the viewers' messages), the test runs instead in
     a child pytest on the DDS backend, which generates every message itself; its failure fails the
-    test here, and False is returned."""
+    test here, and False is returned. One child per test file runs all of this session's tests of
+    that file (one start-up and collection rather than one per test)."""
     import importlib.util
 
     from hrp_qp_control import ros
 
     if ros.backend.NAME != "rclpy" or all(importlib.util.find_spec(p) for p in packages):
         return True
-    env = dict(os.environ, HRP_ROS_BACKEND="dds")
-    argv = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", request.node.nodeid]
-    done = subprocess.run(argv, env=env, cwd=request.config.rootpath, capture_output=True, text=True, timeout=1200)
-    assert done.returncode == 0 and "1 passed" in done.stdout, done.stdout[-4000:] + done.stderr[-2000:]
+    path = request.node.nodeid.split("::")[0]
+    if path not in _ON_DDS:
+        selected = [item.nodeid for item in request.session.items if item.nodeid.split("::")[0] == path]
+        env = dict(os.environ, HRP_ROS_BACKEND="dds")
+        argv = [sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider", *selected]
+        done = subprocess.run(argv, env=env, cwd=request.config.rootpath, capture_output=True, text=True, timeout=1200)
+        outcomes = {}
+        for line in done.stdout.splitlines():  # the -rA summary: "PASSED nodeid", "FAILED nodeid - why"
+            word, _, rest = line.partition(" ")
+            if word in ("PASSED", "FAILED", "ERROR", "SKIPPED"):
+                outcomes[rest.split(" - ")[0]] = word
+        _ON_DDS[path] = (outcomes, done.stdout[-6000:] + done.stderr[-2000:])
+    outcomes, output = _ON_DDS[path]
+    assert outcomes.get(request.node.nodeid) == "PASSED", output
     return False

@@ -76,7 +76,27 @@ def ros_env(discovery_range="LOCALHOST", **extra) -> dict:
 def stop_ros2_daemons():
     yield
     while _envs:
-        ros2(_envs.pop(), "daemon", "stop")
+        stop_ros2_daemon(_envs.pop())
+
+
+def stop_ros2_daemon(env) -> None:
+    """`ros2 daemon stop` without a CLI start-up of its own (seconds on a loaded machine): the
+    daemon's XML-RPC shutdown at its address (ros2cli.daemon: 127.0.0.1, port 11511 + domain id),
+    then wait until it is gone; a refused connection is no daemon."""
+    import xmlrpc.client
+
+    url = f"http://127.0.0.1:{11511 + int(env.get('ROS_DOMAIN_ID', '0'))}/ros2cli/"
+
+    def gone() -> bool:
+        try:
+            xmlrpc.client.ServerProxy(url).system.listMethods()
+        except ConnectionRefusedError:
+            return True
+        return False
+
+    if not gone():
+        xmlrpc.client.ServerProxy(url, allow_none=True).system.shutdown()
+        wait_for(gone, CLI_WAIT, interval=0.1, what=f"the ros2 daemon of domain {env.get('ROS_DOMAIN_ID')} to stop")
 
 
 def start(argv, env, **kw) -> subprocess.Popen:
