@@ -254,25 +254,8 @@ def codec_message(ros_type: str):
     return dds_messages.get(ros_type)
 
 
-class CodecPublisher:
-    """An rclpy publisher of `codec_message` instances, serialised by the package's codec."""
-
-    def __init__(self, node, ros_type: str, topic: str, qos):
-        self._pub = node.create_publisher(message(ros_type), topic, qos)
-
-    def publish(self, msg) -> None:
-        self._pub.publish(msg.serialize())  # rclpy publishes bytes as they are
-
-    def get_subscription_count(self) -> int:
-        return self._pub.get_subscription_count()
-
-
-def create_codec_publisher(node, ros_type: str, topic: str, qos) -> CodecPublisher:
-    return CodecPublisher(node, ros_type, topic, qos)
-
-
 class WirePublisher:
-    """An rclpy publisher of CDR bytes as they are (trajectory_wire encodes them)."""
+    """An rclpy publisher of CDR bytes as they are (rclpy publishes bytes without converting them)."""
 
     def __init__(self, node, ros_type: str, topic: str, qos):
         self._pub = node.create_publisher(message(ros_type), topic, qos)
@@ -282,6 +265,17 @@ class WirePublisher:
 
     def get_subscription_count(self) -> int:
         return self._pub.get_subscription_count()
+
+
+class CodecPublisher(WirePublisher):
+    """An rclpy publisher of `codec_message` instances, serialised by the package's codec."""
+
+    def publish(self, msg) -> None:
+        super().publish(msg.serialize())
+
+
+def create_codec_publisher(node, ros_type: str, topic: str, qos) -> CodecPublisher:
+    return CodecPublisher(node, ros_type, topic, qos)
 
 
 def create_wire_publisher(node, ros_type: str, topic: str, qos) -> WirePublisher:
@@ -308,4 +302,4 @@ def create_codec_subscription(node, ros_type: str, topic: str, callback, qos):
             return
         callback(msg)
 
-    return node.create_subscription(message(ros_type), topic, on_bytes, qos, raw=True)
+    return create_wire_subscription(node, ros_type, topic, on_bytes, qos)
