@@ -24,7 +24,6 @@ same on both backends; the commands' in ros/controller_output.py share the first
 
 from __future__ import annotations
 
-import struct
 from collections import Counter
 from dataclasses import dataclass
 
@@ -34,6 +33,7 @@ from hrp_qp_control.estimation.imu import ImuReading
 from hrp_qp_control.robot.state import RobotState
 from . import state_topics as st
 from .conversions import time_to_ns
+from .middleware.cdr import header_stamp_ns
 
 MISMATCH_STATES = 3
 IMU_EXTRA = "imu"  # a state's extras key: its ImuReading (base="imu")
@@ -41,7 +41,6 @@ BASE_INPUTS = ("odometry", "imu")
 
 
 _NS = 1_000_000_000
-_HEADER_STAMP = struct.Struct("<iI")  # after the 4-byte encapsulation header (little-endian CDR)
 
 
 class Invalid(ValueError):
@@ -72,14 +71,6 @@ def stamp_ns(header) -> int:
     if sec < 0 or not 0 <= nanosec < _NS:
         raise Invalid(f"bad stamp ({sec} s, {nanosec} ns)")
     return time_to_ns(header.stamp)
-
-
-def header_stamp_ns(data: bytes) -> int | None:
-    """The stamp of a message that starts with a std_msgs/Header, from its CDR bytes (None: too short)."""
-    if len(data) < 12:
-        return None
-    sec, nanosec = _HEADER_STAMP.unpack_from(data, 4)
-    return sec * _NS + nanosec
 
 
 class JointMap:

@@ -48,6 +48,17 @@ _ARRAY_CODE = {
     "d": "d",
 }
 HEADER = b"\x00\x01\x00\x00"  # CDR_LE, options 0
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: sec, nanosec
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """The stamp (ns) of a message that starts with a std_msgs/Header, from its CDR bytes (the
+    encapsulation header included); None when too short."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
 
 FieldDefs = Mapping[str, Any]  # rosbags' typestore.fielddefs: ROS type -> (constants, fields)
 GetClass = Callable[[str], type]  # ROS type -> its message class

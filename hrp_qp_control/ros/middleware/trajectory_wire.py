@@ -187,12 +187,15 @@ class _Reader:
         return text
 
     def head(self) -> tuple[int, str, tuple[str, ...]]:
-        sec, nanosec = self.unpack(_TIME)
+        stamp = cdr.header_stamp_ns(self.data)
+        if stamp is None:
+            raise ValueError("truncated message")
+        self.pos += 8
         frame_id = self.string()
         count = self.u32()
         if count > len(self.data):
             raise ValueError("truncated message")
-        return sec * 1_000_000_000 + nanosec, frame_id, tuple(self.string() for _ in range(count))
+        return stamp, frame_id, tuple(self.string() for _ in range(count))
 
     def point(self, widths: tuple[int, ...]) -> tuple[list[tuple[float, ...]], int]:
         """One point read field by field: (each sequence's doubles, time_from_start ns)."""
