@@ -114,12 +114,21 @@ class Loop:
         self.JointState, self.Odometry = msg("sensor_msgs/msg/JointState"), msg("nav_msgs/msg/Odometry")
         cb = callbacks(controller)
         self.on_joints, self.on_odom = cb[st.JOINT_STATES], cb[st.ODOM]
+        self._on_clock = next((s.callback for s in controller.node._subscriptions if s.topic_name == "/clock"), None)
+        self.Clock = msg("rosgraph_msgs/msg/Clock")
         self.steps = 5
         self.heights = []
 
     @property
     def stamp(self) -> int:
         return int(round(self.sim.mj_data.time * 1e9))
+
+    def clock(self) -> None:
+        """The controller's sim time set to the simulator's, through its own /clock callback
+        (use_sim_time)."""
+        c = self.Clock()
+        self.st.set_time_ns(c.clock, self.stamp)
+        self._on_clock(c)
 
     def messages(self):
         s, st = self.sim.state(), self.st

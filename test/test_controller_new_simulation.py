@@ -4,8 +4,6 @@ command): what was pending from the old timeline goes at the new one's first sta
 manager sends for the new timeline after that state (even before the timer steps it) is kept, and
 the controller resets onto the new state."""
 
-from hrp_qp_control.ros import state_topics as st
-
 from reliability_harness import Loop
 
 
@@ -15,13 +13,7 @@ HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (co
 def test_a_new_simulation_drops_the_old_timelines_pending_items_only(harness):
     node = harness.controller(mode="realtime")
     loop = Loop(harness, node)
-    clock_cb = next(s.callback for s in node.node._subscriptions if s.topic_name == "/clock")
-    Clock = harness.ros.msgs.get("rosgraph_msgs/msg/Clock")
-
-    def clock():
-        c = Clock()
-        st.set_time_ns(c.clock, loop.stamp)
-        clock_cb(c)
+    clock = loop.clock
 
     def state():
         joints, odom = loop.messages()

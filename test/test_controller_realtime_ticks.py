@@ -4,8 +4,6 @@ callback driven tick by tick, the simulator core applying the latest command): a
 message came in before the state of its stamp is owed, and that state is stepped on arrival, so no
 state is skipped whichever comes first; the robot stays up."""
 
-from hrp_qp_control.ros import state_topics as st
-
 from reliability_harness import Loop
 
 HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (conftest.py)
@@ -14,17 +12,13 @@ HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (co
 def test_a_tick_before_its_state_steps_the_state_on_arrival(harness):
     node = harness.controller(mode="realtime")
     loop = Loop(harness, node)
-    clock_cb = next(s.callback for s in node.node._subscriptions if s.topic_name == "/clock")
-    Clock = harness.ros.msgs.get("rosgraph_msgs/msg/Clock")
 
     def tick(clock_first: bool):
         stamp = loop.stamp
-        c = Clock()
-        st.set_time_ns(c.clock, stamp)
         joints, odom = loop.messages()
         sent = len(node.published)
         if clock_first:
-            clock_cb(c)
+            loop.clock()
             node._on_timer()  # the tick: no state of its stamp yet
             assert node.tick_owed and (not node.published or node.published[-1][0] < stamp)
             loop.on_joints(joints)
@@ -32,7 +26,7 @@ def test_a_tick_before_its_state_steps_the_state_on_arrival(harness):
         else:
             loop.on_joints(joints)
             loop.on_odom(odom)
-            clock_cb(c)
+            loop.clock()
             node._on_timer()
         assert not node.tick_owed
         assert len(node.published) == sent + 1 and node.published[-1][0] == stamp

@@ -6,7 +6,6 @@ hands back to the QP without a torque jump when states flow again; the robot sta
 
 import numpy as np
 
-from hrp_qp_control.ros import state_topics as st
 
 from reliability_harness import Loop
 
@@ -20,15 +19,11 @@ HARNESS_ROS_ARGS = ("-p", "use_sim_time:=true")  # for the `harness` fixture (co
 def test_stale_state_in_realtime_gets_the_safe_command_then_a_bumpless_resume(harness, capfd):
     node = harness.controller(mode="realtime", stale_periods=4)
     loop = Loop(harness, node)
-    clock_cb = next(s.callback for s in node.node._subscriptions if s.topic_name == "/clock")
-    Clock = harness.ros.msgs.get("rosgraph_msgs/msg/Clock")
     applied = []
 
     def tick(with_state=True):
         stamp = loop.stamp
-        c = Clock()
-        st.set_time_ns(c.clock, stamp)
-        clock_cb(c)
+        loop.clock()
         if with_state:
             joints, odom = loop.messages()
             loop.on_joints(joints)
